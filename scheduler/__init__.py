@@ -1,0 +1,1 @@
+"""Learning and planning the schedule of the assembly on the twin's MDP."""

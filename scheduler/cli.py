@@ -1,0 +1,45 @@
+"""The `yumi-cell` command: one sub-command per user task, registered by the package that owns it."""
+
+import argparse
+import sys
+from collections.abc import Sequence
+
+from twin.errors import YumiCellError
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The argument parser with every sub-command of the three packages."""
+    # Imported here so that each package owns the sub-commands of its domain.
+    from cell import commands as cell_commands
+    from scheduler import commands as scheduler_commands
+    from twin import commands as twin_commands
+
+    parser = argparse.ArgumentParser(
+        prog="yumi-cell",
+        description="Simulation and RL scheduling of an ABB YuMi collaborative assembly cell.",
+    )
+    subparsers = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    for module in (twin_commands, scheduler_commands, cell_commands):
+        module.register(subparsers)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run one sub-command; user errors are one line on stderr and exit code 2."""
+    args = build_parser().parse_args(argv)
+    try:
+        return int(args.func(args) or 0)
+    except YumiCellError as error:
+        print(f"yumi-cell {args.command}: error: {error}", file=sys.stderr)
+        return 2
+    except OSError as error:
+        print(f"yumi-cell {args.command}: error: {error.filename or ''}: {error.strerror or error}",
+              file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print(f"yumi-cell {args.command}: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

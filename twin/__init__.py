@@ -1,0 +1,1 @@
+"""The digital twin: draw.io workflow -> graph of gstates -> assembly MDP -> simulated environment."""

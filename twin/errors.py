@@ -1,0 +1,28 @@
+"""User-facing errors: each carries one line that names the file and the offending element."""
+
+
+class YumiCellError(Exception):
+    """An error caused by the user's input; the CLI prints its message on one line and exits 2."""
+
+    def __init__(self, message: str) -> None:
+        super().__init__(" ".join(message.split()))
+
+
+class WorkflowError(YumiCellError):
+    """A draw.io workflow that cannot be compiled."""
+
+    def __init__(self, path: object, message: str, element: str | None = None) -> None:
+        where = f"{path}: {element}: " if element else f"{path}: "
+        super().__init__(where + message)
+
+
+class DurationsError(YumiCellError):
+    """A durations table that is malformed or does not cover the workflow."""
+
+    def __init__(self, path: object, message: str, element: str | None = None) -> None:
+        where = f"{path}: {element}: " if element else f"{path}: "
+        super().__init__(where + message)
+
+
+class InadmissibleActionError(YumiCellError):
+    """An action that the MDP does not admit in the current state."""
