@@ -1,0 +1,98 @@
+"""Write workflows in the draw.io convention of design.md, for tests and generated workflows."""
+
+import base64
+import urllib.parse
+import zlib
+from dataclasses import dataclass, field
+from xml.sax.saxutils import quoteattr
+
+PANEL_W, PANEL_H = 170, 80
+CIRCLE = 22
+AGENT_COLOURS = ("#f8cecc", "#dae8fc", "#d5e8d4", "#fff2cc", "#e1d5e7")
+
+
+@dataclass
+class PanelSpec:
+    id: str
+    name: str
+    selected: set[str]
+    x: float
+    y: float
+
+
+@dataclass
+class DrawingSpec:
+    sub_agents: tuple[str, ...]
+    objects: list[tuple[str, str, float, float]] = field(default_factory=list)
+    panels: list[PanelSpec] = field(default_factory=list)
+    arrows: list[tuple[str, str]] = field(default_factory=list)
+    connectors: list[tuple[str, str]] = field(default_factory=list)
+
+
+def _cell(attrs: dict[str, str], geometry: str | None, wrap: bool) -> str:
+    label = attrs.pop("value", "")
+    cell_id = attrs.pop("id")
+    body = "".join(f" {k}={quoteattr(v)}" for k, v in attrs.items())
+    inner = f"<mxGeometry {geometry} as=\"geometry\"/>" if geometry else ""
+    if wrap:
+        return (f"<UserObject label={quoteattr(label)} id={quoteattr(cell_id)}>"
+                f"<mxCell{body}>{inner}</mxCell></UserObject>")
+    return f"<mxCell id={quoteattr(cell_id)} value={quoteattr(label)}{body}>{inner}</mxCell>"
+
+
+def model_xml(spec: DrawingSpec, *, html_labels: bool = False, circles_as_children: bool = True,
+              wrap_in_user_objects: bool = False) -> str:
+    """The <mxGraphModel> of a drawing."""
+    cells = ['<mxCell id="0"/>', '<mxCell id="1" parent="0"/>']
+    label = (lambda text: f"<b>{text}</b><br>") if html_labels else (lambda text: text)
+    html_flag = "html=1;" if html_labels else ""
+    for oid, name, x, y in spec.objects:
+        cells.append(_cell({"id": oid, "value": label(name), "vertex": "1", "parent": "1",
+                            "style": f"rounded=1;whiteSpace=wrap;{html_flag}fillColor=#f5f5f5;"},
+                           f'x="{x}" y="{y}" width="100" height="40"', wrap_in_user_objects))
+    for panel in spec.panels:
+        cells.append(_cell({"id": panel.id, "value": label(panel.name), "vertex": "1", "parent": "1",
+                            "style": f"rounded=0;whiteSpace=wrap;{html_flag}verticalAlign=top;"},
+                           f'x="{panel.x}" y="{panel.y}" width="{PANEL_W}" height="{PANEL_H}"',
+                           wrap_in_user_objects))
+        step = PANEL_W / (len(spec.sub_agents) + 1)
+        for k, agent in enumerate(spec.sub_agents):
+            fill = AGENT_COLOURS[k % len(AGENT_COLOURS)] if agent in panel.selected else "none"
+            cx, cy = step * (k + 1) - CIRCLE / 2, PANEL_H - CIRCLE - 18
+            parent = panel.id if circles_as_children else "1"
+            if not circles_as_children:
+                cx, cy = cx + panel.x, cy + panel.y
+            cells.append(_cell({"id": f"{panel.id}-{agent}", "value": agent, "vertex": "1",
+                                "parent": parent,
+                                "style": f"ellipse;whiteSpace=wrap;fillColor={fill};fontSize=8;"
+                                         "labelPosition=center;verticalLabelPosition=bottom;"
+                                         "align=center;verticalAlign=top;"},
+                               f'x="{cx}" y="{cy}" width="{CIRCLE}" height="{CIRCLE}"', False))
+    edge_style = "edgeStyle=orthogonalEdgeStyle;rounded=0;html=1;endArrow=block;"
+    for n, (source, target) in enumerate(spec.arrows):
+        cells.append(_cell({"id": f"arrow-{n}", "value": "", "edge": "1", "parent": "1",
+                            "source": source, "target": target, "style": edge_style},
+                           'relative="1"', False))
+    for n, (source, target) in enumerate(spec.connectors):
+        cells.append(_cell({"id": f"connector-{n}", "value": "", "edge": "1", "parent": "1",
+                            "source": source, "target": target,
+                            "style": "dashed=1;html=1;endArrow=none;strokeColor=#666666;"},
+                           'relative="1"', False))
+    return ('<mxGraphModel dx="1400" dy="900" grid="1" gridSize="10" page="1" pageWidth="1654" '
+            f'pageHeight="1169"><root>{"".join(cells)}</root></mxGraphModel>')
+
+
+def compress(xml: str) -> str:
+    """draw.io's compressed diagram: base64 of raw deflate of the URL-encoded XML."""
+    deflater = zlib.compressobj(9, zlib.DEFLATED, -zlib.MAX_WBITS)
+    raw = deflater.compress(urllib.parse.quote(xml, safe="").encode("ascii")) + deflater.flush()
+    return base64.b64encode(raw).decode("ascii")
+
+
+def drawio_file(spec: DrawingSpec, *, compressed: bool = False, name: str = "workflow",
+                **options: bool) -> str:
+    """A whole .drawio file holding one page."""
+    model = model_xml(spec, **options)
+    body = compress(model) if compressed else model
+    return (f'<mxfile host="yumi-cell"><diagram id="page-1" name={quoteattr(name)}>{body}'
+            "</diagram></mxfile>\n")

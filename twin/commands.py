@@ -1,0 +1,36 @@
+"""`yumi-cell compile`: a draw.io workflow to its MDP, with the counts a user checks first."""
+
+import argparse
+import json
+
+from twin.atomic import write_text_atomic
+from twin.mdp import compile_workflow
+
+
+def _compile(args: argparse.Namespace) -> int:
+    mdp = compile_workflow(args.workflow)
+    summary = mdp.summary()
+    if args.out:
+        write_text_atomic(args.out, json.dumps(mdp.to_json(), indent=1) + "\n")
+    if args.json:
+        print(json.dumps(summary))
+        return 0
+    print(f"workflow            {summary['workflow']}")
+    print(f"sub-agents          {', '.join(summary['sub_agents'])}")
+    print(f"independent branches {summary['branches']}")
+    print(f"states              {summary['states']} (initial and absorbing included)")
+    print(f"actions             {summary['actions']} distinct action vectors")
+    print(f"state-action pairs  {summary['state_action_pairs']} admissible")
+    if args.out:
+        print(f"MDP written to      {args.out}")
+    return 0
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    """Add the twin's sub-commands."""
+    parser = subparsers.add_parser("compile", help="compile a draw.io workflow into its MDP",
+                                   description="Compile a draw.io workflow into the assembly MDP.")
+    parser.add_argument("workflow", help="the .drawio file")
+    parser.add_argument("--json", action="store_true", help="print the counts as one JSON object")
+    parser.add_argument("--out", metavar="MDP_JSON", help="write the whole MDP as JSON to this file")
+    parser.set_defaults(func=_compile)

@@ -1,0 +1,129 @@
+"""Sub-action duration tables (TOML, design.md) and the rewards they give the MDP's actions.
+
+The reward of an action is minus its duration, the longest of its sub-actions (thesis §4.4): the
+expected one from the means, or a sample with each sub-action drawn from a Gaussian truncated at 0.
+"""
+
+import math
+import tomllib
+from dataclasses import dataclass, replace
+from pathlib import Path
+
+import numpy as np
+
+from twin.errors import DurationsError
+from twin.mdp import WAIT, AssemblyMDP, robot_arms
+
+
+@dataclass(frozen=True)
+class Duration:
+    """Mean and variance of one sub-agent's duration for one sub-action, in s and s²."""
+
+    mean: float
+    var: float
+
+
+@dataclass(frozen=True)
+class DurationTable:
+    """Durations keyed by (sub-action, sub-agent); `Wait` is implicit (0 s, no variance)."""
+
+    source: str
+    entries: dict[tuple[str, str], Duration]
+
+    def with_variance(self, agents: set[str], var: float) -> "DurationTable":
+        """The same means, with variance `var` for every entry of the given sub-agents."""
+        if not math.isfinite(var) or var < 0:
+            raise DurationsError(self.source, f"variance must be a finite number >= 0, got {var}")
+        return replace(self, entries={
+            key: Duration(d.mean, var) if key[1] in agents else d for key, d in self.entries.items()})
+
+
+def _number(value: object, path: str, element: str, field: str) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+        raise DurationsError(path, f"'{field}' must be a finite number, got {value!r}", element)
+    if value < 0:
+        raise DurationsError(path, f"'{field}' must be >= 0, got {value}", element)
+    return float(value)
+
+
+def read_durations(path: str | Path) -> DurationTable:
+    """Read a durations TOML file: one table per sub-action, `Agent = { mean = s, var = s² }`."""
+    path = str(path)
+    try:
+        document = tomllib.loads(Path(path).read_text(encoding="utf-8"))
+    except tomllib.TOMLDecodeError as error:
+        raise DurationsError(path, f"not valid TOML: {error}") from None
+    except UnicodeDecodeError:
+        raise DurationsError(path, "not a UTF-8 text file") from None
+    entries: dict[tuple[str, str], Duration] = {}
+    for sub_action, agents in document.items():
+        if not isinstance(agents, dict):
+            raise DurationsError(path, "expected a table of sub-agents", f"[{sub_action}]")
+        for agent, spec in agents.items():
+            element = f"[{sub_action}] {agent}"
+            if not isinstance(spec, dict) or set(spec) != {"mean", "var"}:
+                raise DurationsError(path, "expected { mean = seconds, var = seconds² }", element)
+            entries[(sub_action, agent)] = Duration(_number(spec["mean"], path, element, "mean"),
+                                                    _number(spec["var"], path, element, "var"))
+    if not entries:
+        raise DurationsError(path, "no durations in the file")
+    return DurationTable(source=path, entries=entries)
+
+
+def human_agents(mdp: AssemblyMDP) -> set[str]:
+    """Sub-agents that are not arms of a robot: the ones a human variance applies to."""
+    return set(mdp.sub_agents) - set(robot_arms(mdp.sub_agents))
+
+
+@dataclass(frozen=True)
+class RewardModel:
+    """Per action and sub-agent, duration mean and standard deviation (0 for `Wait`)."""
+
+    mean: np.ndarray
+    std: np.ndarray
+
+    @property
+    def expected_duration(self) -> np.ndarray:
+        """Duration of each action from the means: the longest of its sub-actions."""
+        return self.mean.max(axis=1)
+
+    @property
+    def expected_reward(self) -> np.ndarray:
+        return -self.expected_duration
+
+    def sample_durations(self, action: int, rng: np.random.Generator) -> np.ndarray:
+        """One draw of every sub-agent's duration for `action`, truncated at zero by resampling."""
+        mean, std = self.mean[action], self.std[action]
+        draw = mean + std * rng.standard_normal(mean.shape[0])
+        negative = draw < 0
+        while negative.any():
+            draw[negative] = mean[negative] + std[negative] * rng.standard_normal(int(negative.sum()))
+            negative = draw < 0
+        return draw
+
+    def sample_reward(self, action: int, rng: np.random.Generator) -> float:
+        return -float(self.sample_durations(action, rng).max())
+
+
+def reward_model(mdp: AssemblyMDP, table: DurationTable, human_var: float | None = None) -> RewardModel:
+    """Durations of every action of `mdp`; every (sub-action, sub-agent) the MDP uses must be listed."""
+    if human_var is not None:
+        table = table.with_variance(human_agents(mdp), human_var)
+    used = {(mdp.sub_actions[i], agent) for row in mdp.action_table
+            for i, agent in zip(row, mdp.sub_agents) if i != 0}
+    unknown = sorted({name for name, _ in table.entries} - set(mdp.sub_actions) - {WAIT})
+    if unknown:
+        raise DurationsError(table.source, f"sub-action is not in workflow {mdp.source}",
+                             f"[{unknown[0]}]")
+    missing = sorted(used - set(table.entries))
+    if missing:
+        name, agent = missing[0]
+        raise DurationsError(table.source, f"no duration for sub-agent {agent}, which workflow "
+                                           f"{mdp.source} lets execute it", f"[{name}]")
+    mean = np.zeros(mdp.action_table.shape)
+    var = np.zeros(mdp.action_table.shape)
+    for (a, k), index in np.ndenumerate(mdp.action_table):
+        if index != 0:
+            duration = table.entries[(mdp.sub_actions[index], mdp.sub_agents[k])]
+            mean[a, k], var[a, k] = duration.mean, duration.var
+    return RewardModel(mean=mean, std=np.sqrt(var))

@@ -1,0 +1,244 @@
+"""The assembly MDP compiled from the graph of gstates (thesis §6.2 step 3, algorithms 7–12).
+
+A state is a WIP: one position (a completed gstate, or the branch's start) per open independent
+branch. An action is a vector with one sub-action per sub-agent (`Wait` when idle). In one step at
+most one sub-action starts in each independent branch, the selected arms of one robot execute a
+sub-action together, and a panel that joins branches is never combined with another sub-action.
+Transitions are deterministic; the null WIP is the initial state and the finished product absorbs.
+"""
+
+import itertools
+import re
+from collections import deque
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from twin.errors import WorkflowError
+from twin.graph import WorkflowGraph, build_graph
+from twin.workflow import Panel, read_workflow
+
+WAIT = "Wait"
+_ARM_NAME = re.compile(r"(?P<robot>.+?)(?P<side>[RL])")
+
+Frontier = tuple[tuple[int, int], ...]  # (branch id, position gstate id), sorted by branch
+
+
+def robot_arms(sub_agents: tuple[str, ...]) -> dict[str, str]:
+    """Sub-agents that are arms of one robot, mapped to the robot: `<robot>R` and `<robot>L` both
+    present (YuMiR and YuMiL are the two arms of YuMi, design.md); every other sub-agent is alone."""
+    arms: dict[str, str] = {}
+    for agent in sub_agents:
+        match = _ARM_NAME.fullmatch(agent)
+        if match:
+            twin_side = "L" if match["side"] == "R" else "R"
+            if match["robot"] + twin_side in sub_agents:
+                arms[agent] = match["robot"]
+    return arms
+
+
+def executor_groups(panel: Panel, arms: dict[str, str]) -> list[tuple[str, ...]]:
+    """Who can execute a panel: each robot with all its selected arms together, each other agent alone."""
+    groups: dict[str, list[str]] = {}
+    for agent in panel.selected:
+        groups.setdefault(arms.get(agent, "agent:" + agent), []).append(agent)
+    return [tuple(members) for members in groups.values()]
+
+
+@dataclass(frozen=True)
+class AssemblyMDP:
+    """The compiled MDP as plain arrays for the scheduler.
+
+    `action_table[a, k]` indexes `sub_actions` for sub-agent k (0 is `Wait`); `successor[s, a]` is the
+    next state, or -1 where action a is not admissible in state s.
+    """
+
+    sub_agents: tuple[str, ...]
+    sub_actions: tuple[str, ...]
+    action_table: np.ndarray
+    successor: np.ndarray
+    initial_state: int
+    absorbing_state: int
+    state_labels: tuple[str, ...]
+    branches: int
+    source: str
+
+    @property
+    def admissible(self) -> np.ndarray:
+        """Boolean mask [states, actions] of the admissible actions."""
+        return self.successor >= 0
+
+    @property
+    def n_states(self) -> int:
+        return int(self.successor.shape[0])
+
+    @property
+    def n_actions(self) -> int:
+        return int(self.successor.shape[1])
+
+    @property
+    def n_state_action_pairs(self) -> int:
+        return int(np.count_nonzero(self.successor >= 0))
+
+    def admissible_actions(self, state: int) -> np.ndarray:
+        """Indices of the actions admissible in `state`."""
+        return np.flatnonzero(self.successor[state] >= 0)
+
+    def action_vector(self, action: int) -> tuple[str, ...]:
+        """The sub-action of each sub-agent for an action index."""
+        return tuple(self.sub_actions[i] for i in self.action_table[action])
+
+    def action_label(self, action: int) -> str:
+        return "[" + ", ".join(self.action_vector(action)) + "]"
+
+    def summary(self) -> dict[str, Any]:
+        """The counts that `yumi-cell compile` reports."""
+        return {
+            "workflow": self.source,
+            "sub_agents": list(self.sub_agents),
+            "branches": self.branches,
+            "states": self.n_states,
+            "actions": self.n_actions,
+            "state_action_pairs": self.n_state_action_pairs,
+        }
+
+    def to_json(self) -> dict[str, Any]:
+        """The whole MDP: counts, the action vectors, the WIP of each state and every transition."""
+        rows, cols = np.nonzero(self.successor >= 0)
+        return {
+            **self.summary(),
+            "sub_actions": list(self.sub_actions),
+            "initial_state": self.initial_state,
+            "absorbing_state": self.absorbing_state,
+            "state_labels": list(self.state_labels),
+            "action_vectors": [list(self.action_vector(a)) for a in range(self.n_actions)],
+            "transitions": [[int(s), int(a), int(self.successor[s, a])] for s, a in zip(rows, cols)],
+        }
+
+
+@dataclass(frozen=True)
+class _Option:
+    """One sub-action that can start from a WIP: the panel, its executors and the WIP it leads to."""
+
+    panel: Panel
+    group: tuple[str, ...]
+    frontier: dict[int, int]
+
+
+def _step_options(graph: WorkflowGraph, frontier: dict[int, int], arms: dict[str, str]
+                  ) -> tuple[dict[int, list[_Option]], list[_Option]]:
+    """Per open branch, the sub-actions that may start in it; and the joins that may fire (alone)."""
+    gstates = graph.gstates
+    per_branch: dict[int, list[_Option]] = {}
+    joins: list[_Option] = []
+    fired: set[int] = set()
+    for branch, position in frontier.items():
+        here = gstates[position]
+        options = per_branch.setdefault(branch, [])
+        for nxt_id in here.outputs:
+            nxt = gstates[nxt_id]
+            if nxt.is_join:
+                ready = all(frontier.get(gstates[p].branch) == p for p in nxt.inputs)
+                if ready and nxt_id not in fired:
+                    fired.add(nxt_id)
+                    after = {b: g for b, g in frontier.items()
+                             if b not in {gstates[p].branch for p in nxt.inputs}}
+                    after[nxt.branch] = nxt_id
+                    panel = nxt.panels[0]
+                    joins.extend(_Option(panel, group, after) for group in executor_groups(panel, arms))
+                continue
+            for panel in nxt.panels:
+                needs = nxt.panel_inputs[panel.id]
+                if position in needs or (here.is_object and not needs):
+                    after = {**frontier, branch: nxt_id}
+                    options.extend(_Option(panel, group, after) for group in executor_groups(panel, arms))
+    return per_branch, joins
+
+
+def _actions_from(graph: WorkflowGraph, frontier: dict[int, int], arms: dict[str, str],
+                  agent_index: dict[str, int]) -> list[tuple[tuple[str, ...], dict[int, int]]]:
+    per_branch, joins = _step_options(graph, frontier, arms)
+    combos: list[tuple[_Option, ...]] = [(join,) for join in joins]
+    choices = [[None, *options] for options in per_branch.values()]
+    for pick in itertools.product(*choices):
+        chosen = tuple(option for option in pick if option is not None)
+        agents = [agent for option in chosen for agent in option.group]
+        if chosen and len(agents) == len(set(agents)):
+            combos.append(chosen)
+    results = []
+    for chosen in combos:
+        vector = [WAIT] * len(agent_index)
+        for option in chosen:
+            for agent in option.group:
+                vector[agent_index[agent]] = option.panel.name
+        if len(chosen) == 1:
+            after = chosen[0].frontier
+        else:  # sub-actions in different branches: each moves its own branch
+            after = dict(frontier)
+            for option in chosen:
+                after.update({b: g for b, g in option.frontier.items() if frontier[b] != g})
+        results.append((tuple(vector), after))
+    return results
+
+
+def _label(graph: WorkflowGraph, frontier: Frontier) -> str:
+    return "(" + ", ".join(graph.gstates[g].name for _, g in frontier) + ")"
+
+
+def build_mdp(graph: WorkflowGraph) -> AssemblyMDP:
+    """Enumerate every WIP reachable from the null WIP, and the actions linking them."""
+    workflow = graph.workflow
+    arms = robot_arms(workflow.sub_agents)
+    agent_index = {agent: k for k, agent in enumerate(workflow.sub_agents)}
+    initial: Frontier = tuple(sorted((b.id, b.start) for b in graph.leaf_branches))
+    final: Frontier = ((graph.gstates[graph.root].branch, graph.root),)
+
+    index: dict[Frontier, int] = {initial: 0}
+    order: list[Frontier] = [initial]
+    edges: list[dict[tuple[str, ...], int]] = []
+    queue = deque([initial])
+    while queue:
+        frontier = queue.popleft()
+        moves: dict[tuple[str, ...], int] = {}
+        for vector, after in _actions_from(graph, dict(frontier), arms, agent_index):
+            key: Frontier = tuple(sorted(after.items()))
+            if key not in index:
+                index[key] = len(order)
+                order.append(key)
+                queue.append(key)
+            if moves.get(vector, index[key]) != index[key]:
+                raise WorkflowError(workflow.path, f"action [{', '.join(vector)}] from WIP "
+                                                   f"{_label(graph, frontier)} leads to two different "
+                                                   "WIPs; join the panels with a connector or rename one")
+            moves[vector] = index[key]
+        if not moves and frontier != final:
+            raise WorkflowError(workflow.path, f"WIP {_label(graph, frontier)} is a dead end: no "
+                                               "sub-action can start and the product is not finished")
+        edges.append(moves)
+    if final not in index:
+        raise WorkflowError(workflow.path, "the finished product is never reached")
+
+    sub_actions = (WAIT, *dict.fromkeys(p.name for p in workflow.panels))
+    sub_index = {name: i for i, name in enumerate(sub_actions)}
+    vectors = sorted({v for moves in edges for v in moves},
+                     key=lambda v: (sum(n != WAIT for n in v), [sub_index[n] for n in v]))
+    action_of = {v: a for a, v in enumerate(vectors)}
+    action_table = np.array([[sub_index[n] for n in v] for v in vectors], dtype=np.int16)
+    action_table = action_table.reshape(len(vectors), len(workflow.sub_agents))
+    successor = np.full((len(order), len(vectors)), -1, dtype=np.int32)
+    for state, moves in enumerate(edges):
+        for vector, nxt in moves.items():
+            successor[state, action_of[vector]] = nxt
+    return AssemblyMDP(
+        sub_agents=workflow.sub_agents, sub_actions=sub_actions, action_table=action_table,
+        successor=successor, initial_state=0, absorbing_state=index[final],
+        state_labels=tuple(_label(graph, f) for f in order), branches=len(graph.leaf_branches),
+        source=workflow.path,
+    )
+
+
+def compile_workflow(path: str | Path) -> AssemblyMDP:
+    """The single path from a drawing to its MDP: parse, build the graph, build the MDP."""
+    return build_mdp(build_graph(read_workflow(path)))

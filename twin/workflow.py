@@ -1,0 +1,308 @@
+"""Read a draw.io workflow (the drawing convention of ../shared/design.md) into typed dataclasses.
+
+The four graphical elements of thesis §6.2 (figure 6.2): objects, action panels holding one circle
+per sub-agent, arrows (precedence) and dashed connectors (two panels leading to the same WIP).
+"""
+
+import base64
+import re
+import urllib.parse
+import zlib
+from dataclasses import dataclass
+from pathlib import Path
+
+from lxml import etree, html
+
+from twin.errors import WorkflowError
+
+# A draw.io page is a few hundred kB at most; refuse decompression bombs long before memory runs out.
+_MAX_DIAGRAM_BYTES = 64 * 1024 * 1024
+_WHITE_FILLS = {"", "none", "white", "#fff", "#ffffff", "default"}
+
+
+@dataclass(frozen=True)
+class Panel:
+    """An action panel: a sub-action and the sub-agents whose circle is selected (filled)."""
+
+    id: str
+    name: str
+    selected: tuple[str, ...]
+
+
+@dataclass(frozen=True)
+class WorkflowObject:
+    """A piece of the product entering the assembly; it only has outgoing arrows."""
+
+    id: str
+    name: str
+
+
+@dataclass(frozen=True)
+class Edge:
+    """An arrow (precedence constraint) or a dashed connector (same WIP), between cell ids."""
+
+    id: str
+    source: str
+    target: str
+
+
+@dataclass(frozen=True)
+class Workflow:
+    """A parsed workflow; sub-agents are in the order their circles first appear in the drawing."""
+
+    path: str
+    sub_agents: tuple[str, ...]
+    objects: tuple[WorkflowObject, ...]
+    panels: tuple[Panel, ...]
+    arrows: tuple[Edge, ...]
+    connectors: tuple[Edge, ...]
+
+    def element(self, cell_id: str) -> str:
+        """A description of a cell for error messages: its id and label."""
+        for item in (*self.panels, *self.objects):
+            if item.id == cell_id:
+                kind = "panel" if isinstance(item, Panel) else "object"
+                return f"{kind} '{item.name}' (cell {cell_id})"
+        return f"cell {cell_id}"
+
+
+@dataclass
+class _Cell:
+    id: str
+    label: str
+    style: dict[str, str]
+    parent: str | None
+    vertex: bool
+    edge: bool
+    source: str | None
+    target: str | None
+    x: float = 0.0
+    y: float = 0.0
+    width: float = 0.0
+    height: float = 0.0
+
+    @property
+    def is_ellipse(self) -> bool:
+        return "ellipse" in self.style or self.style.get("shape") == "ellipse"
+
+
+def _secure_parser() -> etree.XMLParser:
+    # No entity expansion, no DTD loading, no network: a drawing is data, never instructions.
+    return etree.XMLParser(resolve_entities=False, load_dtd=False, no_network=True,
+                           dtd_validation=False, huge_tree=False, remove_comments=True)
+
+
+def _parse_xml(data: bytes, path: str, what: str) -> etree._Element:
+    try:
+        root = etree.fromstring(data, _secure_parser())
+    except etree.XMLSyntaxError as error:
+        raise WorkflowError(path, f"{what} is not well-formed XML: {error.msg}") from None
+    docinfo = root.getroottree().docinfo
+    if docinfo.doctype or docinfo.internalDTD is not None or docinfo.externalDTD is not None:
+        raise WorkflowError(path, f"{what} has a DOCTYPE declaration; draw.io files have none and "
+                                  "entities are refused")
+    return root
+
+
+def _inflate_diagram(text: str, path: str, diagram_name: str) -> bytes:
+    """A compressed diagram is base64 of raw deflate of the URL-encoded model XML."""
+    element = f"diagram '{diagram_name}'"
+    try:
+        raw = base64.b64decode("".join(text.split()), validate=True)
+        inflater = zlib.decompressobj(-zlib.MAX_WBITS)
+        inflated = inflater.decompress(raw, _MAX_DIAGRAM_BYTES)
+    except (ValueError, zlib.error) as error:
+        raise WorkflowError(path, f"compressed content cannot be decoded: {error}", element) from None
+    if inflater.unconsumed_tail:
+        raise WorkflowError(path, f"decompressed content exceeds {_MAX_DIAGRAM_BYTES} bytes", element)
+    return urllib.parse.unquote(inflated.decode("latin-1")).encode("utf-8")
+
+
+def _graph_model(root: etree._Element, path: str) -> etree._Element:
+    if root.tag == "mxGraphModel":
+        return root
+    if root.tag != "mxfile":
+        raise WorkflowError(path, f"not a draw.io file (root element <{root.tag}>, "
+                                  "expected <mxfile> or <mxGraphModel>)")
+    diagram = root.find("diagram")
+    if diagram is None:
+        raise WorkflowError(path, "draw.io file holds no <diagram>")
+    model = diagram.find("mxGraphModel")
+    if model is not None:
+        return model
+    name = diagram.get("name") or diagram.get("id") or "1"
+    if not (diagram.text or "").strip():
+        raise WorkflowError(path, "diagram is empty", f"diagram '{name}'")
+    inner = _parse_xml(_inflate_diagram(diagram.text, path, name), path, f"diagram '{name}'")
+    if inner.tag != "mxGraphModel":
+        raise WorkflowError(path, f"diagram holds <{inner.tag}>, expected <mxGraphModel>",
+                            f"diagram '{name}'")
+    return inner
+
+
+def _parse_style(style: str) -> dict[str, str]:
+    entries: dict[str, str] = {}
+    for part in style.split(";"):
+        if part:
+            key, _, value = part.partition("=")
+            entries[key.strip()] = value.strip()
+    return entries
+
+
+def plain_label(value: str) -> str:
+    """The text of a label that may hold HTML (draw.io's html=1 labels), whitespace collapsed."""
+    if "<" in value or "&" in value:
+        value = html.fragment_fromstring(value, create_parent="div").text_content()
+    return " ".join(value.replace("\xa0", " ").split())
+
+
+def _read_cells(model: etree._Element, path: str) -> list[_Cell]:
+    root = model.find("root")
+    if root is None:
+        raise WorkflowError(path, "<mxGraphModel> has no <root>")
+    cells: list[_Cell] = []
+    for node in root:
+        if not isinstance(node.tag, str):
+            continue
+        # <object>/<UserObject> wrap an mxCell and carry its id and label.
+        wrapper = node if node.tag in ("object", "UserObject") else None
+        cell = node.find("mxCell") if wrapper is not None else node
+        if cell is None or cell.tag != "mxCell":
+            continue
+        owner = wrapper if wrapper is not None else cell
+        cell_id = owner.get("id")
+        if cell_id is None:
+            raise WorkflowError(path, f"a <{owner.tag}> at line {owner.sourceline} has no id")
+        label = owner.get("label", "") if wrapper is not None else cell.get("value", "")
+        geometry = cell.find("mxGeometry")
+        parsed = _Cell(
+            id=cell_id, label=plain_label(label), style=_parse_style(cell.get("style", "")),
+            parent=cell.get("parent"), vertex=cell.get("vertex") == "1", edge=cell.get("edge") == "1",
+            source=cell.get("source"), target=cell.get("target"),
+        )
+        if geometry is not None:
+            try:
+                parsed.x, parsed.y, parsed.width, parsed.height = (
+                    float(geometry.get(key, "0")) for key in ("x", "y", "width", "height"))
+            except ValueError:
+                raise WorkflowError(path, "geometry is not numeric", f"cell {cell_id}") from None
+        cells.append(parsed)
+    return cells
+
+
+def _absolute_boxes(cells: dict[str, _Cell]) -> dict[str, tuple[float, float, float, float]]:
+    """Vertex geometry is relative to a vertex parent (children of panels, groups)."""
+    boxes: dict[str, tuple[float, float, float, float]] = {}
+
+    def box(cell: _Cell, depth: int = 0) -> tuple[float, float, float, float]:
+        if cell.id not in boxes:
+            x, y = cell.x, cell.y
+            parent = cells.get(cell.parent or "")
+            if parent is not None and parent.vertex and depth < len(cells):
+                px, py, _, _ = box(parent, depth + 1)
+                x, y = x + px, y + py
+            boxes[cell.id] = (x, y, cell.width, cell.height)
+        return boxes[cell.id]
+
+    for cell in cells.values():
+        if cell.vertex:
+            box(cell)
+    return boxes
+
+
+def _contains(outer: tuple[float, float, float, float], inner: tuple[float, float, float, float]) -> bool:
+    ox, oy, ow, oh = outer
+    cx, cy = inner[0] + inner[2] / 2, inner[1] + inner[3] / 2
+    return ox <= cx <= ox + ow and oy <= cy <= oy + oh
+
+
+def _is_selected(circle: _Cell) -> bool:
+    return circle.style.get("fillColor", "").lower() not in _WHITE_FILLS
+
+
+def read_workflow(path: str | Path) -> Workflow:
+    """Parse a `.drawio` file (plain or compressed) into a `Workflow`; bad input is a WorkflowError."""
+    path = str(path)
+    data = Path(path).read_bytes()
+    if not data.strip():
+        raise WorkflowError(path, "file is empty")
+    model = _graph_model(_parse_xml(data, path, "file"), path)
+    cells = {cell.id: cell for cell in _read_cells(model, path)}
+    boxes = _absolute_boxes(cells)
+    vertices = [c for c in cells.values() if c.vertex and not (cells.get(c.parent or "") or c).edge]
+    circles = [c for c in vertices if c.is_ellipse]
+    rectangles = [c for c in vertices if not c.is_ellipse]
+
+    # A circle belongs to the panel it is a child of, else to the smallest rectangle around it.
+    owner_of: dict[str, str] = {}
+    for circle in circles:
+        parent = cells.get(circle.parent or "")
+        if parent is not None and parent.vertex and not parent.is_ellipse:
+            owner_of[circle.id] = parent.id
+            continue
+        around = [r for r in rectangles if _contains(boxes[r.id], boxes[circle.id])]
+        if around:
+            owner_of[circle.id] = min(around, key=lambda r: boxes[r.id][2] * boxes[r.id][3]).id
+
+    sub_agents: list[str] = []
+    circles_of: dict[str, list[_Cell]] = {}
+    for circle in circles:
+        if circle.id in owner_of:
+            circles_of.setdefault(owner_of[circle.id], []).append(circle)
+            if circle.label and circle.label not in sub_agents:
+                sub_agents.append(circle.label)
+
+    panels = [_panel(cells[pid], members, sub_agents, path) for pid, members in circles_of.items()]
+    panel_ids = {p.id for p in panels}
+    edges = [c for c in cells.values() if c.edge]
+    # Edge endpoints on a circle mean its panel.
+    endpoint = {**{cid: pid for cid, pid in owner_of.items()}, **{pid: pid for pid in panel_ids}}
+    edge_ends = {c.source for c in edges} | {c.target for c in edges}
+    objects = [
+        WorkflowObject(id=r.id, name=r.label or r.id)
+        for r in rectangles
+        if r.id not in panel_ids and r.id in edge_ends
+    ]
+    for obj in objects:
+        endpoint[obj.id] = obj.id
+
+    arrows: list[Edge] = []
+    connectors: list[Edge] = []
+    for cell in edges:
+        dashed = cell.style.get("dashed") == "1"
+        kind = "connector" if dashed else "arrow"
+        ends = []
+        for side, ref in (("source", cell.source), ("target", cell.target)):
+            if not ref:
+                raise WorkflowError(path, f"{kind} has no {side}", f"{kind} {cell.id}")
+            if ref not in endpoint:
+                raise WorkflowError(path, f"{kind} {side} '{ref}' does not exist or is neither "
+                                          "a panel nor an object", f"{kind} {cell.id}")
+            ends.append(endpoint[ref])
+        (connectors if dashed else arrows).append(Edge(cell.id, ends[0], ends[1]))
+
+    if not panels:
+        raise WorkflowError(path, "the drawing holds no action panel (a rectangle with circles)")
+    return Workflow(path=path, sub_agents=tuple(sub_agents), objects=tuple(objects),
+                    panels=tuple(panels), arrows=tuple(arrows), connectors=tuple(connectors))
+
+
+def _panel(cell: _Cell, circles: list[_Cell], sub_agents: list[str], path: str) -> Panel:
+    name = cell.label
+    element = f"panel '{name}' (cell {cell.id})" if name else f"panel (cell {cell.id})"
+    if not name:
+        raise WorkflowError(path, "panel has no sub-action name", element)
+    if not re.fullmatch(r"[A-Za-z_][A-Za-z0-9_\-]*", name):
+        raise WorkflowError(path, "sub-action name must be one word of letters, digits, '_' or '-'",
+                            element)
+    labels = [c.label for c in circles]
+    if "" in labels:
+        raise WorkflowError(path, "a circle has no sub-agent label", element)
+    if len(set(labels)) != len(labels):
+        raise WorkflowError(path, f"two circles name the same sub-agent ({', '.join(labels)})", element)
+    selected = tuple(agent for agent in sub_agents
+                     for c in circles if c.label == agent and _is_selected(c))
+    if not selected:
+        raise WorkflowError(path, "no sub-agent is selected (fill the circle of each sub-agent "
+                                  "that can execute it)", element)
+    return Panel(id=cell.id, name=name, selected=selected)
