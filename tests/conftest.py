@@ -1,0 +1,24 @@
+"""Shared fixtures: paths of the bundled assets and a writer of draw.io files into tmp_path."""
+
+import sys
+from pathlib import Path
+
+import pytest
+
+sys.path.insert(0, str(Path(__file__).parent))  # tests/drawio.py and tests/strategies.py
+
+ROOT = Path(__file__).resolve().parent.parent
+SHAKER = ROOT / "assets" / "workflows" / "shaker.drawio"
+THESIS_DURATIONS = ROOT / "assets" / "durations" / "thesis.toml"
+
+
+@pytest.fixture
+def write_file(tmp_path: Path):
+    """Write text to a file under tmp_path and return its path."""
+
+    def write(name: str, text: str) -> Path:
+        path = tmp_path / name
+        path.write_text(text, encoding="utf-8")
+        return path
+
+    return write
