@@ -115,7 +115,8 @@ def reward_model(mdp: AssemblyMDP, table: DurationTable, human_var: float | None
     if unknown:
         raise DurationsError(table.source, f"sub-action is not in workflow {mdp.source}",
                              f"[{unknown[0]}]")
-    missing = sorted(used - set(table.entries))
+    order = {name: i for i, name in enumerate(mdp.sub_actions)} | {a: i for i, a in enumerate(mdp.sub_agents)}
+    missing = sorted(used - set(table.entries), key=lambda key: (order[key[0]], order[key[1]]))
     if missing:
         name, agent = missing[0]
         raise DurationsError(table.source, f"no duration for sub-agent {agent}, which workflow "

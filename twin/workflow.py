@@ -93,15 +93,14 @@ def _secure_parser() -> etree.XMLParser:
 
 
 def _parse_xml(data: bytes, path: str, what: str) -> etree._Element:
-    try:
-        root = etree.fromstring(data, _secure_parser())
-    except etree.XMLSyntaxError as error:
-        raise WorkflowError(path, f"{what} is not well-formed XML: {error.msg}") from None
-    docinfo = root.getroottree().docinfo
-    if docinfo.doctype or docinfo.internalDTD is not None or docinfo.externalDTD is not None:
+    # Refused before parsing, so that no entity is declared, let alone expanded or fetched.
+    if b"<!DOCTYPE" in data or b"<!ENTITY" in data:
         raise WorkflowError(path, f"{what} has a DOCTYPE declaration; draw.io files have none and "
                                   "entities are refused")
-    return root
+    try:
+        return etree.fromstring(data, _secure_parser())
+    except etree.XMLSyntaxError as error:
+        raise WorkflowError(path, f"{what} is not well-formed XML: {error.msg}") from None
 
 
 def _inflate_diagram(text: str, path: str, diagram_name: str) -> bytes:
