@@ -5,7 +5,7 @@ from pathlib import Path
 
 import pytest
 
-sys.path.insert(0, str(Path(__file__).parent))  # tests/drawio.py and tests/strategies.py
+sys.path.insert(0, str(Path(__file__).parent))  # tests/strategies.py
 
 ROOT = Path(__file__).resolve().parent.parent
 SHAKER = ROOT / "assets" / "workflows" / "shaker.drawio"

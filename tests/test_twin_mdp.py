@@ -3,7 +3,7 @@
 import pytest
 
 from conftest import SHAKER
-from drawio import DrawingSpec, PanelSpec, drawio_file
+from twin.drawing import DrawingSpec, PanelSpec, drawio_file
 from twin.errors import WorkflowError
 from twin.mdp import WAIT, compile_workflow
 

@@ -8,7 +8,7 @@ import pytest
 from lxml import etree
 
 from conftest import SHAKER
-from drawio import DrawingSpec, PanelSpec, compress, drawio_file
+from twin.drawing import DrawingSpec, PanelSpec, compress, drawio_file
 from scheduler.cli import main
 from twin.mdp import compile_workflow
 from twin.workflow import read_workflow

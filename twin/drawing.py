@@ -1,9 +1,10 @@
-"""Write workflows in the draw.io convention of design.md, for tests and generated workflows."""
+"""Write workflows in the draw.io convention of design.md: generated workflows for studies and tests."""
 
 import base64
 import urllib.parse
 import zlib
 from dataclasses import dataclass, field
+from math import prod
 from xml.sax.saxutils import quoteattr
 
 PANEL_W, PANEL_H = 170, 80
@@ -96,3 +97,58 @@ def drawio_file(spec: DrawingSpec, *, compressed: bool = False, name: str = "wor
     body = compress(model) if compressed else model
     return (f'<mxfile host="yumi-cell"><diagram id="page-1" name={quoteattr(name)}>{body}'
             "</diagram></mxfile>\n")
+
+
+@dataclass(frozen=True)
+class LayeredShape:
+    """A layered workflow: 1 or more independent branches, each a chain of layers (one panel, or two
+    alternative panels joined by a connector), meeting in a join panel followed by a tail."""
+
+    sub_agents: tuple[str, ...]
+    layers: tuple[tuple[int, ...], ...]  # per branch, per layer: 1 panel or 2 alternatives
+    tail: int
+    selections: tuple[frozenset[str], ...]  # one per panel, in `panel_ids()` order
+
+    @property
+    def has_join(self) -> bool:
+        return len(self.layers) > 1
+
+    def panel_ids(self) -> list[str]:
+        ids = [f"b{b}l{l}a{a}" for b, branch in enumerate(self.layers)
+               for l, width in enumerate(branch) for a in range(width)]
+        ids += ["join"] if self.has_join else []
+        return ids + [f"tail{t}" for t in range(self.tail)]
+
+    def expected_states(self) -> int:
+        """Independent branches only: the product of per-branch positions, then the join and tail."""
+        if not self.has_join:
+            return len(self.layers[0]) + self.tail + 1
+        return prod(len(branch) + 1 for branch in self.layers) + 1 + self.tail
+
+    def spec(self) -> DrawingSpec:
+        spec = DrawingSpec(sub_agents=self.sub_agents)
+        selection = dict(zip(self.panel_ids(), self.selections))
+        dx, dy = PANEL_W + 60, PANEL_H + 50
+        last_of_branch: list[list[str]] = []
+        for b, branch in enumerate(self.layers):
+            spec.objects.append((f"piece{b}", f"Piece {b}", 20, 40 + dy * 2 * b))
+            previous = [f"piece{b}"]
+            for l, width in enumerate(branch):
+                layer = [f"b{b}l{l}a{a}" for a in range(width)]
+                for a, pid in enumerate(layer):
+                    spec.panels.append(PanelSpec(pid, f"B{b}_Step{l}_{'AB'[a]}", set(selection[pid]),
+                                                 160 + dx * l, 40 + dy * (2 * b + a)))
+                    spec.arrows.extend((src, pid) for src in previous)
+                if width == 2:
+                    spec.connectors.append((layer[0], layer[1]))
+                previous = layer
+            last_of_branch.append(previous)
+        column = 160 + dx * max(len(branch) for branch in self.layers)
+        chain = [pid for pid in self.panel_ids() if pid == "join" or pid.startswith("tail")]
+        previous = last_of_branch[0] if not self.has_join else [p for ps in last_of_branch for p in ps]
+        for n, pid in enumerate(chain):
+            name = "Join" if pid == "join" else f"Tail_{pid[4:]}"
+            spec.panels.append(PanelSpec(pid, name, set(selection[pid]), column + dx * n, 40))
+            spec.arrows.extend((src, pid) for src in previous)
+            previous = [pid]
+        return spec
