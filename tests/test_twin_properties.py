@@ -5,9 +5,8 @@ from collections import deque
 import numpy as np
 from hypothesis import HealthCheck, given, settings
 
-from twin.drawing import drawio_file
 from strategies import layered_shapes
-from twin.drawing import LayeredShape
+from twin.drawing import LayeredShape, drawio_file
 from twin.mdp import WAIT, compile_workflow, robot_arms
 
 SETTINGS = settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
