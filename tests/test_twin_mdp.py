@@ -1,8 +1,11 @@
 """The compiled shaker MDP (thesis §4.4 and figure 4.7) and the rules of its actions."""
 
+from functools import lru_cache
+
 import pytest
 
-from conftest import SHAKER
+from conftest import SHAKER, THESIS_DURATIONS
+from twin.durations import read_durations, reward_model
 from twin.drawing import DrawingSpec, PanelSpec, drawio_file
 from twin.errors import WorkflowError
 from twin.mdp import WAIT, compile_workflow
@@ -105,3 +108,23 @@ def test_same_action_to_two_wips_is_refused(write_file):
     spec.connectors = [("b", "e")]
     with pytest.raises(WorkflowError, match=r"action \[Wait, Wait, B\] from WIP \(A\) leads to two different WIPs"):
         compile_workflow(write_file("dup.drawio", drawio_file(spec)))
+
+
+def test_table_5_9_is_the_unique_shortest_path_of_the_shaker(shaker):
+    """Exhaustive search over every path at the table 5.1 means (independent of any learner)."""
+    duration = reward_model(shaker, read_durations(THESIS_DURATIONS)).expected_duration
+
+    @lru_cache(maxsize=None)
+    def shortest(state: int) -> tuple[float, int, int]:
+        """(shortest time to finish, how many paths achieve it, how many paths there are)."""
+        if state == shaker.absorbing_state:
+            return 0.0, 1, 1
+        options = [(duration[a] + shortest(int(shaker.successor[state, a]))[0],
+                    *shortest(int(shaker.successor[state, a]))[1:]) for a in shaker.admissible_actions(state)]
+        best = min(time for time, _, _ in options)
+        return (best, sum(n for time, n, _ in options if time - best < 1e-9),
+                sum(total for _, _, total in options))
+
+    best, optimal_paths, all_paths = shortest(shaker.initial_state)
+    assert best == pytest.approx(43.57, abs=1e-9)
+    assert optimal_paths == 1 and all_paths == 1_746_888
