@@ -15,14 +15,16 @@ def _compile(args: argparse.Namespace) -> int:
     if args.json:
         print(json.dumps(summary))
         return 0
-    print(f"workflow            {summary['workflow']}")
-    print(f"sub-agents          {', '.join(summary['sub_agents'])}")
-    print(f"independent branches {summary['branches']}")
-    print(f"states              {summary['states']} (initial and absorbing included)")
-    print(f"actions             {summary['actions']} distinct action vectors")
-    print(f"state-action pairs  {summary['state_action_pairs']} admissible")
-    if args.out:
-        print(f"MDP written to      {args.out}")
+    rows = [
+        ("workflow", summary["workflow"]),
+        ("sub-agents", ", ".join(summary["sub_agents"])),
+        ("independent branches", summary["branches"]),
+        ("states", f"{summary['states']} (initial and absorbing included)"),
+        ("actions", f"{summary['actions']} distinct action vectors"),
+        ("state-action pairs", f"{summary['state_action_pairs']} admissible"),
+    ] + ([("MDP written to", args.out)] if args.out else [])
+    for name, value in rows:
+        print(f"{name:<22}{value}")
     return 0
 
 
