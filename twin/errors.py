@@ -8,20 +8,20 @@ class YumiCellError(Exception):
         super().__init__(" ".join(message.split()))
 
 
-class WorkflowError(YumiCellError):
+class InputFileError(YumiCellError):
+    """A problem in one input file, at one element of it (a cell, a table, a key) when known."""
+
+    def __init__(self, path: object, message: str, element: str | None = None) -> None:
+        where = f"{path}: {element}: " if element else f"{path}: "
+        super().__init__(where + message)
+
+
+class WorkflowError(InputFileError):
     """A draw.io workflow that cannot be compiled."""
 
-    def __init__(self, path: object, message: str, element: str | None = None) -> None:
-        where = f"{path}: {element}: " if element else f"{path}: "
-        super().__init__(where + message)
 
-
-class DurationsError(YumiCellError):
+class DurationsError(InputFileError):
     """A durations table that is malformed or does not cover the workflow."""
-
-    def __init__(self, path: object, message: str, element: str | None = None) -> None:
-        where = f"{path}: {element}: " if element else f"{path}: "
-        super().__init__(where + message)
 
 
 class InadmissibleActionError(YumiCellError):
