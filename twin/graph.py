@@ -6,6 +6,7 @@ told apart (thesis §6.2): a joined gstate ends *alternative* branches; a single
 several gstates *joins independent* branches, which must share no panel.
 """
 
+from collections.abc import Hashable, Iterable
 from dataclasses import dataclass, field
 
 from twin.errors import WorkflowError
@@ -60,16 +61,18 @@ class WorkflowGraph:
 
 
 class _UnionFind:
-    def __init__(self, items: list[str] | range) -> None:
-        self.parent = {item: item for item in items}
+    """Disjoint sets over hashable items (panel ids, gstate ids)."""
 
-    def find(self, item):  # noqa: ANN001, ANN202 - private helper over str or int keys
+    def __init__(self, items: Iterable[Hashable]) -> None:
+        self.parent: dict[Hashable, Hashable] = {item: item for item in items}
+
+    def find(self, item: Hashable) -> Hashable:
         while self.parent[item] != item:
             self.parent[item] = self.parent[self.parent[item]]
             item = self.parent[item]
         return item
 
-    def union(self, a, b) -> None:  # noqa: ANN001
+    def union(self, a: Hashable, b: Hashable) -> None:
         self.parent[self.find(a)] = self.find(b)
 
 
