@@ -1,0 +1,86 @@
+"""The YuMi MJCF against the datasheet and the ABB calibration pose (assets/yumi/README.md)."""
+
+from pathlib import Path
+
+import mujoco
+import numpy as np
+import pytest
+
+YUMI_XML = Path(__file__).resolve().parents[1] / "assets" / "yumi" / "yumi.xml"
+
+# Datasheet ranges (degrees) and speeds (degrees/s) per ABB axis.
+DATASHEET_RANGE_DEG = {
+    1: (-168.5, 168.5), 2: (-143.5, 43.5), 7: (-168.5, 168.5), 3: (-123.5, 80.0),
+    4: (-290.0, 290.0), 5: (-88.0, 138.0), 6: (-229.0, 229.0),
+}
+DATASHEET_SPEED_DEG = {1: 180.0, 2: 180.0, 7: 180.0, 3: 180.0, 4: 400.0, 5: 400.0, 6: 400.0}
+# ABB calibration pose: gripper_r_base (= ABB tool0) in the robot's body frame.
+CALC_GRIPPER_R = np.array([-0.0098, -0.1824, 0.1970])
+
+
+@pytest.fixture(scope="module")
+def model() -> mujoco.MjModel:
+    return mujoco.MjModel.from_xml_path(str(YUMI_XML))
+
+
+@pytest.mark.parametrize("side", ["r", "l"])
+def test_each_arm_has_seven_hinges_with_datasheet_limits(model: mujoco.MjModel, side: str) -> None:
+    for axis, (lower, upper) in DATASHEET_RANGE_DEG.items():
+        joint = model.joint(f"yumi_joint_{axis}_{side}")
+        assert joint.type[0] == mujoco.mjtJoint.mjJNT_HINGE
+        assert model.jnt_limited[joint.id]
+        np.testing.assert_allclose(np.degrees(joint.range), [lower, upper], atol=0.1)
+        speed = model.numeric(f"max_velocity/yumi_joint_{axis}_{side}").data[0]
+        assert np.degrees(speed) == pytest.approx(DATASHEET_SPEED_DEG[axis], abs=0.1)
+    arm_hinges = [
+        model.joint(j).name for j in range(model.njnt)
+        if model.joint(j).name.startswith("yumi_joint_") and model.joint(j).name.endswith(f"_{side}")
+    ]
+    assert len(arm_hinges) == 7
+
+
+def test_every_joint_has_a_position_actuator(model: mujoco.MjModel) -> None:
+    driven = {model.joint(model.actuator_trnid[a, 0]).name for a in range(model.nu)}
+    expected = {f"yumi_joint_{axis}_{side}" for axis in range(1, 8) for side in "rl"}
+    assert driven == expected | {"gripper_r_joint", "gripper_l_joint"}
+    for a in range(model.nu):
+        assert model.actuator_gaintype[a] == mujoco.mjtGain.mjGAIN_FIXED
+        np.testing.assert_allclose(model.actuator_ctrlrange[a], model.jnt_range[model.actuator_trnid[a, 0]])
+
+
+@pytest.mark.parametrize("side", ["r", "l"])
+def test_smart_gripper_fingers(model: mujoco.MjModel, side: str) -> None:
+    for name in (f"gripper_{side}_joint", f"gripper_{side}_joint_m"):
+        joint = model.joint(name)
+        assert joint.type[0] == mujoco.mjtJoint.mjJNT_SLIDE
+        np.testing.assert_allclose(joint.range, [0.0, 0.025])
+    np.testing.assert_allclose(model.actuator(f"gripper_{side}").forcerange, [-20.0, 20.0])
+    data = mujoco.MjData(model)
+    mujoco.mj_resetDataKeyframe(model, data, model.key("home").id)
+    data.ctrl[model.actuator(f"gripper_{side}").id] = 0.02
+    mujoco.mj_step(model, data, nstep=1000)
+    # The equality makes the second finger follow the driven one.
+    assert data.joint(f"gripper_{side}_joint").qpos[0] == pytest.approx(0.02, abs=5e-4)
+    assert data.joint(f"gripper_{side}_joint_m").qpos[0] == pytest.approx(0.02, abs=5e-4)
+
+
+def test_calibration_pose_places_the_grippers_as_abb(model: mujoco.MjModel) -> None:
+    data = mujoco.MjData(model)
+    mujoco.mj_resetDataKeyframe(model, data, model.key("calc").id)
+    mujoco.mj_forward(model, data)
+    mirror = np.array([1.0, -1.0, 1.0])
+    np.testing.assert_allclose(data.body("gripper_r_base").xpos, CALC_GRIPPER_R, atol=0.002)
+    np.testing.assert_allclose(data.body("gripper_l_base").xpos, CALC_GRIPPER_R * mirror, atol=0.002)
+
+
+def test_total_mass_is_the_datasheet_weight(model: mujoco.MjModel) -> None:
+    assert model.body_subtreemass[0] == pytest.approx(38.0, abs=0.5)
+    assert (model.body_mass[1:] > 0).all()
+
+
+@pytest.mark.parametrize("key", ["calc", "home"])
+def test_keyframes_are_free_of_contact(model: mujoco.MjModel, key: str) -> None:
+    data = mujoco.MjData(model)
+    mujoco.mj_resetDataKeyframe(model, data, model.key(key).id)
+    mujoco.mj_forward(model, data)
+    assert data.ncon == 0
