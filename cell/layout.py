@@ -1,0 +1,324 @@
+"""The cell layout data file (`assets/cell/layout.toml`): parsed, checked and turned into poses."""
+
+import math
+import tomllib
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from twin.errors import YumiCellError
+
+DEFAULT_LAYOUT = Path(__file__).resolve().parents[1] / "assets" / "cell" / "layout.toml"
+ARMS = ("right", "left")
+GEOM_TYPES = ("box", "cylinder", "capsule", "sphere")
+
+
+class LayoutError(YumiCellError):
+    """A layout file that cannot be read or lacks what the cell needs."""
+
+    def __init__(self, path: object, element: str, message: str) -> None:
+        super().__init__(f"{path}: {element}: {message}")
+
+
+@dataclass(frozen=True)
+class Target:
+    """A grasp or press pose: the TCP at `at` from an element's reference point, tool pointing down."""
+
+    arm: str
+    at: np.ndarray
+    yaw_deg: float
+
+
+@dataclass(frozen=True)
+class PieceGeom:
+    type: str
+    size: tuple[float, ...]
+    pos: np.ndarray
+    mass: float
+
+
+@dataclass(frozen=True)
+class PieceKind:
+    """One kind of shaker piece: primitives in a frame at the centre of the piece's bottom face."""
+
+    name: str
+    rgba: tuple[float, float, float, float]
+    geoms: tuple[PieceGeom, ...]
+
+    def half_extents(self, geom: PieceGeom) -> np.ndarray:
+        """Axis-aligned half extents of one primitive."""
+        if geom.type == "box":
+            return np.array(geom.size[:3])
+        if geom.type == "sphere":
+            return np.full(3, geom.size[0])
+        radius, half_length = geom.size[0], geom.size[1]
+        return np.array([radius, radius, half_length + (radius if geom.type == "capsule" else 0.0)])
+
+    @property
+    def bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        """Lower and upper corner of the piece's axis-aligned bounding box."""
+        lows = [g.pos - self.half_extents(g) for g in self.geoms]
+        highs = [g.pos + self.half_extents(g) for g in self.geoms]
+        return np.min(lows, axis=0), np.max(highs, axis=0)
+
+    @property
+    def height(self) -> float:
+        return float(self.bounds[1][2])
+
+    @property
+    def footprint_center(self) -> np.ndarray:
+        """Centre of the footprint in the piece frame (xy), to centre the piece in its pocket."""
+        low, high = self.bounds
+        return (low[:2] + high[:2]) / 2
+
+    @property
+    def mass(self) -> float:
+        return sum(g.mass for g in self.geoms)
+
+
+@dataclass(frozen=True)
+class Warehouse:
+    """A plate of grid[0] x grid[1] pockets, one piece in each."""
+
+    name: str
+    piece: str
+    center: np.ndarray
+    elevation: float
+    grid: tuple[int, int]
+    pitch: np.ndarray
+    targets: tuple[Target, ...]
+
+    @property
+    def size(self) -> np.ndarray:
+        """Footprint of the plate (x, y): the pockets plus a rim."""
+        return np.array(self.grid) * self.pitch + 2 * WAREHOUSE_RIM
+
+    def cell_centers(self) -> list[np.ndarray]:
+        """Centres of the pockets (xy), numbered row by row from the robot's side."""
+        centers = []
+        for i in range(self.grid[0]):
+            for j in range(self.grid[1]):
+                offset = (np.array([i, j]) - (np.array(self.grid) - 1) / 2) * self.pitch
+                centers.append(self.center + offset)
+        return centers
+
+
+@dataclass(frozen=True)
+class CapsSupport:
+    center: np.ndarray
+    size: np.ndarray
+    large_cap_seat: np.ndarray
+    small_cap_seat: np.ndarray
+    targets: tuple[Target, ...]
+
+
+@dataclass(frozen=True)
+class HandPress:
+    """A bench arbor press: base plate, column at the back (+x), lever reaching towards the robot (-x)."""
+
+    center: np.ndarray
+    base_size: np.ndarray
+    column_height: float
+    lever_length: float
+    knob_radius: float
+    targets: tuple[Target, ...]
+
+    def knob_center(self, table_top: float) -> np.ndarray:
+        """Centre of the lever's knob, where the arm pushes."""
+        return np.array([self.center[0] - self.lever_length, self.center[1],
+                         table_top + self.base_size[2] + self.column_height])
+
+
+@dataclass(frozen=True)
+class Box:
+    center: np.ndarray
+    size: np.ndarray
+    wall: float
+    targets: tuple[Target, ...]
+
+
+@dataclass(frozen=True)
+class Table:
+    top_height: float
+    center: np.ndarray
+    size: np.ndarray
+    leg_radius: float
+
+
+@dataclass(frozen=True)
+class PiecePlacement:
+    """One piece in one warehouse cell: its body name and its initial pose (upright)."""
+
+    body: str
+    warehouse: str
+    cell: int
+    kind: PieceKind
+    pos: np.ndarray
+
+    @property
+    def grasp_point(self) -> np.ndarray:
+        """Centre of the piece's top face over its frame origin, the reference of its targets."""
+        return self.pos + np.array([0.0, 0.0, self.kind.height])
+
+
+@dataclass(frozen=True)
+class Layout:
+    path: Path
+    table: Table
+    robot_base: np.ndarray
+    human_area_center: np.ndarray
+    human_area_size: np.ndarray
+    pieces: dict[str, PieceKind]
+    warehouses: dict[str, Warehouse]
+    caps_support: CapsSupport
+    hand_press: HandPress
+    box: Box
+
+    def piece_placements(self) -> list[PiecePlacement]:
+        """Every piece of every warehouse, centred in its pocket on the plate."""
+        placements = []
+        for warehouse in self.warehouses.values():
+            kind = self.pieces[warehouse.piece]
+            plate_top = self.table.top_height + warehouse.elevation + WAREHOUSE_PLATE_THICKNESS
+            for cell, center in enumerate(warehouse.cell_centers(), start=1):
+                xy = center - kind.footprint_center
+                placements.append(PiecePlacement(f"{warehouse.name}_{cell}_{kind.name}", warehouse.name,
+                                                 cell, kind, np.array([xy[0], xy[1], plate_top])))
+        return placements
+
+
+# Rim of a warehouse plate around its pockets, and the pockets' walls (m).
+WAREHOUSE_RIM = 0.01
+POCKET_WALL_THICKNESS = 0.004
+POCKET_WALL_HEIGHT = 0.006
+WAREHOUSE_PLATE_THICKNESS = 0.01
+
+
+class _Section:
+    """One table of the TOML file; every accessor names the file and the key when it fails."""
+
+    def __init__(self, path: Path, name: str, values: object) -> None:
+        if not isinstance(values, dict):
+            raise LayoutError(path, name, "expected a table")
+        self.path, self.name, self.values = path, name, values
+
+    def _get(self, key: str) -> object:
+        if key not in self.values:
+            raise LayoutError(self.path, self.name, f"missing key '{key}'")
+        return self.values[key]
+
+    def _fail(self, key: str, message: str) -> LayoutError:
+        return LayoutError(self.path, f"{self.name}.{key}", message)
+
+    def section(self, key: str) -> "_Section":
+        return _Section(self.path, f"{self.name}.{key}" if self.name else key, self._get(key))
+
+    def number(self, key: str, default: float | None = None, positive: bool = False) -> float:
+        if default is not None and key not in self.values:
+            return default
+        value = self._get(key)
+        if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+            raise self._fail(key, f"expected a number, got {value!r}")
+        if positive and value <= 0:
+            raise self._fail(key, f"must be positive, got {value!r}")
+        return float(value)
+
+    def vector(self, key: str, length: int, positive: bool = False) -> np.ndarray:
+        value = self._get(key)
+        if (not isinstance(value, list) or len(value) != length
+                or any(isinstance(v, bool) or not isinstance(v, (int, float)) for v in value)):
+            raise self._fail(key, f"expected a list of {length} numbers, got {value!r}")
+        if positive and min(value) <= 0:
+            raise self._fail(key, f"every entry must be positive, got {value!r}")
+        return np.array(value, dtype=float)
+
+    def text(self, key: str, choices: tuple[str, ...] | None = None) -> str:
+        value = self._get(key)
+        if not isinstance(value, str) or (choices is not None and value not in choices):
+            expected = f"one of {', '.join(choices)}" if choices else "a string"
+            raise self._fail(key, f"expected {expected}, got {value!r}")
+        return value
+
+    def tables(self, key: str, required: bool = True) -> list["_Section"]:
+        if not required and key not in self.values:
+            return []
+        value = self._get(key)
+        if not isinstance(value, list):
+            raise self._fail(key, "expected a list of tables")
+        return [_Section(self.path, f"{self.name}.{key}[{i}]", item) for i, item in enumerate(value)]
+
+    def targets(self) -> tuple[Target, ...]:
+        return tuple(
+            Target(arm=t.text("arm", ARMS), at=t.vector("at", 3), yaw_deg=t.number("yaw"))
+            for t in self.tables("targets", required=False)
+        )
+
+
+def _piece(section: _Section, name: str) -> PieceKind:
+    geoms = []
+    for geom in section.tables("geoms"):
+        kind = geom.text("type", GEOM_TYPES)
+        size_length = {"box": 3, "sphere": 1}.get(kind, 2)
+        geoms.append(PieceGeom(kind, tuple(geom.vector("size", size_length, positive=True)),
+                               geom.vector("pos", 3), geom.number("mass", positive=True)))
+    if not geoms:
+        raise LayoutError(section.path, f"{section.name}.geoms", "a piece needs at least one geom")
+    return PieceKind(name, tuple(section.vector("rgba", 4)), tuple(geoms))
+
+
+def _warehouse(section: _Section, name: str, pieces: dict[str, PieceKind]) -> Warehouse:
+    piece = section.text("piece")
+    if piece not in pieces:
+        raise LayoutError(section.path, f"{section.name}.piece", f"no piece named '{piece}' in [pieces]")
+    grid = section.vector("grid", 2, positive=True)
+    if grid[0] * grid[1] != 6 or not all(g.is_integer() for g in grid):
+        raise LayoutError(section.path, f"{section.name}.grid", "a warehouse has 6 cells (thesis §4.3)")
+    return Warehouse(
+        name=name, piece=piece, center=section.vector("center", 2),
+        elevation=section.number("elevation", default=0.0), grid=(int(grid[0]), int(grid[1])),
+        pitch=section.vector("pitch", 2, positive=True), targets=section.targets(),
+    )
+
+
+def load_layout(path: str | Path = DEFAULT_LAYOUT) -> Layout:
+    """Read and check a layout file; any problem is a LayoutError naming the file and the key."""
+    path = Path(path)
+    try:
+        raw = tomllib.loads(path.read_text(encoding="utf-8"))
+    except tomllib.TOMLDecodeError as error:
+        raise LayoutError(path, "TOML", str(error)) from None
+    except (OSError, UnicodeDecodeError) as error:
+        raise LayoutError(path, "file", f"cannot be read ({error})") from None
+    root = _Section(path, "", raw)
+
+    table = root.section("table")
+    robot = root.section("robot")
+    human = root.section("human_area")
+    pieces_section = root.section("pieces")
+    pieces = {name: _piece(pieces_section.section(name), name) for name in pieces_section.values}
+    warehouses_section = root.section("warehouses")
+    warehouses = {name: _warehouse(warehouses_section.section(name), name, pieces)
+                  for name in warehouses_section.values}
+    support = root.section("caps_support")
+    press = root.section("hand_press")
+    box = root.section("box")
+    return Layout(
+        path=path,
+        table=Table(table.number("top_height", positive=True), table.vector("center", 2),
+                    table.vector("size", 3, positive=True), table.number("leg_radius", positive=True)),
+        robot_base=robot.vector("base", 2),
+        human_area_center=human.vector("center", 2),
+        human_area_size=human.vector("size", 2, positive=True),
+        pieces=pieces,
+        warehouses=warehouses,
+        caps_support=CapsSupport(support.vector("center", 2), support.vector("size", 3, positive=True),
+                                 support.vector("large_cap_seat", 2), support.vector("small_cap_seat", 2),
+                                 support.targets()),
+        hand_press=HandPress(press.vector("center", 2), press.vector("base_size", 3, positive=True),
+                             press.number("column_height", positive=True),
+                             press.number("lever_length", positive=True),
+                             press.number("knob_radius", positive=True), press.targets()),
+        box=Box(box.vector("center", 2), box.vector("size", 3, positive=True),
+                box.number("wall", positive=True), box.targets()),
+    )
