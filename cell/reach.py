@@ -1,0 +1,218 @@
+"""Reachability of the cell: inverse kinematics (mink) for every grasp and press pose of the layout.
+
+Each target is solved for its arm from `home`, the other arm held at `home`; the result is then
+checked on the simulated cell (the full scene with its free pieces): TCP position and orientation
+error, the margin to the joint limits and every contact of the robot with anything but the element
+it grasps or presses.
+"""
+
+from dataclasses import dataclass, field
+
+import mink
+import mujoco
+import numpy as np
+
+from cell.layout import ARMS, Layout, Target, load_layout
+from cell.scene import compile_scene
+
+# Pass criteria of issue 4.
+MAX_POSITION_ERROR_MM = 1.0
+MAX_ORIENTATION_ERROR_DEG = 1.0
+ARM_AXES = (1, 2, 7, 3, 4, 5, 6)  # chain order
+SIDE = {"right": "r", "left": "l"}
+
+# Solver settings: mink integrates a QP velocity for IK_DT per iteration. The posture task keeps
+# the solution near `home` (no arm flips) during the first half and is then dropped so that it
+# cannot bias the final pose.
+IK_DT = 0.05
+IK_ITERATIONS = 300
+IK_POSITION_TOLERANCE_M = 5e-5
+IK_ORIENTATION_TOLERANCE_RAD = np.radians(0.05)
+POSTURE_COST = 1e-3
+# Joints kept this far (rad) from their limits; a finger at home is 12.5 mm from either end.
+LIMIT_MARGIN_RAD = 0.01
+# Clearance kept between the moving arm and everything it must not touch.
+COLLISION_CLEARANCE_M = 0.005
+COLLISION_DETECTION_M = 0.03
+
+
+@dataclass(frozen=True)
+class ReachTarget:
+    """One grasp or press pose of one arm.
+
+    `touched_body` is what it grasps or presses (contact allowed). `near_body` is what that rests on,
+    a warehouse plate that the fingertips come within millimetres of: exempt from the IK's clearance,
+    still checked for contact.
+    """
+
+    arm: str
+    name: str
+    position: np.ndarray
+    yaw_deg: float
+    touched_body: str
+    near_body: str | None = None
+
+    @property
+    def rotation(self) -> np.ndarray:
+        """Tool pointing down (gripper z = -world z), fingers opening along `yaw` from world x."""
+        c, s = np.cos(np.radians(self.yaw_deg)), np.sin(np.radians(self.yaw_deg))
+        return np.array([[c, s, 0.0], [s, -c, 0.0], [0.0, 0.0, -1.0]])
+
+
+@dataclass
+class ReachResult:
+    arm: str
+    target: str
+    position: list[float]
+    position_error_mm: float
+    orientation_error_deg: float
+    joint_margin_deg: float
+    collisions: list[str] = field(default_factory=list)
+
+    @property
+    def passed(self) -> bool:
+        return (self.position_error_mm <= MAX_POSITION_ERROR_MM
+                and self.orientation_error_deg <= MAX_ORIENTATION_ERROR_DEG
+                and self.joint_margin_deg > 0.0 and not self.collisions)
+
+    def as_dict(self) -> dict[str, object]:
+        return {"arm": self.arm, "target": self.target, "position": self.position,
+                "position_error_mm": self.position_error_mm,
+                "orientation_error_deg": self.orientation_error_deg,
+                "joint_margin_deg": self.joint_margin_deg, "collisions": self.collisions,
+                "passed": self.passed}
+
+
+def reach_targets(layout: Layout) -> list[ReachTarget]:
+    """Every pose an arm must reach: each cell of its warehouses, the caps support, press and box."""
+    targets = []
+
+    def add(target: Target, name: str, reference: np.ndarray, touched: str, near: str | None = None) -> None:
+        targets.append(ReachTarget(target.arm, name, reference + target.at, target.yaw_deg, touched, near))
+
+    placements = layout.piece_placements()
+    for warehouse in layout.warehouses.values():
+        for target in warehouse.targets:
+            for placement in placements:
+                if placement.warehouse == warehouse.name:
+                    add(target, f"{warehouse.name}[{placement.cell}]", placement.grasp_point, placement.body,
+                        f"warehouse_{warehouse.name}")
+    top = layout.table.top_height
+    support = layout.caps_support
+    for target in support.targets:
+        add(target, "caps_support", np.array([*support.center, top + support.size[2]]), "caps_support")
+    press = layout.hand_press
+    knob_top = press.knob_center(top) + np.array([0.0, 0.0, press.knob_radius])
+    for target in press.targets:
+        add(target, "hand_press", knob_top, "hand_press")
+    box = layout.box
+    for target in box.targets:
+        add(target, "box", np.array([*box.center, top + box.size[2]]), "box")
+    return sorted(targets, key=lambda t: (ARMS.index(t.arm), t.name))
+
+
+def _subtree_bodies(model: mujoco.MjModel, root: str) -> set[int]:
+    root_id = model.body(root).id
+    bodies = {root_id}
+    for body in range(root_id + 1, model.nbody):
+        if model.body_parentid[body] in bodies:
+            bodies.add(body)
+    return bodies
+
+
+def _collision_geoms(model: mujoco.MjModel, bodies: set[int]) -> list[int]:
+    return [g for g in range(model.ngeom) if model.geom_bodyid[g] in bodies and model.geom_contype[g]]
+
+
+class ReachSolver:
+    """IK on the cell with welded pieces (robot dofs only); checks on the cell with free pieces."""
+
+    def __init__(self, layout: Layout) -> None:
+        self.ik_model = compile_scene(layout, free_pieces=False)
+        self.sim_model = compile_scene(layout, free_pieces=True)
+        self.sim_data = mujoco.MjData(self.sim_model)
+        self.home_key = self.sim_model.key("home").id
+        self.robot_bodies = _subtree_bodies(self.sim_model, "yumi_body")
+        self.configuration = mink.Configuration(self.ik_model)
+        self.limits_only = mink.ConfigurationLimit(self.ik_model, min_distance_from_limits=LIMIT_MARGIN_RAD)
+
+    def _arm_joints(self, model: mujoco.MjModel, arm: str) -> list[int]:
+        return [model.joint(f"yumi_joint_{axis}_{SIDE[arm]}").id for axis in ARM_AXES]
+
+    def _arm_bodies(self, model: mujoco.MjModel, arm: str) -> set[int]:
+        return _subtree_bodies(model, f"yumi_link_1_{SIDE[arm]}")
+
+    def _collision_limit(self, target: ReachTarget) -> mink.CollisionAvoidanceLimit:
+        model = self.ik_model
+        arm = _collision_geoms(model, self._arm_bodies(model, target.arm))
+        exempt = self._arm_bodies(model, target.arm) | {
+            model.body(name).id for name in (target.touched_body, target.near_body) if name}
+        obstacles = [g for g in range(model.ngeom)
+                     if model.geom_contype[g] and model.geom_bodyid[g] not in exempt
+                     and model.geom_type[g] != mujoco.mjtGeom.mjGEOM_PLANE]
+        return mink.CollisionAvoidanceLimit(
+            model, geom_pairs=[(arm, obstacles)], minimum_distance_from_collisions=COLLISION_CLEARANCE_M,
+            collision_detection_distance=COLLISION_DETECTION_M)
+
+    def solve(self, target: ReachTarget) -> ReachResult:
+        model, configuration = self.ik_model, self.configuration
+        configuration.update_from_keyframe("home")
+        arm_dofs = {model.jnt_dofadr[j] for j in self._arm_joints(model, target.arm)}
+        # The other arm and the fingers stay where home put them.
+        freeze = mink.DofFreezingTask(model, dof_indices=[d for d in range(model.nv) if d not in arm_dofs])
+        frame = mink.FrameTask(f"tcp_{SIDE[target.arm]}", "site", position_cost=1.0, orientation_cost=1.0,
+                               lm_damping=1e-3)
+        frame.set_target(mink.SE3.from_rotation_and_translation(mink.SO3.from_matrix(target.rotation),
+                                                                target.position))
+        posture = mink.PostureTask(model, cost=POSTURE_COST)
+        posture.set_target_from_configuration(configuration)
+        limits = [self.limits_only, self._collision_limit(target)]
+        for iteration in range(IK_ITERATIONS):
+            error = frame.compute_error(configuration)
+            if (np.linalg.norm(error[:3]) < IK_POSITION_TOLERANCE_M
+                    and np.linalg.norm(error[3:]) < IK_ORIENTATION_TOLERANCE_RAD):
+                break
+            tasks = [frame, posture] if iteration < IK_ITERATIONS // 2 else [frame]
+            try:
+                velocity = mink.solve_ik(configuration, tasks, IK_DT, "daqp", damping=1e-6,
+                                         limits=limits, constraints=[freeze])
+            except mink.NoSolutionFound:
+                break  # the last feasible configuration is reported, and fails its checks
+            configuration.integrate_inplace(velocity, IK_DT)
+        return self._check(target, configuration.q)
+
+    def _check(self, target: ReachTarget, robot_qpos: np.ndarray) -> ReachResult:
+        """Errors, limit margin and contacts of the solved pose, on the simulated cell."""
+        model, data = self.sim_model, self.sim_data
+        mujoco.mj_resetDataKeyframe(model, data, self.home_key)
+        data.qpos[:robot_qpos.size] = robot_qpos
+        mujoco.mj_forward(model, data)
+        site = data.site(f"tcp_{SIDE[target.arm]}")
+        position_error = np.linalg.norm(site.xpos - target.position)
+        relative = target.rotation.T @ site.xmat.reshape(3, 3)
+        orientation_error = np.arccos(np.clip((np.trace(relative) - 1) / 2, -1.0, 1.0))
+        margins = []
+        for joint in self._arm_joints(model, target.arm):
+            q = data.qpos[model.jnt_qposadr[joint]]
+            low, high = model.jnt_range[joint]
+            margins.append(min(q - low, high - q))
+        touched = model.body(target.touched_body).id
+        collisions = set()
+        for contact in data.contact[:data.ncon]:
+            bodies = (model.geom_bodyid[contact.geom1], model.geom_bodyid[contact.geom2])
+            robot_sides = [b in self.robot_bodies for b in bodies]
+            if not any(robot_sides) or touched in bodies:
+                continue
+            names = [model.geom(g).name or model.body(b).name
+                     for g, b in ((contact.geom1, bodies[0]), (contact.geom2, bodies[1]))]
+            collisions.add(" - ".join(sorted(names)))
+        return ReachResult(target.arm, target.name, [round(float(v), 4) for v in target.position],
+                           round(float(position_error * 1e3), 4), round(float(np.degrees(orientation_error)), 4),
+                           round(float(np.degrees(min(margins))), 2), sorted(collisions))
+
+
+def check_reach(layout: Layout | None = None) -> list[ReachResult]:
+    """Solve and check every target of the layout (the default layout file when None)."""
+    layout = layout or load_layout()
+    solver = ReachSolver(layout)
+    return [solver.solve(target) for target in reach_targets(layout)]
