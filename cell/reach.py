@@ -179,9 +179,9 @@ class ReachSolver:
             except mink.NoSolutionFound:
                 break  # the last feasible configuration is reported, and fails its checks
             configuration.integrate_inplace(velocity, IK_DT)
-        return self._check(target, configuration.q)
+        return self.check(target, configuration.q)
 
-    def _check(self, target: ReachTarget, robot_qpos: np.ndarray) -> ReachResult:
+    def check(self, target: ReachTarget, robot_qpos: np.ndarray) -> ReachResult:
         """Errors, limit margin and contacts of the solved pose, on the simulated cell."""
         model, data = self.sim_model, self.sim_data
         mujoco.mj_resetDataKeyframe(model, data, self.home_key)
