@@ -205,7 +205,7 @@ class _Section:
 
     def _get(self, key: str) -> object:
         if key not in self.values:
-            raise LayoutError(self.path, self.name, f"missing key '{key}'")
+            raise LayoutError(self.path, self.name or "top level", f"missing key '{key}'")
         return self.values[key]
 
     def _fail(self, key: str, message: str) -> LayoutError:
@@ -289,7 +289,7 @@ def load_layout(path: str | Path = DEFAULT_LAYOUT) -> Layout:
     except tomllib.TOMLDecodeError as error:
         raise LayoutError(path, "TOML", str(error)) from None
     except (OSError, UnicodeDecodeError) as error:
-        raise LayoutError(path, "file", f"cannot be read ({error})") from None
+        raise LayoutError(path, "file", f"cannot be read ({getattr(error, 'strerror', None) or error})") from None
     root = _Section(path, "", raw)
 
     table = root.section("table")
