@@ -169,6 +169,7 @@ class Layout:
     robot_base: np.ndarray
     human_area_center: np.ndarray
     human_area_size: np.ndarray
+    human_reach_over_edge: float
     pieces: dict[str, PieceKind]
     warehouses: dict[str, Warehouse]
     caps_support: CapsSupport
@@ -310,6 +311,7 @@ def load_layout(path: str | Path = DEFAULT_LAYOUT) -> Layout:
         robot_base=robot.vector("base", 2),
         human_area_center=human.vector("center", 2),
         human_area_size=human.vector("size", 2, positive=True),
+        human_reach_over_edge=human.number("reach_over_edge", positive=True),
         pieces=pieces,
         warehouses=warehouses,
         caps_support=CapsSupport(support.vector("center", 2), support.vector("size", 3, positive=True),

@@ -99,6 +99,16 @@ def test_static_elements_do_not_overlap_and_stand_on_the_table(model: mujoco.MjM
             assert np.all(np.abs(xy - layout.table.center) < half), model.body(body).name
 
 
+def test_every_element_is_within_the_human_reach(layout) -> None:
+    """Thesis §4.3: the human reaches every element too, from the table's front edge."""
+    front_edge = layout.table.center[0] + layout.table.size[0] / 2
+    nearest_x = front_edge - layout.human_reach_over_edge
+    points = [p.pos[0] for p in layout.piece_placements()]
+    points += [layout.caps_support.center[0], layout.box.center[0],
+               layout.hand_press.knob_center(layout.table.top_height)[0]]
+    assert min(points) >= nearest_x
+
+
 def test_holding_home_for_ten_seconds(held_home: dict[str, object]) -> None:
     assert held_home["worst_tcp"] < 1e-3
     assert held_home["deepest"] < 1e-3
