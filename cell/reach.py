@@ -134,7 +134,7 @@ class ReachSolver:
         self.home_key = self.sim_model.key("home").id
         self.robot_bodies = _subtree_bodies(self.sim_model, "yumi_body")
         self.configuration = mink.Configuration(self.ik_model)
-        self.limits_only = mink.ConfigurationLimit(self.ik_model, min_distance_from_limits=LIMIT_MARGIN_RAD)
+        self.configuration_limit = mink.ConfigurationLimit(self.ik_model, min_distance_from_limits=LIMIT_MARGIN_RAD)
 
     def _arm_joints(self, model: mujoco.MjModel, arm: str) -> list[int]:
         return [model.joint(f"yumi_joint_{axis}_{SIDE[arm]}").id for axis in ARM_AXES]
@@ -166,7 +166,7 @@ class ReachSolver:
                                                                 target.position))
         posture = mink.PostureTask(model, cost=POSTURE_COST)
         posture.set_target_from_configuration(configuration)
-        limits = [self.limits_only, self._collision_limit(target)]
+        limits = [self.configuration_limit, self._collision_limit(target)]
         for iteration in range(IK_ITERATIONS):
             error = frame.compute_error(configuration)
             if (np.linalg.norm(error[:3]) < IK_POSITION_TOLERANCE_M

@@ -45,10 +45,10 @@ def _padded(values: object) -> list[float]:
 
 
 def _static_geom(body: mujoco.MjsBody, name: str, kind: str, pos: object, size: object,
-                 color: str, collides: bool = True) -> None:
+                 color: str, collides: bool = True, quat: object = (1.0, 0.0, 0.0, 0.0)) -> None:
     body.add_geom(
         name=name, type=GEOM_TYPES[kind], pos=[float(v) for v in pos], size=_padded(size),
-        rgba=COLORS[color],
+        quat=[float(v) for v in quat], rgba=COLORS[color],
         contype=CELL_CONTYPE if collides else 0, conaffinity=CELL_CONAFFINITY if collides else 0,
         group=0 if collides else 1,
     )
@@ -130,10 +130,9 @@ def _add_hand_press(spec: mujoco.MjSpec, layout: Layout) -> None:
                  "metal")
     _static_geom(body, "hand_press_ram", "cylinder", [0, 0, head_z - 0.06], [0.012, 0.03], "metal")
     knob = press.knob_center(top) - np.array([*press.center, top])
+    # The lever: a capsule turned from z onto x, from the press axis to the knob.
     _static_geom(body, "hand_press_lever", "capsule", [knob[0] / 2, 0, knob[2]],
-                 [0.008, abs(knob[0]) / 2], "metal")
-    # The lever capsule lies along x.
-    spec.geom("hand_press_lever").quat = [np.sqrt(0.5), 0, np.sqrt(0.5), 0]
+                 [0.008, abs(knob[0]) / 2], "metal", quat=[np.sqrt(0.5), 0, np.sqrt(0.5), 0])
     _static_geom(body, "hand_press_knob", "sphere", knob, [press.knob_radius], "knob")
 
 
