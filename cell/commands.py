@@ -45,11 +45,12 @@ def run_reach(args: argparse.Namespace) -> int:
     if args.json:
         print(json.dumps([result.as_dict() for result in results], indent=2))
     else:
-        print(f"{'arm':<6}{'target':<18}{'pos err mm':>11}{'ori err deg':>12}{'margin deg':>11}  result")
+        print(f"{'arm':<6}{'target':<18}{'pos err mm':>11}{'ori err deg':>12}{'margin deg':>11}"
+              f"{'collisions':>11}  result")
         for r in results:
             verdict = "pass" if r.passed else "FAIL " + "; ".join(r.collisions)
             print(f"{r.arm:<6}{r.target:<18}{r.position_error_mm:>11.3f}{r.orientation_error_deg:>12.3f}"
-                  f"{r.joint_margin_deg:>11.1f}  {verdict}")
+                  f"{r.joint_margin_deg:>11.1f}{len(r.collisions):>11}  {verdict}")
         print(f"{sum(r.passed for r in results)}/{len(results)} targets pass")
     return 0 if all(r.passed for r in results) else 1
 

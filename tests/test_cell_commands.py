@@ -11,6 +11,7 @@ import rerun as rr
 
 from cell import commands
 from cell.layout import DEFAULT_LAYOUT, LayoutError, load_layout
+from cell.rerun_scene import geom_entity_path
 from cell.scene import compile_scene
 from twin.errors import YumiCellError
 
@@ -48,13 +49,17 @@ def test_scene_recording_holds_every_geom_at_its_pose(scene_outputs: Path) -> No
         batch = chunk.to_record_batch()
         if "Transform3D:translation" in batch.schema.names:
             translations[chunk.entity_path] = np.array(batch.column("Transform3D:translation").to_pylist()[0][0])
-    for geom in range(model.ngeom):
-        body = model.body(model.geom_bodyid[geom]).name
-        matches = [p for p in translations if p.split("/")[2] == body]
-        assert matches, f"no geom of {body} in the recording"
+    assert set(translations) == {"/" + geom_entity_path(model, g) for g in range(model.ngeom)}
     for name in ("table_top", "caps_support_block", "hand_press_knob", "glasses_1_glass_geom_0"):
         path = f"/cell/{model.body(model.geom(name).bodyid[0]).name}/{name}"
         np.testing.assert_allclose(translations[path], data.geom(name).xpos, atol=1e-5)
+
+
+def test_reach_table_ends_with_the_count_of_passing_targets(capsys: pytest.CaptureFixture[str]) -> None:
+    assert _run(["reach"]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    assert lines[0].split()[:2] == ["arm", "target"]
+    assert len(lines) == 52 + 2 and lines[-1] == "52/52 targets pass"
 
 
 def test_scene_mjcf_loads_in_mujoco(scene_outputs: Path) -> None:
