@@ -185,7 +185,7 @@ class ReachSolver:
         """Errors, limit margin and contacts of the solved pose, on the simulated cell."""
         model, data = self.sim_model, self.sim_data
         mujoco.mj_resetDataKeyframe(model, data, self.home_key)
-        data.qpos[:robot_qpos.size] = robot_qpos
+        data.qpos[:robot_qpos.size] = robot_qpos  # the robot's joints come first in both models
         mujoco.mj_forward(model, data)
         site = data.site(f"tcp_{SIDE[target.arm]}")
         position_error = np.linalg.norm(site.xpos - target.position)
@@ -200,8 +200,7 @@ class ReachSolver:
         collisions = set()
         for contact in data.contact[:data.ncon]:
             bodies = (model.geom_bodyid[contact.geom1], model.geom_bodyid[contact.geom2])
-            robot_sides = [b in self.robot_bodies for b in bodies]
-            if not any(robot_sides) or touched in bodies:
+            if not any(b in self.robot_bodies for b in bodies) or touched in bodies:
                 continue
             names = [model.geom(g).name or model.body(b).name
                      for g, b in ((contact.geom1, bodies[0]), (contact.geom2, bodies[1]))]

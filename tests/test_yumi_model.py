@@ -84,3 +84,42 @@ def test_keyframes_are_free_of_contact(model: mujoco.MjModel, key: str) -> None:
     mujoco.mj_resetDataKeyframe(model, data, model.key(key).id)
     mujoco.mj_forward(model, data)
     assert data.ncon == 0
+
+
+@pytest.mark.parametrize("joint", ["yumi_joint_2_r", "yumi_joint_4_l"])
+def test_servos_track_a_timed_move_without_overshoot(model: mujoco.MjModel, joint: str) -> None:
+    """A 0.5 rad quintic move in 0.6 s: small lag on the way, no overshoot after it, settled at the end."""
+    data = mujoco.MjData(model)
+    mujoco.mj_resetDataKeyframe(model, data, model.key("home").id)
+    actuator = model.actuator(joint).id
+    qpos_address = model.jnt_qposadr[model.joint(joint).id]
+    start, stroke, duration = data.ctrl[actuator], -0.5, 0.6
+    lag, overshoot = 0.0, 0.0
+    while data.time < 1.5:
+        s = min(data.time / duration, 1.0)
+        data.ctrl[actuator] = start + stroke * (10 * s**3 - 15 * s**4 + 6 * s**5)
+        mujoco.mj_step(model, data)
+        error = (data.qpos[qpos_address] - data.ctrl[actuator]) * np.sign(stroke)
+        lag = max(lag, -error)
+        if data.time > duration:
+            overshoot = max(overshoot, error)
+    assert lag < 0.05
+    assert overshoot < 1e-4
+    assert data.qpos[qpos_address] == pytest.approx(start + stroke, abs=1e-4)
+
+
+def test_every_servo_is_well_damped(model: mujoco.MjModel) -> None:
+    """A small step on each actuator settles with under 5 % overshoot (no oscillation)."""
+    for actuator in range(model.nu):
+        data = mujoco.MjData(model)
+        mujoco.mj_resetDataKeyframe(model, data, model.key("home").id)
+        joint = model.actuator_trnid[actuator, 0]
+        step = 0.002 if model.jnt_type[joint] == mujoco.mjtJoint.mjJNT_SLIDE else -0.05
+        data.ctrl[actuator] += step
+        goal = data.ctrl[actuator]
+        overshoot = 0.0
+        while data.time < 1.0:
+            mujoco.mj_step(model, data)
+            overshoot = max(overshoot, (data.qpos[model.jnt_qposadr[joint]] - goal) / step)
+        assert overshoot < 0.05, model.actuator(actuator).name
+        assert data.qpos[model.jnt_qposadr[joint]] == pytest.approx(goal, abs=1e-5)
