@@ -11,6 +11,8 @@ from twin.errors import YumiCellError
 
 DEFAULT_LAYOUT = Path(__file__).resolve().parents[1] / "assets" / "cell" / "layout.toml"
 ARMS = ("right", "left")
+# The 8 pieces of the Domyos shaker 500 ml (thesis §4.2); the caps support is shaped for the caps.
+SHAKER_PIECES = ("glass", "foot", "large_cap", "small_cap", "filter", "vortex", "manual", "label")
 GEOM_TYPES = ("box", "cylinder", "capsule", "sphere")
 
 
@@ -84,7 +86,6 @@ class Warehouse:
     name: str
     piece: str
     center: np.ndarray
-    elevation: float
     grid: tuple[int, int]
     pitch: np.ndarray
     targets: tuple[Target, ...]
@@ -181,7 +182,7 @@ class Layout:
         placements = []
         for warehouse in self.warehouses.values():
             kind = self.pieces[warehouse.piece]
-            plate_top = self.table.top_height + warehouse.elevation + WAREHOUSE_PLATE_THICKNESS
+            plate_top = self.table.top_height + WAREHOUSE_PLATE_THICKNESS
             for cell, center in enumerate(warehouse.cell_centers(), start=1):
                 xy = center - kind.footprint_center
                 placements.append(PiecePlacement(f"{warehouse.name}_{cell}_{kind.name}", warehouse.name,
@@ -215,9 +216,7 @@ class _Section:
     def section(self, key: str) -> "_Section":
         return _Section(self.path, f"{self.name}.{key}" if self.name else key, self._get(key))
 
-    def number(self, key: str, default: float | None = None, positive: bool = False) -> float:
-        if default is not None and key not in self.values:
-            return default
+    def number(self, key: str, positive: bool = False) -> float:
         value = self._get(key)
         if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
             raise self._fail(key, f"expected a number, got {value!r}")
@@ -276,8 +275,7 @@ def _warehouse(section: _Section, name: str, pieces: dict[str, PieceKind]) -> Wa
     if grid[0] * grid[1] != 6 or not all(g.is_integer() for g in grid):
         raise LayoutError(section.path, f"{section.name}.grid", "a warehouse has 6 cells (thesis §4.3)")
     return Warehouse(
-        name=name, piece=piece, center=section.vector("center", 2),
-        elevation=section.number("elevation", default=0.0), grid=(int(grid[0]), int(grid[1])),
+        name=name, piece=piece, center=section.vector("center", 2), grid=(int(grid[0]), int(grid[1])),
         pitch=section.vector("pitch", 2, positive=True), targets=section.targets(),
     )
 
@@ -298,6 +296,9 @@ def load_layout(path: str | Path = DEFAULT_LAYOUT) -> Layout:
     human = root.section("human_area")
     pieces_section = root.section("pieces")
     pieces = {name: _piece(pieces_section.section(name), name) for name in pieces_section.values}
+    missing = [name for name in SHAKER_PIECES if name not in pieces]
+    if missing:
+        raise LayoutError(path, "pieces", f"missing the shaker's {', '.join(missing)}")
     warehouses_section = root.section("warehouses")
     warehouses = {name: _warehouse(warehouses_section.section(name), name, pieces)
                   for name in warehouses_section.values}

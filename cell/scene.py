@@ -76,14 +76,11 @@ def _add_table(spec: mujoco.MjSpec, layout: Layout) -> None:
 
 
 def _add_warehouse(spec: mujoco.MjSpec, layout: Layout, warehouse: Warehouse) -> None:
-    """A printed plate on an optional riser, with a grid of low walls forming the 6 pockets."""
+    """A printed plate with a grid of low walls forming the 6 pockets."""
     top = layout.table.top_height
     body = spec.worldbody.add_body(name=f"warehouse_{warehouse.name}", pos=[*warehouse.center, top])
     half = warehouse.size / 2
-    if warehouse.elevation > 0:
-        _static_geom(body, f"warehouse_{warehouse.name}_riser", "box", [0, 0, warehouse.elevation / 2],
-                     [*half, warehouse.elevation / 2], "printed")
-    plate_top = warehouse.elevation + WAREHOUSE_PLATE_THICKNESS
+    plate_top = WAREHOUSE_PLATE_THICKNESS
     _static_geom(body, f"warehouse_{warehouse.name}_plate", "box",
                  [0, 0, plate_top - WAREHOUSE_PLATE_THICKNESS / 2],
                  [*half, WAREHOUSE_PLATE_THICKNESS / 2], "printed")

@@ -88,6 +88,7 @@ def _broken_layout(tmp_path: Path, old: str, new: str) -> Path:
     ("grid = [2, 3]", "grid = [2, 2]", "warehouses.small_caps.grid: a warehouse has 6 cells"),
     ('arm = "left", at = [0, 0, 0.07]', 'arm = "middle", at = [0, 0, 0.07]', "box.targets[0].arm"),
     ("[table]", "[table", "TOML"),
+    ("[pieces.vortex]", "[pieces.whisk]", "pieces: missing the shaker's vortex"),
 ])
 def test_layout_errors_name_the_file_and_the_element(tmp_path: Path, old: str, new: str, message: str) -> None:
     path = _broken_layout(tmp_path, old, new)

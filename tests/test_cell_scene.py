@@ -6,7 +6,7 @@ import mujoco
 import numpy as np
 import pytest
 
-from cell.layout import load_layout
+from cell.layout import SHAKER_PIECES, load_layout
 from cell.scene import compile_scene
 
 HOLD_SECONDS = 10.0
@@ -74,8 +74,7 @@ def test_each_warehouse_holds_six_pieces_within_the_payload(model: mujoco.MjMode
         body = model.body(placement.body)
         assert model.jnt_type[body.jntadr[0]] == mujoco.mjtJoint.mjJNT_FREE
         assert 0 < model.body_subtreemass[body.id] < PAYLOAD_KG
-    shaker = {"glass", "foot", "large_cap", "small_cap", "filter", "vortex", "manual", "label"}
-    assert {p.kind.name for p in placements} == shaker
+    assert {p.kind.name for p in placements} == set(SHAKER_PIECES)
 
 
 def _static_bodies(model: mujoco.MjModel) -> list[int]:
