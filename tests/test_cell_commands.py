@@ -86,7 +86,7 @@ def _broken_layout(tmp_path: Path, old: str, new: str) -> Path:
     ("column_height = 0.26", "", "hand_press: missing key 'column_height'"),
     ('piece = "glass"', 'piece = "mug"', "warehouses.glasses.piece: no piece named 'mug'"),
     ("grid = [2, 3]", "grid = [2, 2]", "warehouses.small_caps.grid: a warehouse has 6 cells"),
-    ('arm = "left", at = [0, 0, 0.07]', 'arm = "middle", at = [0, 0, 0.07]', "box.targets[0].arm"),
+    ('arm = "left", at = [0, 0, 0.075]', 'arm = "middle", at = [0, 0, 0.075]', "box.targets[0].arm"),
     ("[table]", "[table", "TOML"),
     ("[pieces.vortex]", "[pieces.whisk]", "pieces: missing the shaker's vortex"),
 ])
