@@ -1,6 +1,7 @@
 """The `yumi-cell` command: one sub-command per user task, registered by the package that owns it."""
 
 import argparse
+import os
 import sys
 from collections.abc import Sequence
 
@@ -32,6 +33,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     except YumiCellError as error:
         print(f"yumi-cell {args.command}: error: {error}", file=sys.stderr)
         return 2
+    except BrokenPipeError:
+        # The reader (e.g. `| head`) has gone: stop quietly, as other command-line tools do.
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 1
     except OSError as error:
         print(f"yumi-cell {args.command}: error: {error.filename or ''}: {error.strerror or error}",
               file=sys.stderr)

@@ -1,6 +1,7 @@
 """Reading draw.io workflows: the drawing variants diagrams.net writes, and bad input."""
 
 import json
+import os
 import re
 import time
 
@@ -184,3 +185,11 @@ def test_failed_compile_leaves_existing_output_untouched(tmp_path, capsys):
     bad.write_text("<mxfile>")
     assert main(["compile", str(bad), "--out", str(out_file)]) == 2
     assert out_file.read_text() == "previous"
+
+
+def test_written_mdp_file_gets_the_usual_permissions(tmp_path, capsys):
+    out_file = tmp_path / "new" / "mdp.json"
+    assert main(["compile", str(SHAKER), "--out", str(out_file)]) == 0
+    umask = os.umask(0)
+    os.umask(umask)
+    assert out_file.stat().st_mode & 0o777 == 0o666 & ~umask
