@@ -1,0 +1,67 @@
+"""Policy iteration and `yumi-cell plan` on the shaker: thesis table 5.9 and §5.2.3."""
+
+import json
+from pathlib import Path
+
+import pytest
+
+from scheduler.cli import main
+from scheduler.metrics import WaitSplit, schedule_indexes
+from scheduler.policy_iteration import reference_optimum
+from scheduler.schedule import schedule_steps
+from twin.durations import read_durations, reward_model
+from twin.mdp import compile_workflow
+
+ROOT = Path(__file__).resolve().parents[1]
+SHAKER = ROOT / "assets/workflows/shaker.drawio"
+THESIS_DURATIONS = ROOT / "assets/durations/thesis.toml"
+
+TABLE_5_9 = [  # (YuMiR, YuMiL, Human)
+    ("Place_C1", "Wait", "Place_Glass"),
+    ("Wait", "Press_Glass", "Place_C2"),
+    ("Press_Leash", "Wait", "Wait"),
+    ("Press_VortexFilter", "Press_VortexFilter", "Manual_ready"),
+    ("Wait", "Place_Manual", "Screw_C1"),
+    ("Wait", "Wait", "Screw_C2"),
+    ("Wait", "Place_inBox", "Wait"),
+]
+
+
+@pytest.fixture(scope="module")
+def shaker():
+    mdp = compile_workflow(SHAKER)
+    return mdp, reward_model(mdp, read_durations(THESIS_DURATIONS))
+
+
+def test_policy_iteration_gives_table_5_9(shaker):
+    mdp, rewards = shaker
+    optimum = reference_optimum(mdp, rewards)
+    steps = schedule_steps(mdp, optimum.path)
+    assert [tuple(step[agent] for agent in ("YuMiR", "YuMiL", "Human")) for step in steps] == TABLE_5_9
+    # Sum of the step maxima of table 5.1 along table 5.9 (the thesis prints 43.25 s).
+    assert optimum.cycle_time == pytest.approx(43.57, abs=1e-9)
+
+
+def test_wait_times_follow_section_5_2_3(shaker):
+    mdp, rewards = shaker
+    optimum = reference_optimum(mdp, rewards)
+    indexes = schedule_indexes(WaitSplit.of(mdp), rewards.mean[optimum.path])
+    # Human idles during Press_Leash (4.525) and Place_inBox (4.25); the robot waits the rest.
+    assert indexes.human_wait == pytest.approx(4.525 + 4.25)
+    assert indexes.robot_wait == pytest.approx((5.5342 - 3.2) + (7.145 - 6.1) + (8.1175 - 7.744)
+                                               + (8.875 - 8.785) + 5.1233)
+    assert indexes.throughput_per_hour == pytest.approx(3600 / 43.57)
+    assert indexes.human_oee == pytest.approx(0.95 * (1 - indexes.human_wait / 43.57) * 0.98)
+
+
+def test_plan_cli_json(capsys):
+    assert main(["plan", str(SHAKER), "--durations", str(THESIS_DURATIONS), "--json"]) == 0
+    result = json.loads(capsys.readouterr().out)
+    assert result["cycle_time"] == pytest.approx(43.57)
+    assert result["schedule"][0] == {"YuMiR": "Place_C1", "YuMiL": "Wait", "Human": "Place_Glass"}
+    assert len(result["schedule"]) == 7
+
+
+def test_plan_cli_reports_a_missing_file(capsys, tmp_path):
+    assert main(["plan", str(SHAKER), "--durations", str(tmp_path / "none.toml")]) == 2
+    assert "none.toml" in capsys.readouterr().err
