@@ -3,14 +3,21 @@ learners (Q-learning, Delayed Q-learning) on the twin's environment (thesis chap
 
 import argparse
 import json
+import os
 from typing import Any
 
 import numpy as np
 
+from scheduler.experiments import (ALGORITHMS, DEFAULT_EPISODES, TrainingConfig, median_episodes,
+                                   train_seeds)
 from scheduler.metrics import WaitSplit, schedule_indexes
 from scheduler.policy_iteration import GAMMA, reference_optimum
+from scheduler.recording import write_learning_curves
+from scheduler.scenarios import THESIS_SCENARIOS, build_scenario
 from scheduler.schedule import format_schedule, schedule_steps
+from scheduler.strategies import STRATEGIES
 from twin.durations import RewardModel, read_durations, reward_model
+from twin.errors import YumiCellError
 from twin.mdp import AssemblyMDP, compile_workflow
 
 
@@ -45,6 +52,59 @@ def _plan(args: argparse.Namespace) -> int:
     return 0
 
 
+def _train(args: argparse.Namespace) -> int:
+    mdp, rewards = _load(args)
+    if args.seeds < 1 or args.jobs < 1:
+        raise YumiCellError("--seeds and --jobs must be at least 1")
+    scenario = build_scenario(mdp, reference_optimum(mdp, rewards), args.scenario)
+    optimum = reference_optimum(scenario.mdp, rewards)
+    config = TrainingConfig(algorithm=args.algorithm,
+                            episodes=args.episodes or DEFAULT_EPISODES[args.algorithm],
+                            strategy=args.strategy, averaged_reward=args.averaged_reward,
+                            m=args.m, eps1=args.eps1)
+    results = train_seeds(scenario.mdp, rewards, config, list(range(args.seeds)),
+                          optimum.cycle_time, jobs=args.jobs)
+    if args.rrd:
+        write_learning_curves(args.rrd, results, optimum.cycle_time)
+    median = median_episodes(results)
+    phases = [r.learning_phase_time for r in results if r.learning_phase_time is not None]
+    if args.json:
+        print(json.dumps({
+            "workflow": mdp.source, "algorithm": config.algorithm, "episodes": config.episodes,
+            "strategy": config.strategy if config.algorithm == "q-learning" else None,
+            "averaged_reward": config.averaged_reward if config.algorithm == "q-learning" else None,
+            "m": config.m if config.algorithm == "delayed-q" else None,
+            "eps1": config.eps1 if config.algorithm == "delayed-q" else None,
+            "human_var": args.human_var, "scenario": scenario.thesis_n,
+            "free_pairs": scenario.free_pairs, "optimal_cycle_time": optimum.cycle_time,
+            "seeds": [r.seed for r in results],
+            "episodes_to_optimal": [r.episodes_to_optimal for r in results],
+            "median_episodes_to_optimal": median,
+            "final_optimal": [r.final_optimal for r in results],
+            "final_cycle_time": [r.final_cycle_time for r in results],
+            "learning_phase_time": [r.learning_phase_time for r in results],
+            "mean_learning_phase_time": float(np.mean(phases)) if phases else None,
+        }))
+        return 0
+    print(f"scenario n = {scenario.thesis_n}: {scenario.free_pairs} free state-action pairs; "
+          f"optimal expected cycle time {optimum.cycle_time:.4f} s")
+    print(f"{'seed':>4}  {'episodes to optimal':>19}  {'final optimal':>13}  "
+          f"{'final cycle [s]':>15}  {'learning phase [s]':>18}")
+    for r in results:
+        converged = "never" if r.episodes_to_optimal is None else str(r.episodes_to_optimal)
+        phase = "-" if r.learning_phase_time is None else f"{r.learning_phase_time:.1f}"
+        print(f"{r.seed:>4}  {converged:>19}  {'yes' if r.final_optimal else 'no':>13}  "
+              f"{r.final_cycle_time:>15.4f}  {phase:>18}")
+    converged = sum(r.episodes_to_optimal is not None for r in results)
+    print(f"median episodes to optimal  {'never' if median is None else f'{median:g}'} "
+          f"({converged}/{len(results)} seeds converged)")
+    if phases:
+        print(f"mean learning phase         {np.mean(phases):.1f} s over the converged seeds")
+    if args.rrd:
+        print(f"learning curves written to  {args.rrd}")
+    return 0
+
+
 def _add_model_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("workflow", help="the .drawio workflow")
     parser.add_argument("--durations", required=True, metavar="TOML", help="sub-action durations")
@@ -61,3 +121,26 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                     "schedule, its expected cycle time, wait times, throughput and OEE.")
     _add_model_arguments(plan)
     plan.set_defaults(func=_plan)
+
+    train = subparsers.add_parser(
+        "train", help="seeded Q-learning or Delayed Q-learning runs on the twin",
+        description="K seeded learners (thesis algorithms 1 and 2) on the twin's environment: "
+                    "episodes to the optimal policy, final schedule, learning-phase working time.")
+    _add_model_arguments(train)
+    train.add_argument("--algorithm", required=True, choices=ALGORITHMS)
+    train.add_argument("--strategy", default="B-C", choices=STRATEGIES,
+                       help="Q-learning α-ε strategy of thesis §5.2.1.1 (default B-C)")
+    train.add_argument("--averaged-reward", action="store_true",
+                       help="Q-learning with the averaged reward (eq. 5.5-5.6)")
+    train.add_argument("--m", type=int, default=1, help="Delayed Q-learning m (default 1)")
+    train.add_argument("--eps1", type=float, default=1.0, help="Delayed Q-learning ε1 (default 1)")
+    train.add_argument("--scenario", type=int, default=326, choices=THESIS_SCENARIOS,
+                       help="free actions of thesis §5.2.2: 6, 55 or 326 (the full MDP, default)")
+    train.add_argument("--episodes", type=int, metavar="N",
+                       help=f"learning episodes per seed (default {DEFAULT_EPISODES['q-learning']} "
+                            f"for Q-learning, {DEFAULT_EPISODES['delayed-q']} for Delayed Q)")
+    train.add_argument("--seeds", type=int, default=10, metavar="K", help="seeds 0..K-1 (default 10)")
+    train.add_argument("--jobs", type=int, default=os.cpu_count() or 1, metavar="J",
+                       help="parallel processes (default: the CPU count)")
+    train.add_argument("--rrd", metavar="FILE", help="write the learning curves as a rerun recording")
+    train.set_defaults(func=_train)

@@ -1,0 +1,116 @@
+"""Seeded learning runs on the twin's environment, in parallel local processes (thesis §5.2).
+
+Seed k gives two independent streams from numpy's SeedSequence(k): the environment's durations and
+the learner's exploration; the same seed always gives the same numbers.
+"""
+
+import sys
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from dataclasses import dataclass
+
+import numpy as np
+
+from scheduler.delayed_q import DelayedQLearner
+from scheduler.episodes import Learner, LearningTrace, run_episodes
+from scheduler.metrics import episodes_to_optimal, is_optimal, learning_phase_time
+from scheduler.q_learning import QLearner
+from twin.durations import RewardModel
+from twin.env import AssemblyEnv
+from twin.errors import YumiCellError
+from twin.mdp import AssemblyMDP
+
+ALGORITHMS = ("q-learning", "delayed-q")
+# Long enough for the thesis' settings to converge in every seed on the full shaker MDP: Q-learning
+# B-C with averaged reward at high variance (the learning phase sets how fast ε decays), Delayed
+# Q-learning with m = 5 at high variance (~1500 episodes, table 5.5).
+DEFAULT_EPISODES = {"q-learning": 1000, "delayed-q": 2000}
+
+
+@dataclass(frozen=True)
+class TrainingConfig:
+    """One learner's settings (§5.2.1): a strategy and reward for Q-learning, m and ε1 for Delayed Q."""
+
+    algorithm: str
+    episodes: int
+    strategy: str = "B-C"
+    averaged_reward: bool = False
+    m: int = 1
+    eps1: float = 1.0
+
+    def __post_init__(self) -> None:
+        if self.algorithm not in ALGORITHMS:
+            raise YumiCellError(f"unknown algorithm {self.algorithm!r}: choose one of "
+                                f"{', '.join(ALGORITHMS)}")
+        if self.episodes < 1:
+            raise YumiCellError(f"--episodes must be at least 1, got {self.episodes}")
+        if self.m < 1:
+            raise YumiCellError(f"--m must be at least 1, got {self.m}")
+        if not self.eps1 > 0:
+            raise YumiCellError(f"--eps1 must be > 0, got {self.eps1}")
+
+
+@dataclass(frozen=True)
+class SeedResult:
+    """One seed's learning run and its §5.2 metrics."""
+
+    seed: int
+    trace: LearningTrace
+    episodes_to_optimal: int | None
+    final_cycle_time: float
+    final_optimal: bool
+    learning_phase_time: float | None
+
+
+def make_learner(config: TrainingConfig, mdp: AssemblyMDP, rng: np.random.Generator) -> Learner:
+    if config.algorithm == "q-learning":
+        return QLearner(mdp, config.episodes, rng, config.strategy, config.averaged_reward)
+    return DelayedQLearner(mdp, config.m, config.eps1)
+
+
+def train_seed(mdp: AssemblyMDP, rewards: RewardModel, config: TrainingConfig, seed: int,
+               optimal_cycle_time: float) -> SeedResult:
+    """One learner from scratch on a fresh environment for `config.episodes` episodes."""
+    env_seed, learner_seed = np.random.SeedSequence(seed).generate_state(2)
+    learner = make_learner(config, mdp, np.random.default_rng(int(learner_seed)))
+    trace = run_episodes(learner, AssemblyEnv(mdp, rewards, int(env_seed)), config.episodes)
+    converged_at = episodes_to_optimal(trace.greedy_cycle_times[1:], optimal_cycle_time)
+    final_cycle_time = float(trace.greedy_cycle_times[-1])
+    return SeedResult(seed=seed, trace=trace, episodes_to_optimal=converged_at,
+                      final_cycle_time=final_cycle_time,
+                      final_optimal=bool(is_optimal(final_cycle_time, optimal_cycle_time)),
+                      learning_phase_time=learning_phase_time(trace.cycle_times, converged_at))
+
+
+def train_seeds(mdp: AssemblyMDP, rewards: RewardModel, config: TrainingConfig, seeds: list[int],
+                optimal_cycle_time: float, jobs: int = 1, label: str = "train") -> list[SeedResult]:
+    """`train_seed` for every seed, over `jobs` processes, with a progress line on stderr."""
+    results: dict[int, SeedResult] = {}
+
+    def progress() -> None:
+        end = "\n" if len(results) == len(seeds) else ""
+        print(f"\r{label}: {len(results)}/{len(seeds)} seeds done", end=end, file=sys.stderr,
+              flush=True)
+
+    progress()
+    if jobs <= 1:
+        for seed in seeds:
+            results[seed] = train_seed(mdp, rewards, config, seed, optimal_cycle_time)
+            progress()
+    else:
+        with ProcessPoolExecutor(max_workers=jobs) as pool:
+            futures = [pool.submit(train_seed, mdp, rewards, config, seed, optimal_cycle_time)
+                       for seed in seeds]
+            for future in as_completed(futures):
+                result = future.result()
+                results[result.seed] = result
+                progress()
+    return [results[seed] for seed in seeds]
+
+
+def median_episodes(results: list[SeedResult]) -> float | None:
+    """Median of the episodes to the optimal policy over seeds, a seed that never converged counting
+    as infinitely many; None when that median is infinite (at least half the seeds never did)."""
+    values = np.array([np.inf if r.episodes_to_optimal is None else r.episodes_to_optimal
+                       for r in results])
+    median = float(np.median(values))
+    return None if not np.isfinite(median) else median
