@@ -1,20 +1,16 @@
 """Policy iteration and `yumi-cell plan` on the shaker: thesis table 5.9 and §5.2.3."""
 
 import json
-from pathlib import Path
 
 import pytest
 
+from conftest import SHAKER, THESIS_DURATIONS
 from scheduler.cli import main
 from scheduler.metrics import WaitSplit, schedule_indexes
 from scheduler.policy_iteration import reference_optimum
 from scheduler.schedule import schedule_steps
 from twin.durations import read_durations, reward_model
 from twin.mdp import compile_workflow
-
-ROOT = Path(__file__).resolve().parents[1]
-SHAKER = ROOT / "assets/workflows/shaker.drawio"
-THESIS_DURATIONS = ROOT / "assets/durations/thesis.toml"
 
 TABLE_5_9 = [  # (YuMiR, YuMiL, Human)
     ("Place_C1", "Wait", "Place_Glass"),
