@@ -4,7 +4,6 @@ learners (Q-learning, Delayed Q-learning) on the twin's environment (thesis chap
 import argparse
 import json
 import os
-from typing import Any
 
 import numpy as np
 

@@ -7,6 +7,8 @@ gives the shape only as a figure, so the exponential is ours: e^(−kx) rescaled
 value to exactly 0 over the decreasing part x ∈ [0, 1], with k = EXPONENTIAL_RATE.
 """
 
+from collections.abc import Callable
+
 import numpy as np
 
 from twin.errors import YumiCellError
@@ -24,7 +26,8 @@ def _phase(episodes: int) -> np.ndarray:
     return np.linspace(0.0, 1.0, episodes) if episodes > 1 else np.ones(1)
 
 
-def _held_then(start: float, hold: float, episodes: int, decrease) -> np.ndarray:
+def _held_then(start: float, hold: float, episodes: int,
+               decrease: Callable[[np.ndarray], np.ndarray]) -> np.ndarray:
     x = _phase(episodes)
     falling = np.clip((x - hold) / (1.0 - hold), 0.0, 1.0)
     return start * decrease(falling)

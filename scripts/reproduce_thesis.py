@@ -209,7 +209,88 @@ def main() -> int:
     return 0
 
 
-NOTES = {key: "" for key in ("intro", "5.2", "5.3", "5.4", "5.5", "scenarios", "phase", "optimum")}
+# Why our numbers differ from the thesis', one line per difference. They name causes, not values:
+# every number in docs/results.md comes from the runs above.
+NOTES = {
+    "intro": """# Thesis chapter 5 reproduced on the compiled shaker MDP
+
+Every number below comes from `scripts/reproduce_thesis.py`: learners that interact with the twin's
+environment (`twin.env.AssemblyEnv`) on the MDP that `twin.mdp.compile_workflow` builds from
+`assets/workflows/shaker.drawio` (58 states, 82 actions, 329 admissible state-action pairs; the
+thesis' 330 counts the absorbing state's cost-free self-loop), with the durations of
+`assets/durations/thesis.toml` (table 5.1; YuMi variance 0.01 s², human variance 0 / 0.25 / 1.0 s²
+for "zero" / "low" / "high"). The reference optimum is policy iteration (algorithm 13, γ = 0.99).
+
+How to read a cell: `median (converged seeds / seeds)`. The median is the minimum number of episodes
+to the optimal policy over seeds 0–9 — the episode from which the greedy path's expected cycle time
+equals the policy-iteration optimum (within 1e-9 s) in every later episode — with a seed that never
+converged counted as infinitely many; `/` means that median is infinite (half the seeds or more
+never converged). The thesis' `/` means "sub-optimal convergence".
+
+Differences that run through every table:
+- The thesis sets the Q-learning learning phase, over which α and ε fall to 0, to the number of
+  episodes each strategy needed (circular: §5.2.1.1); we fix it at 1000 episodes for every cell.
+  Q-learning converges late in its phase, when ε is small, so our Q-learning counts scale with it.
+- Figure 5.1 (the shape of the ε strategies) is not in the text: our exponential is e^(−kx)
+  rescaled to reach exactly 0 at the last episode, k = 5 (`scheduler/strategies.py`).
+- Delayed Q-learning is the algorithm 2 as printed; the absorbing state has value 0 (the SSP's).
+""",
+    "5.2": """- Ours are later than the thesis' in every cell: the fixed 1000-episode learning phase (above)
+  against the thesis' per-strategy phases of 447–607 episodes.
+- Strategy B with the normal reward does not converge in every seed: α held at 0.95 for 85% of the
+  phase makes Q follow single noisy rewards; the thesis reports convergence for all eight.
+- As in the thesis, A-C is the best strategy with the normal reward.
+""",
+    "5.3": """- As in the thesis, B-C is the best strategy with the averaged reward, and its median is close.
+- Our A and D columns converge earlier than the thesis': the difference in learning-phase length
+  and ε shape (above) matters most for the strategies that hold ε or decay α early.
+- The averaged reward converges in every seed for all eight strategies, the normal reward does not:
+  the thesis' argument that reward averaging "behaves well in the face of stochasticity".
+""",
+    "5.4": """- Zero variance: every ε1 up to 2 converges at one episode per admissible pair (329), a little
+  later than the thesis' 309–314; like the thesis, large ε1 (2.5, 3) stops converging.
+- Low and high variance: only about half the seeds reach the optimum where the thesis reports a
+  median. With m = 1 a pair's Q is set from one noisy sample and can only decrease, so the optimum's
+  0.41 s lead over the runner-up schedule (43.98 s) is lost when the optimum's sample is unlucky;
+  the failing seeds end on schedules of 43.98–46.8 s. We found no faithful reading of algorithm 2
+  that avoids this (valuing the absorbing self-loop at 1/(1−γ), as the thesis' 330 pairs suggest,
+  moves the converging seeds to episodes 315–320, nearer the thesis' 313, but still fails 5/10).
+""",
+    "5.5": """- Our counts are m times the admissible pairs (329, 658, 987, 1316, 1645), the thesis' about m
+  times 305: each pair needs m visits before its first update.
+- Larger m averages the noise and converges in more seeds at low variance (m = 3: every seed), but
+  not in every seed at m = 4 and 5; at high variance m = 4 already converges in most seeds, the
+  thesis in none.
+""",
+    "scenarios": """- n: our n counts the admissible pairs of reachable states with at least two actions
+  (`scheduler/scenarios.py`); the 6 and 55 restrictions hit it exactly, the full MDP has 327 where
+  the thesis counts 326. Our restrictions free the states nearest the initial state along the
+  optimal path, the thesis' (figures 5.12, 5.15) are pictures we do not have, so the free pairs
+  differ and so do the numbers.
+- Tables 5.6 and 5.7 lost one Q-learning cell in the source text; we show the surviving number in
+  both columns.
+- Q-learning lands near the thesis in every scenario and converges in every seed.
+- Delayed Q-learning is slower than the thesis' and misses the optimum in some seeds for the reason
+  given under table 5.4 (one noisy sample fixes a Q-value at m = 1). At n = 6 our six free pairs
+  are the six actions of the initial state, each leading into its own pinned chain whose optimistic
+  Q-values fall one update per visit: even at zero human variance it takes 19 episodes.
+""",
+    "phase": """- Delayed Q-learning's working time is near the thesis' (converged seeds only).
+- Q-learning's is longer: it converges later (table 5.8) and our ε keeps exploring longer.
+- The ratio shows the thesis' point in both cases: in working time Delayed Q-learning looks worse
+  than in episodes at low variance, and much worse at high variance.
+""",
+    "optimum": """- The schedule is table 5.9 exactly.
+- Cycle time: the table 5.1 means along table 5.9 sum to 43.57 s
+  (5.5342 + 7.145 + 4.525 + 8.1175 + 8.875 + 5.1233 + 4.25); the thesis prints 43.25 s, which no
+  reading of table 5.1 gives (sampling does not explain it either: the mean sampled cycle time is
+  higher, 43.81 s at low variance, since the mean of a maximum exceeds the maximum of the means).
+  Throughput and efficiencies follow from the cycle time.
+- Wait times: ours are at the mean durations. The thesis' 9.2 s for both is close to the mean of
+  sampled wait times at low variance (Monte Carlo of the optimal schedule: robot 9.20 s, human
+  9.01 s); at the means the two sides differ (8.97 s, 8.78 s), so the equality is not exact here.
+""",
+}
 
 if __name__ == "__main__":
     sys.exit(main())

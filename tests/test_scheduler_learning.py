@@ -91,7 +91,6 @@ def test_averaged_reward_is_the_running_mean_of_eq_5_5(small):
 def test_delayed_q_updates_after_m_samples_and_then_stops_learning(small):
     mdp, _, _ = small
     learner = DelayedQLearner(mdp, m=2, eps1=1.0)
-    state = mdp.absorbing_state
     # The last action before the absorbing state: its target is the reward alone.
     state, action = next((s, int(a)) for s in range(mdp.n_states)
                          for a in mdp.admissible_actions(s) if mdp.successor[s, a] == mdp.absorbing_state)
