@@ -171,8 +171,32 @@ def optimal_schedule_lines(study: Study) -> list[str]:
         ["OEE (human's wait)", f"{indexes.human_oee:.3f}", "0.74"],
         ["OEE (robot's wait)", f"{indexes.robot_oee:.3f}", "0.74"],
     ]
+    sampled = _sampled_indexes(study, optimum.path)
+    sampled_rows = [[variance, *(f"{value:.3f}" for value in values)]
+                    for variance, values in sampled.items()]
     return ["```", format_schedule(study.mdp, optimum.path, rewards), "```", "",
-            *_table(["index", "ours", "thesis"], rows)]
+            *_table(["index", "ours (mean durations)", "thesis"], rows),
+            f"Mean over {SAMPLED_PRODUCTS} sampled executions of the optimal schedule (seed 0):", "",
+            *_table(["human variance", "cycle time [s]", "human wait [s]", "robot wait [s]"],
+                    sampled_rows)]
+
+
+SAMPLED_PRODUCTS = 20000
+
+
+def _sampled_indexes(study: Study, path: list[int]) -> dict[str, tuple[float, float, float]]:
+    """Mean cycle time and wait times of the schedule executed with sampled durations."""
+    split = WaitSplit.of(study.mdp)
+    means = {}
+    for variance in ("low", "high"):
+        rewards = reward_model(study.mdp, study.table, VARIANCES[variance])
+        rng = np.random.default_rng(0)
+        draws = np.array([[rewards.sample_durations(a, rng) for a in path]
+                          for _ in range(SAMPLED_PRODUCTS)])  # [products, steps, sub-agents]
+        human, robot = split.wait_times(draws.reshape(-1, draws.shape[-1]))
+        means[variance] = (float(draws.max(axis=2).sum(axis=1).mean()),
+                           float(human.sum() / SAMPLED_PRODUCTS), float(robot.sum() / SAMPLED_PRODUCTS))
+    return means
 
 
 def main() -> int:
@@ -250,11 +274,15 @@ Differences that run through every table:
     "5.4": """- Zero variance: every ε1 up to 2 converges at one episode per admissible pair (329), a little
   later than the thesis' 309–314; like the thesis, large ε1 (2.5, 3) stops converging.
 - Low and high variance: only about half the seeds reach the optimum where the thesis reports a
-  median. With m = 1 a pair's Q is set from one noisy sample and can only decrease, so the optimum's
-  0.41 s lead over the runner-up schedule (43.98 s) is lost when the optimum's sample is unlucky;
-  the failing seeds end on schedules of 43.98–46.8 s. We found no faithful reading of algorithm 2
-  that avoids this (valuing the absorbing self-loop at 1/(1−γ), as the thesis' 330 pairs suggest,
-  moves the converging seeds to episodes 315–320, nearer the thesis' 313, but still fails 5/10).
+  median. A pair's Q stops changing once an attempted update would lower it by less than
+  2·ε1 = 2 s, and with m = 1 each update rests on one noisy sample, so the learned Q-values carry
+  sample-dependent errors of up to about 2 s per pair, while the optimum leads its runner-up
+  schedule (43.98 s) by 0.41 s; the failing seeds end on such runner-up schedules. With no noise
+  the errors are the same in every run and happen to keep the order.
+- We found no faithful reading of algorithm 2 that avoids this. (A side experiment, not in this
+  script: valuing the absorbing state's self-loop at 1/(1−γ), row 3 on the thesis' 330 pairs,
+  moved the converging seeds to episodes 315–320, nearer the thesis' 313, and still failed in half
+  the seeds.)
 """,
     "5.5": """- Our counts are m times the admissible pairs (329, 658, 987, 1316, 1645), the thesis' about m
   times 305: each pair needs m visits before its first update.
@@ -273,7 +301,8 @@ Differences that run through every table:
 - Delayed Q-learning is slower than the thesis' and misses the optimum in some seeds for the reason
   given under table 5.4 (one noisy sample fixes a Q-value at m = 1). At n = 6 our six free pairs
   are the six actions of the initial state, each leading into its own pinned chain whose optimistic
-  Q-values fall one update per visit: even at zero human variance it takes 19 episodes.
+  Q-values fall one update per visit, so it needs well over 6 episodes even at zero human variance
+  (`yumi-cell train ... --algorithm delayed-q --scenario 6 --human-var 0`).
 """,
     "phase": """- Delayed Q-learning's working time is near the thesis' (converged seeds only).
 - Q-learning's is longer: it converges later (table 5.8) and our ε keeps exploring longer.
@@ -283,12 +312,11 @@ Differences that run through every table:
     "optimum": """- The schedule is table 5.9 exactly.
 - Cycle time: the table 5.1 means along table 5.9 sum to 43.57 s
   (5.5342 + 7.145 + 4.525 + 8.1175 + 8.875 + 5.1233 + 4.25); the thesis prints 43.25 s, which no
-  reading of table 5.1 gives (sampling does not explain it either: the mean sampled cycle time is
-  higher, 43.81 s at low variance, since the mean of a maximum exceeds the maximum of the means).
+  reading of table 5.1 gives. Sampling does not explain it either: the mean sampled cycle time is
+  higher (last table), since the mean of a maximum exceeds the maximum of the means.
   Throughput and efficiencies follow from the cycle time.
-- Wait times: ours are at the mean durations. The thesis' 9.2 s for both is close to the mean of
-  sampled wait times at low variance (Monte Carlo of the optimal schedule: robot 9.20 s, human
-  9.01 s); at the means the two sides differ (8.97 s, 8.78 s), so the equality is not exact here.
+- Wait times: the first table is at the mean durations, where the two sides differ. The thesis'
+  9.2 s for both is close to the mean of the sampled wait times at low variance (last table).
 """,
 }
 
