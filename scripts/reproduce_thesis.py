@@ -45,6 +45,7 @@ THESIS_SCENARIO = {6: {"Q-learning": "29 (one cell lost)", "Delayed Q-learning":
                    55: {"Q-learning": "133 (one cell lost)", "Delayed Q-learning": (54, 257)},
                    326: {"Q-learning": (398, 415), "Delayed Q-learning": (313, 1508)}}
 THESIS_LEARNING_PHASE = {"low": (18798, 21532), "high": (89231, 22475)}  # (Delayed Q, Q), seconds
+THESIS_LEARNING_EPISODES = {"low": (313, 398), "high": (1508, 415)}  # eq. 5.11 and §5.2.2.3
 
 
 class Study:
@@ -142,19 +143,30 @@ def scenario_tables(study: Study) -> tuple[list[str], dict[str, list[SeedResult]
 
 
 def learning_phase_lines(runs: dict[str, list[SeedResult]]) -> list[str]:
-    def mean_phase(results: list[SeedResult]) -> float | None:
-        phases = [r.learning_phase_time for r in results if r.learning_phase_time is not None]
-        return float(np.mean(phases)) if phases else None
+    """Mean learning-phase working time over the converged seeds, and the ratios of eq. 5.10–5.11
+    (the episode ratio from the medians over the converged seeds)."""
+    def converged(results: list[SeedResult]) -> list[SeedResult]:
+        return [r for r in results if r.episodes_to_optimal is not None]
+
+    def ratio(dq: list[float], q: list[float], average) -> str:
+        return f"{average(dq) / average(q):.2f}" if dq and q else "-"
 
     rows = []
     for variance in ("low", "high"):
-        dq, q = mean_phase(runs[f"Delayed Q-learning {variance}"]), mean_phase(runs[f"Q-learning {variance}"])
+        dq = converged(runs[f"Delayed Q-learning {variance}"])
+        q = converged(runs[f"Q-learning {variance}"])
+        dq_time, q_time = [r.learning_phase_time for r in dq], [r.learning_phase_time for r in q]
         thesis_dq, thesis_q = THESIS_LEARNING_PHASE[variance]
-        ratio = f"{dq / q:.2f}" if dq and q else "-"
-        rows.append([variance, f"{dq:.0f}" if dq else "-", str(thesis_dq), f"{q:.0f}" if q else "-",
-                     str(thesis_q), ratio, f"{thesis_dq / thesis_q:.2f}"])
+        thesis_dq_episodes, thesis_q_episodes = THESIS_LEARNING_EPISODES[variance]
+        rows.append([variance, f"{np.mean(dq_time):.0f}" if dq else "-", str(thesis_dq),
+                     f"{np.mean(q_time):.0f}" if q else "-", str(thesis_q),
+                     ratio(dq_time, q_time, np.mean), f"{thesis_dq / thesis_q:.2f}",
+                     ratio([r.episodes_to_optimal for r in dq], [r.episodes_to_optimal for r in q],
+                           np.median),
+                     f"{thesis_dq_episodes / thesis_q_episodes:.2f}"])
     return _table(["variance", "Delayed Q ours [s]", "Delayed Q thesis [s]", "Q ours [s]",
-                   "Q thesis [s]", "ratio ours", "ratio thesis"], rows)
+                   "Q thesis [s]", "time ratio ours", "time ratio thesis", "episode ratio ours",
+                   "episode ratio thesis"], rows)
 
 
 def optimal_schedule_lines(study: Study) -> list[str]:
@@ -304,10 +316,15 @@ Differences that run through every table:
   Q-values fall one update per visit, so it needs well over 6 episodes even at zero human variance
   (`yumi-cell train ... --algorithm delayed-q --scenario 6 --human-var 0`).
 """,
-    "phase": """- Delayed Q-learning's working time is near the thesis' (converged seeds only).
-- Q-learning's is longer: it converges later (table 5.8) and our ε keeps exploring longer.
-- The ratio shows the thesis' point in both cases: in working time Delayed Q-learning looks worse
-  than in episodes at low variance, and much worse at high variance.
+    "phase": """- Working times are means over the converged seeds only: a seed that never converged has no
+  learning phase to sum.
+- Delayed Q-learning's working time is near the thesis'; Q-learning's is longer, as it converges
+  later (table 5.8).
+- The thesis' point is that in working time Delayed Q-learning fares worse than in episodes (time
+  ratio above episode ratio), because its sub-optimal schedules are "really high" until the jump.
+  Compare the two ratio columns: where ours is the other way round, our Q-learning's exploratory
+  episodes last longer on average than Delayed Q-learning's, the reverse of the thesis' finding;
+  how long Q-learning explores is set by the ε shape of figure 5.1, which the text does not give.
 """,
     "optimum": """- The schedule is table 5.9 exactly.
 - Cycle time: the table 5.1 means along table 5.9 sum to 43.57 s
