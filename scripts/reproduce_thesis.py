@@ -289,8 +289,8 @@ Differences that run through every table:
   median. A pair's Q stops changing once an attempted update would lower it by less than
   2·ε1 = 2 s, and with m = 1 each update rests on one noisy sample, so the learned Q-values carry
   sample-dependent errors of up to about 2 s per pair, while the optimum leads its runner-up
-  schedule (43.98 s) by 0.41 s; the failing seeds end on such runner-up schedules. With no noise
-  the errors are the same in every run and happen to keep the order.
+  schedule (43.98 s) by 0.41 s; the failing seeds end on that schedule or on others a few seconds
+  longer. With no noise the errors are the same in every run and happen to keep the order.
 - We found no faithful reading of algorithm 2 that avoids this. (A side experiment, not in this
   script: valuing the absorbing state's self-loop at 1/(1−γ), row 3 on the thesis' 330 pairs,
   moved the converging seeds to episodes 315–320, nearer the thesis' 313, and still failed in half
