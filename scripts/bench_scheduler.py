@@ -4,6 +4,11 @@ Targets: policy iteration under 20 ms; one seed of a learner, run for its defaul
 episodes (enough to converge), under 1 s. Prints the median of a few repeats of each.
 
     PYTHONPATH=. python scripts/bench_scheduler.py [--repeats R]
+
+Measured 2026-12-13 on the 2-core development machine (median of 5; policy iteration of 20):
+policy iteration 1.05 ms; Q-learning B-C averaged reward, high variance, 1000 episodes 0.343 s;
+Delayed Q-learning m=1 ε1=1, low variance, 2000 episodes 0.535 s; m=5, high variance, 2000
+episodes 0.678 s.
 """
 
 import argparse
