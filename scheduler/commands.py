@@ -58,7 +58,8 @@ def _train(args: argparse.Namespace) -> int:
     scenario = build_scenario(mdp, reference_optimum(mdp, rewards), args.scenario)
     optimum = reference_optimum(scenario.mdp, rewards)
     config = TrainingConfig(algorithm=args.algorithm,
-                            episodes=args.episodes or DEFAULT_EPISODES[args.algorithm],
+                            episodes=(DEFAULT_EPISODES[args.algorithm] if args.episodes is None
+                                      else args.episodes),
                             strategy=args.strategy, averaged_reward=args.averaged_reward,
                             m=args.m, eps1=args.eps1)
     results = train_seeds(scenario.mdp, rewards, config, list(range(args.seeds)),

@@ -284,7 +284,8 @@ Differences that run through every table:
   the thesis' argument that reward averaging "behaves well in the face of stochasticity".
 """,
     "5.4": """- Zero variance: every ε1 up to 2 converges at one episode per admissible pair (329), a little
-  later than the thesis' 309–314; like the thesis, large ε1 (2.5, 3) stops converging.
+  later than the thesis' 309–314; like the thesis, large ε1 stops converging (2.5: in some
+  seeds, 3: in all).
 - Low and high variance: only about half the seeds reach the optimum where the thesis reports a
   median. A pair's Q stops changing once an attempted update would lower it by less than
   2·ε1 = 2 s, and with m = 1 each update rests on one noisy sample, so the learned Q-values carry

@@ -70,3 +70,13 @@ def test_train_cli_text_names_n(capsys):
     out = capsys.readouterr().out
     assert "scenario n = 55: 55 free state-action pairs" in out
     assert "median episodes to optimal" in out
+
+
+@pytest.mark.parametrize(("option", "message"), [(["--episodes", "0"], "--episodes must be at least 1"),
+                                                 (["--m", "0"], "--m must be at least 1"),
+                                                 (["--seeds", "0"], "--seeds and --jobs")])
+def test_train_cli_rejects_bad_settings_with_exit_2(capsys, option, message):
+    code = main(["train", str(SHAKER), "--durations", str(THESIS_DURATIONS), "--algorithm",
+                 "delayed-q", "--scenario", "6", *option])
+    assert code == 2
+    assert message in capsys.readouterr().err
