@@ -40,6 +40,7 @@ class AssemblyEnv(dm_env.Environment):
     def step(self, action: int) -> dm_env.TimeStep:
         state = self.state
         if state == self.mdp.absorbing_state:
+            # dm_env: a step after the LAST time step starts the next episode (the next product).
             return self.reset()
         if not 0 <= action < self.mdp.n_actions or self.mdp.successor[state, action] < 0:
             shown = self.mdp.action_label(action) if 0 <= action < self.mdp.n_actions else "unknown"
