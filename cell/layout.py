@@ -7,7 +7,7 @@ from pathlib import Path
 
 import numpy as np
 
-from twin.errors import YumiCellError
+from twin.errors import InputFileError
 
 DEFAULT_LAYOUT = Path(__file__).resolve().parents[1] / "assets" / "cell" / "layout.toml"
 ARMS = ("right", "left")
@@ -16,11 +16,11 @@ SHAKER_PIECES = ("glass", "foot", "large_cap", "small_cap", "filter", "vortex", 
 GEOM_TYPES = ("box", "cylinder", "capsule", "sphere")
 
 
-class LayoutError(YumiCellError):
+class LayoutError(InputFileError):
     """A layout file that cannot be read or lacks what the cell needs."""
 
     def __init__(self, path: object, element: str, message: str) -> None:
-        super().__init__(f"{path}: {element}: {message}")
+        super().__init__(path, message, element)
 
 
 @dataclass(frozen=True)

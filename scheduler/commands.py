@@ -55,8 +55,9 @@ def _train(args: argparse.Namespace) -> int:
     mdp, rewards = _load(args)
     if args.seeds < 1 or args.jobs < 1:
         raise YumiCellError("--seeds and --jobs must be at least 1")
-    scenario = build_scenario(mdp, reference_optimum(mdp, rewards), args.scenario)
-    optimum = reference_optimum(scenario.mdp, rewards)
+    # A scenario only pins choices and keeps the optimal path, so its optimum is the full MDP's.
+    optimum = reference_optimum(mdp, rewards)
+    scenario = build_scenario(mdp, optimum, args.scenario)
     config = TrainingConfig(algorithm=args.algorithm,
                             episodes=(DEFAULT_EPISODES[args.algorithm] if args.episodes is None
                                       else args.episodes),

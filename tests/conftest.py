@@ -11,6 +11,16 @@ ROOT = Path(__file__).resolve().parent.parent
 SHAKER = ROOT / "assets" / "workflows" / "shaker.drawio"
 THESIS_DURATIONS = ROOT / "assets" / "durations" / "thesis.toml"
 
+TABLE_5_9 = [  # the thesis' optimal schedule, one (YuMiR, YuMiL, Human) row per step
+    ("Place_C1", "Wait", "Place_Glass"),
+    ("Wait", "Press_Glass", "Place_C2"),
+    ("Press_Leash", "Wait", "Wait"),
+    ("Press_VortexFilter", "Press_VortexFilter", "Manual_ready"),
+    ("Wait", "Place_Manual", "Screw_C1"),
+    ("Wait", "Wait", "Screw_C2"),
+    ("Wait", "Place_inBox", "Wait"),
+]
+
 
 @pytest.fixture
 def write_file(tmp_path: Path):

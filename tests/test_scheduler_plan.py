@@ -4,23 +4,13 @@ import json
 
 import pytest
 
-from conftest import SHAKER, THESIS_DURATIONS
+from conftest import SHAKER, TABLE_5_9, THESIS_DURATIONS
 from scheduler.cli import main
 from scheduler.metrics import WaitSplit, schedule_indexes
 from scheduler.policy_iteration import reference_optimum
 from scheduler.schedule import schedule_steps
 from twin.durations import read_durations, reward_model
 from twin.mdp import compile_workflow
-
-TABLE_5_9 = [  # (YuMiR, YuMiL, Human)
-    ("Place_C1", "Wait", "Place_Glass"),
-    ("Wait", "Press_Glass", "Place_C2"),
-    ("Press_Leash", "Wait", "Wait"),
-    ("Press_VortexFilter", "Press_VortexFilter", "Manual_ready"),
-    ("Wait", "Place_Manual", "Screw_C1"),
-    ("Wait", "Wait", "Screw_C2"),
-    ("Wait", "Place_inBox", "Wait"),
-]
 
 
 @pytest.fixture(scope="module")

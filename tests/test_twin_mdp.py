@@ -4,7 +4,7 @@ from functools import lru_cache
 
 import pytest
 
-from conftest import SHAKER, THESIS_DURATIONS
+from conftest import SHAKER, TABLE_5_9, THESIS_DURATIONS
 from twin.durations import read_durations, reward_model
 from twin.drawing import DrawingSpec, PanelSpec, drawio_file
 from twin.errors import WorkflowError
@@ -40,12 +40,9 @@ def test_initial_state_choices(shaker):
 
 
 def test_table_5_9_schedule_is_a_path_of_the_mdp(shaker):
-    schedule = [("Place_C1", WAIT, "Place_Glass"), (WAIT, "Press_Glass", "Place_C2"),
-                ("Press_Leash", WAIT, WAIT), ("Press_VortexFilter", "Press_VortexFilter", "Manual_ready"),
-                (WAIT, "Place_Manual", "Screw_C1"), (WAIT, WAIT, "Screw_C2"), (WAIT, "Place_inBox", WAIT)]
     index = {shaker.action_vector(a): a for a in range(shaker.n_actions)}
     state = shaker.initial_state
-    for vector in schedule:
+    for vector in TABLE_5_9:
         state = shaker.successor[state, index[vector]]
         assert state >= 0, vector
     assert state == shaker.absorbing_state
