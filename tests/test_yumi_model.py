@@ -123,3 +123,37 @@ def test_every_servo_is_well_damped(model: mujoco.MjModel) -> None:
             overshoot = max(overshoot, (data.qpos[model.jnt_qposadr[joint]] - goal) / step)
         assert overshoot < 0.05, model.actuator(actuator).name
         assert data.qpos[model.jnt_qposadr[joint]] == pytest.approx(goal, abs=1e-5)
+
+
+# Largest axis-to-TCP distance per axis (m) and the datasheet's TCP limits (assets/yumi/README.md).
+TCP_RADIUS_M = {1: 0.658, 2: 0.614, 7: 0.477, 3: 0.447, 4: 0.201, 5: 0.175, 6: 0.050}
+TCP_MAX_ACCELERATION = 11.0  # m/s² [DS]
+TCP_MAX_JERK = 11.0 / (0.12 - 1.0 / 11.0)  # m/s³: 0 to 1 m/s in 0.12 s at 11 m/s² [DS]
+
+
+@pytest.mark.parametrize("side", ["r", "l"])
+def test_acceleration_and_jerk_limits_follow_the_tcp_limits(model: mujoco.MjModel, side: str) -> None:
+    for axis, radius in TCP_RADIUS_M.items():
+        joint = f"yumi_joint_{axis}_{side}"
+        acceleration = model.numeric(f"max_acceleration/{joint}").data[0]
+        jerk = model.numeric(f"max_jerk/{joint}").data[0]
+        # Rounded down: at most the derived value, within 1 %.
+        assert acceleration * radius <= TCP_MAX_ACCELERATION
+        assert acceleration * radius == pytest.approx(TCP_MAX_ACCELERATION, rel=0.01)
+        assert jerk * radius <= TCP_MAX_JERK
+        assert jerk * radius == pytest.approx(TCP_MAX_JERK, rel=0.01)
+
+
+@pytest.mark.parametrize("key", ["calc", "home"])
+def test_the_tcp_radius_of_the_limits_bounds_the_keyframes(model: mujoco.MjModel, key: str) -> None:
+    data = mujoco.MjData(model)
+    mujoco.mj_resetDataKeyframe(model, data, model.key(key).id)
+    mujoco.mj_forward(model, data)
+    for side in "rl":
+        tcp = data.site(f"tcp_{side}").xpos
+        for axis, radius in TCP_RADIUS_M.items():
+            joint = model.joint(f"yumi_joint_{axis}_{side}").id
+            offset = tcp - data.xanchor[joint]
+            axis_direction = data.xaxis[joint]
+            distance = np.linalg.norm(offset - offset.dot(axis_direction) * axis_direction)
+            assert distance <= radius, (key, side, axis)

@@ -216,7 +216,11 @@
   </actuator>
 
   <!-- Datasheet speed limits (rad/s, m/s for a finger); MuJoCo has no joint speed attribute,
-       so they are named numerics: max_velocity/<joint>. -->
+       so they are named numerics: max_velocity/<joint>.
+       Acceleration and jerk limits (rad/s², rad/s³) are derived from the datasheet's TCP limits
+       (11 m/s²; 0 to 1 m/s in 0.12 s, hence a TCP jerk of 11 / (0.12 - 1/11) = 378 m/s³):
+       max_acceleration = 11 / r and max_jerk = 378 / r, r the largest distance from the joint's
+       axis to the TCP over the poses of the cell (README.md, "Acceleration and jerk limits"). -->
   <custom>
     <numeric name="max_velocity/yumi_joint_1_r" data="3.14159265359"/>
     <numeric name="max_velocity/yumi_joint_2_r" data="3.14159265359"/>
@@ -226,6 +230,20 @@
     <numeric name="max_velocity/yumi_joint_5_r" data="6.98131700798"/>
     <numeric name="max_velocity/yumi_joint_6_r" data="6.98131700798"/>
     <numeric name="max_velocity/gripper_r_joint" data="0.025"/>
+    <numeric name="max_acceleration/yumi_joint_1_r" data="16.71"/>
+    <numeric name="max_acceleration/yumi_joint_2_r" data="17.91"/>
+    <numeric name="max_acceleration/yumi_joint_7_r" data="23.06"/>
+    <numeric name="max_acceleration/yumi_joint_3_r" data="24.6"/>
+    <numeric name="max_acceleration/yumi_joint_4_r" data="54.72"/>
+    <numeric name="max_acceleration/yumi_joint_5_r" data="62.85"/>
+    <numeric name="max_acceleration/yumi_joint_6_r" data="220"/>
+    <numeric name="max_jerk/yumi_joint_1_r" data="574"/>
+    <numeric name="max_jerk/yumi_joint_2_r" data="615"/>
+    <numeric name="max_jerk/yumi_joint_7_r" data="792"/>
+    <numeric name="max_jerk/yumi_joint_3_r" data="845"/>
+    <numeric name="max_jerk/yumi_joint_4_r" data="1881"/>
+    <numeric name="max_jerk/yumi_joint_5_r" data="2160"/>
+    <numeric name="max_jerk/yumi_joint_6_r" data="7562"/>
     <numeric name="max_velocity/yumi_joint_1_l" data="3.14159265359"/>
     <numeric name="max_velocity/yumi_joint_2_l" data="3.14159265359"/>
     <numeric name="max_velocity/yumi_joint_7_l" data="3.14159265359"/>
@@ -234,6 +252,20 @@
     <numeric name="max_velocity/yumi_joint_5_l" data="6.98131700798"/>
     <numeric name="max_velocity/yumi_joint_6_l" data="6.98131700798"/>
     <numeric name="max_velocity/gripper_l_joint" data="0.025"/>
+    <numeric name="max_acceleration/yumi_joint_1_l" data="16.71"/>
+    <numeric name="max_acceleration/yumi_joint_2_l" data="17.91"/>
+    <numeric name="max_acceleration/yumi_joint_7_l" data="23.06"/>
+    <numeric name="max_acceleration/yumi_joint_3_l" data="24.6"/>
+    <numeric name="max_acceleration/yumi_joint_4_l" data="54.72"/>
+    <numeric name="max_acceleration/yumi_joint_5_l" data="62.85"/>
+    <numeric name="max_acceleration/yumi_joint_6_l" data="220"/>
+    <numeric name="max_jerk/yumi_joint_1_l" data="574"/>
+    <numeric name="max_jerk/yumi_joint_2_l" data="615"/>
+    <numeric name="max_jerk/yumi_joint_7_l" data="792"/>
+    <numeric name="max_jerk/yumi_joint_3_l" data="845"/>
+    <numeric name="max_jerk/yumi_joint_4_l" data="1881"/>
+    <numeric name="max_jerk/yumi_joint_5_l" data="2160"/>
+    <numeric name="max_jerk/yumi_joint_6_l" data="7562"/>
   </custom>
 
   <!-- qpos order: right joints 1 2 7 3 4 5 6, right fingers, left joints 1 2 7 3 4 5 6, left fingers. -->
