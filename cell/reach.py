@@ -111,6 +111,28 @@ def reach_targets(layout: Layout) -> list[ReachTarget]:
     return sorted(targets, key=lambda t: (ARMS.index(t.arm), t.name))
 
 
+def arm_joint_names(arm: str) -> list[str]:
+    """The arm's seven joints in chain order."""
+    return [f"yumi_joint_{axis}_{SIDE[arm]}" for axis in ARM_AXES]
+
+
+def tcp_site(arm: str) -> str:
+    return f"tcp_{SIDE[arm]}"
+
+
+def freeze_all_but_arm(model: mujoco.MjModel, arm: str) -> mink.DofFreezingTask:
+    """An IK constraint that moves only the arm's joints: the other arm and the fingers stay put."""
+    arm_dofs = {model.jnt_dofadr[model.joint(name).id] for name in arm_joint_names(arm)}
+    return mink.DofFreezingTask(model, dof_indices=[d for d in range(model.nv) if d not in arm_dofs])
+
+
+def tcp_frame_task(arm: str, position: np.ndarray, rotation: np.ndarray) -> mink.FrameTask:
+    """An IK task that puts the arm's TCP at `position` with `rotation` (world frame)."""
+    task = mink.FrameTask(tcp_site(arm), "site", position_cost=1.0, orientation_cost=1.0, lm_damping=1e-3)
+    task.set_target(mink.SE3.from_rotation_and_translation(mink.SO3.from_matrix(rotation), position))
+    return task
+
+
 def _subtree_bodies(model: mujoco.MjModel, root: str) -> set[int]:
     root_id = model.body(root).id
     bodies = {root_id}
@@ -137,7 +159,7 @@ class ReachSolver:
         self.configuration_limit = mink.ConfigurationLimit(self.ik_model, min_distance_from_limits=LIMIT_MARGIN_RAD)
 
     def _arm_joints(self, model: mujoco.MjModel, arm: str) -> list[int]:
-        return [model.joint(f"yumi_joint_{axis}_{SIDE[arm]}").id for axis in ARM_AXES]
+        return [model.joint(name).id for name in arm_joint_names(arm)]
 
     def _arm_bodies(self, model: mujoco.MjModel, arm: str) -> set[int]:
         return _subtree_bodies(model, f"yumi_link_1_{SIDE[arm]}")
@@ -157,13 +179,9 @@ class ReachSolver:
     def solve(self, target: ReachTarget) -> ReachResult:
         model, configuration = self.ik_model, self.configuration
         configuration.update_from_keyframe("home")
-        arm_dofs = {model.jnt_dofadr[j] for j in self._arm_joints(model, target.arm)}
         # The other arm and the fingers stay where home put them.
-        freeze = mink.DofFreezingTask(model, dof_indices=[d for d in range(model.nv) if d not in arm_dofs])
-        frame = mink.FrameTask(f"tcp_{SIDE[target.arm]}", "site", position_cost=1.0, orientation_cost=1.0,
-                               lm_damping=1e-3)
-        frame.set_target(mink.SE3.from_rotation_and_translation(mink.SO3.from_matrix(target.rotation),
-                                                                target.position))
+        freeze = freeze_all_but_arm(model, target.arm)
+        frame = tcp_frame_task(target.arm, target.position, target.rotation)
         posture = mink.PostureTask(model, cost=POSTURE_COST)
         posture.set_target_from_configuration(configuration)
         limits = [self.configuration_limit, self._collision_limit(target)]
@@ -187,7 +205,7 @@ class ReachSolver:
         mujoco.mj_resetDataKeyframe(model, data, self.home_key)
         data.qpos[:robot_qpos.size] = robot_qpos  # the robot's joints come first in both models
         mujoco.mj_forward(model, data)
-        site = data.site(f"tcp_{SIDE[target.arm]}")
+        site = data.site(tcp_site(target.arm))
         position_error = np.linalg.norm(site.xpos - target.position)
         relative = target.rotation.T @ site.xmat.reshape(3, 3)
         orientation_error = np.arccos(np.clip((np.trace(relative) - 1) / 2, -1.0, 1.0))
