@@ -99,7 +99,7 @@ def _rest_to_rest_profile(start: np.ndarray, goal: np.ndarray, velocity: np.ndar
 
 
 @dataclass(frozen=True)
-class _JointPath:
+class JointPath:
     """Joint positions at waypoints along a path parameter s, interpolated linearly in s."""
 
     s: np.ndarray  # (n,) increasing
@@ -124,7 +124,7 @@ class JointTrajectory:
     through `path`.
     """
 
-    def __init__(self, profile: ruckig.Trajectory, path: _JointPath | None = None) -> None:
+    def __init__(self, profile: ruckig.Trajectory, path: JointPath | None = None) -> None:
         self._profile = profile
         self._path = path
 
@@ -214,7 +214,7 @@ class ArmIK:
         return self._arm_q(arm)
 
     def solve_line(self, q_start_full: np.ndarray, arm: str, goal_position: np.ndarray,
-                   goal_rotation: np.ndarray | None = None, step: float = LINE_STEP_M) -> _JointPath:
+                   goal_rotation: np.ndarray | None = None, step: float = LINE_STEP_M) -> JointPath:
         """Joint positions at waypoints every ~`step` along the straight TCP segment to the goal.
 
         The orientation is kept, or slerped to goal_rotation. Each waypoint is seeded with the
@@ -240,10 +240,10 @@ class ArmIK:
                     f"{len(fractions) - 1}, TCP at {np.round(position, 4).tolist()} "
                     f"(error {position_error * 1e3:.1f} mm, {np.degrees(orientation_error):.1f} deg)")
             waypoints.append(self._arm_q(arm))
-        return _JointPath(fractions * length, np.array(waypoints))
+        return JointPath(fractions * length, np.array(waypoints))
 
 
-def _path_limits(path: _JointPath, limits: JointLimits) -> tuple[float, float, float]:
+def _path_limits(path: JointPath, limits: JointLimits) -> tuple[float, float, float]:
     """Velocity, acceleration and jerk limits of the path parameter (the TCP's arc length).
 
     Along the path a joint moves at q' ṡ and accelerates at q'' ṡ² + q' s̈; the limits are the TCP's,

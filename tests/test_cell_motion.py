@@ -163,6 +163,9 @@ def test_a_line_down_stays_on_the_line_below_the_tcp_speed_limit(sim, ik, line_s
     speed = np.linalg.norm(np.diff(tcp, axis=0), axis=1) / sim.opt.timestep
     assert speed.max() <= TCP_MAX_VELOCITY
     assert np.linalg.norm(tcp[-1] - goal) < 1e-3
+    # Slowed for the joints: the path's joint speeds stay within their limits.
+    qd = np.array([line.sample(t)[1] for t in np.linspace(0.0, line.duration, 200)])
+    assert (np.abs(qd) <= arm_limits(sim, ARM).velocity).all()
 
 
 def test_a_line_out_of_reach_raises(ik: ArmIK, line_start) -> None:
