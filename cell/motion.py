@@ -59,12 +59,19 @@ class JointLimits:
 
 
 def arm_limits(model: mujoco.MjModel, arm: str) -> JointLimits:
-    """The arm's limits from the model's numerics max_velocity/, max_acceleration/, max_jerk/<joint>."""
+    """The arm's limits from the model's numerics max_velocity/, max_acceleration/, max_jerk/<joint>.
+
+    The joint speeds are lowered where one joint alone would move the TCP faster than the datasheet's
+    1.5 m/s: the acceleration limit is 11 m/s² over the joint's largest reach r to the TCP
+    (assets/yumi/README.md), so that speed is 1.5 m/s / r = 1.5 · a_max / 11.
+    """
 
     def read(kind: str) -> np.ndarray:
         return np.array([model.numeric(f"{kind}/{name}").data[0] for name in arm_joint_names(arm)])
 
-    return JointLimits(read("max_velocity"), read("max_acceleration"), read("max_jerk"))
+    acceleration = read("max_acceleration")
+    velocity = np.minimum(read("max_velocity"), TCP_MAX_VELOCITY * acceleration / TCP_MAX_ACCELERATION)
+    return JointLimits(velocity, acceleration, read("max_jerk"))
 
 
 def arm_qpos_addresses(model: mujoco.MjModel, arm: str) -> np.ndarray:
@@ -171,17 +178,17 @@ class ArmIK:
     def _arm_q(self, arm: str) -> np.ndarray:
         return self.configuration.q[arm_qpos_addresses(self.model, arm)].copy()
 
-    def tcp_pose(self, q_full: np.ndarray, arm: str) -> tuple[np.ndarray, np.ndarray]:
-        """World position and rotation matrix of the arm's TCP at q_full."""
+    def tcp_pose(self, q_full: np.ndarray, arm: str, site: str | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """World position and rotation matrix of the arm's TCP (or another tool site) at q_full."""
         self._load(q_full)
-        pose = self.configuration.get_transform_frame_to_world(tcp_site(arm), "site")
+        pose = self.configuration.get_transform_frame_to_world(site or tcp_site(arm), "site")
         return pose.translation().copy(), pose.rotation().as_matrix()
 
     def _converge(self, arm: str, position: np.ndarray, rotation: np.ndarray, iterations: int,
-                  posture: bool) -> tuple[float, float]:
+                  posture: bool, site: str | None) -> tuple[float, float]:
         """Iterate from the loaded configuration; returns the final position and orientation errors."""
         configuration = self.configuration
-        frame = tcp_frame_task(arm, position, rotation)
+        frame = tcp_frame_task(arm, position, rotation, site)
         freeze = freeze_all_but_arm(self.model, arm)
         posture_task = mink.PostureTask(self.model, cost=POSTURE_COST)
         posture_task.set_target_from_configuration(configuration)
@@ -203,24 +210,25 @@ class ArmIK:
         return float(np.linalg.norm(error[:3])), float(np.linalg.norm(error[3:]))
 
     def solve_pose(self, q_seed_full: np.ndarray, arm: str, position: np.ndarray,
-                   rotation: np.ndarray) -> np.ndarray:
-        """The arm's seven joints that put its TCP at the pose, solved from q_seed_full."""
+                   rotation: np.ndarray, site: str | None = None) -> np.ndarray:
+        """The arm's seven joints that put its TCP (or `site`) at the pose, solved from q_seed_full."""
         self._load(q_seed_full)
         position_error, orientation_error = self._converge(arm, position, rotation, IK_POSE_ITERATIONS,
-                                                           posture=True)
+                                                           posture=True, site=site)
         if position_error > MAX_POSITION_ERROR_M or orientation_error > MAX_ORIENTATION_ERROR_RAD:
             raise MotionError(f"{arm} arm: no IK solution for the TCP at {np.round(position, 4).tolist()} "
                               f"(error {position_error * 1e3:.1f} mm, {np.degrees(orientation_error):.1f} deg)")
         return self._arm_q(arm)
 
     def solve_line(self, q_start_full: np.ndarray, arm: str, goal_position: np.ndarray,
-                   goal_rotation: np.ndarray | None = None, step: float = LINE_STEP_M) -> JointPath:
+                   goal_rotation: np.ndarray | None = None, step: float = LINE_STEP_M,
+                   site: str | None = None) -> JointPath:
         """Joint positions at waypoints every ~`step` along the straight TCP segment to the goal.
 
         The orientation is kept, or slerped to goal_rotation. Each waypoint is seeded with the
         previous solution, so that the joints move continuously.
         """
-        start_position, start_rotation = self.tcp_pose(q_start_full, arm)
+        start_position, start_rotation = self.tcp_pose(q_start_full, arm, site)
         goal_position = np.asarray(goal_position, float)
         length = float(np.linalg.norm(goal_position - start_position))
         if length < MIN_LINE_LENGTH_M:
@@ -233,7 +241,7 @@ class ArmIK:
             position = start_position + fraction * (goal_position - start_position)
             rotation = start_so3.interpolate(goal_so3, fraction).as_matrix()
             position_error, orientation_error = self._converge(arm, position, rotation, IK_WAYPOINT_ITERATIONS,
-                                                               posture=False)
+                                                               posture=False, site=site)
             if position_error > MAX_POSITION_ERROR_M or orientation_error > MAX_ORIENTATION_ERROR_RAD:
                 raise MotionError(
                     f"{arm} arm: line to {np.round(goal_position, 4).tolist()} fails at waypoint {index} of "
@@ -265,13 +273,22 @@ def _path_limits(path: JointPath, limits: JointLimits) -> tuple[float, float, fl
 
 
 def plan_tcp_line(ik: ArmIK, q_start_full: np.ndarray, arm: str, goal_position: np.ndarray,
-                  goal_rotation: np.ndarray | None = None, step: float = LINE_STEP_M) -> JointTrajectory:
-    """Straight TCP line (MoveL) from where the TCP is at q_start_full to goal_position."""
-    path = ik.solve_line(q_start_full, arm, goal_position, goal_rotation, step)
+                  goal_rotation: np.ndarray | None = None, step: float = LINE_STEP_M,
+                  site: str | None = None) -> JointTrajectory:
+    """Straight line (MoveL) of the TCP (or `site`) from where it is at q_start_full to goal_position."""
+    path = ik.solve_line(q_start_full, arm, goal_position, goal_rotation, step, site)
     velocity, acceleration, jerk = _path_limits(path, arm_limits(ik.model, arm))
     profile = _rest_to_rest_profile(np.array([0.0]), np.array([path.s[-1]]), np.array([velocity]),
                                     np.array([acceleration]), np.array([jerk]), f"{arm} arm line")
     return JointTrajectory(profile, path)
+
+
+def servo_lead(model: mujoco.MjModel, actuators: np.ndarray) -> np.ndarray:
+    """kv/kp of position actuators: the lag a set point must lead by (velocity feed-forward).
+
+    A MuJoCo position actuator: gainprm[0] = kp, biasprm[1] = -kp, biasprm[2] = -kv.
+    """
+    return -model.actuator_biasprm[actuators, 2] / model.actuator_gainprm[actuators, 0]
 
 
 class TrajectoryTracker:
@@ -284,10 +301,7 @@ class TrajectoryTracker:
     def __init__(self, model: mujoco.MjModel, arm: str, trajectory: JointTrajectory, start_time: float,
                  feed_forward: bool = True) -> None:
         self.actuators = arm_actuators(model, arm)
-        # A MuJoCo position actuator: gainprm[0] = kp, biasprm[1] = -kp, biasprm[2] = -kv.
-        kp = model.actuator_gainprm[self.actuators, 0]
-        kv = -model.actuator_biasprm[self.actuators, 2]
-        self.lead = kv / kp if feed_forward else np.zeros(len(self.actuators))
+        self.lead = servo_lead(model, self.actuators) if feed_forward else np.zeros(len(self.actuators))
         self.trajectory = trajectory
         self.start_time = start_time
 

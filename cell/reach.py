@@ -126,9 +126,9 @@ def freeze_all_but_arm(model: mujoco.MjModel, arm: str) -> mink.DofFreezingTask:
     return mink.DofFreezingTask(model, dof_indices=[d for d in range(model.nv) if d not in arm_dofs])
 
 
-def tcp_frame_task(arm: str, position: np.ndarray, rotation: np.ndarray) -> mink.FrameTask:
-    """An IK task that puts the arm's TCP at `position` with `rotation` (world frame)."""
-    task = mink.FrameTask(tcp_site(arm), "site", position_cost=1.0, orientation_cost=1.0, lm_damping=1e-3)
+def tcp_frame_task(arm: str, position: np.ndarray, rotation: np.ndarray, site: str | None = None) -> mink.FrameTask:
+    """An IK task that puts a tool site of the arm (its TCP by default) at `position` with `rotation`."""
+    task = mink.FrameTask(site or tcp_site(arm), "site", position_cost=1.0, orientation_cost=1.0, lm_damping=1e-3)
     task.set_target(mink.SE3.from_rotation_and_translation(mink.SO3.from_matrix(rotation), position))
     return task
 

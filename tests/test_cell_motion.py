@@ -86,7 +86,10 @@ def test_arm_limits_are_the_model_numerics_in_chain_order(sim: mujoco.MjModel) -
     names = arm_joint_names("left")
     assert names[2] == "yumi_joint_7_l"
     for k, name in enumerate(names):
-        assert limits.velocity[k] == sim.numeric(f"max_velocity/{name}").data[0]
+        # A joint's speed: the datasheet's, or lower where it alone would move the TCP past 1.5 m/s.
+        reach = TCP_MAX_ACCELERATION / sim.numeric(f"max_acceleration/{name}").data[0]
+        assert limits.velocity[k] == pytest.approx(min(sim.numeric(f"max_velocity/{name}").data[0],
+                                                       TCP_MAX_VELOCITY / reach))
         assert limits.acceleration[k] == sim.numeric(f"max_acceleration/{name}").data[0]
         assert limits.jerk[k] == sim.numeric(f"max_jerk/{name}").data[0]
 
