@@ -26,8 +26,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
     scene = subparsers.add_parser("scene", help="export the composed cell: a rerun recording and/or MJCF")
     scene.add_argument("--layout", type=Path, default=None, help="cell layout file (default: assets/cell/layout.toml)")
-    scene.add_argument("--rrd", type=Path, metavar="FILE", help="write the static cell to this rerun recording")
-    scene.add_argument("--mjcf", type=Path, metavar="DIR", help=f"write the scene as DIR/{SCENE_MJCF_NAME}")
+    # Kept as strings: Path("") would turn an empty argument into the current directory.
+    scene.add_argument("--rrd", metavar="FILE", help="write the static cell to this rerun recording")
+    scene.add_argument("--mjcf", metavar="DIR", help=f"write the scene as DIR/{SCENE_MJCF_NAME}")
     scene.set_defaults(func=run_scene)
 
 
@@ -56,26 +57,41 @@ def run_reach(args: argparse.Namespace) -> int:
 
 
 def run_scene(args: argparse.Namespace) -> int:
-    """Write the static cell at `home` to a rerun recording and/or MJCF for MuJoCo's viewer."""
+    """Write the static cell at `home` to a rerun recording and/or MJCF for MuJoCo's viewer; both or
+    neither."""
     if args.rrd is None and args.mjcf is None:
         raise YumiCellError("nothing to write; give --rrd FILE and/or --mjcf DIR")
     import mujoco
 
-    from cell.scene import build_scene_spec
-    from twin.atomic import write_text_atomic
+    from cell.scene import ROBOT_XML, build_scene_spec
+    from twin.atomic import atomic_outputs, refuse_empty_path, validate_output
 
-    spec = build_scene_spec(_layout(args))
-    model = spec.compile()
+    layout = _layout(args)
+    inputs = [layout.path, ROBOT_XML]
+    outputs = {}
     if args.mjcf is not None:
-        target = args.mjcf / SCENE_MJCF_NAME
-        write_text_atomic(target, spec.to_xml())
-        print(f"wrote {target}")
+        refuse_empty_path(args.mjcf, "--mjcf")
+        outputs["mjcf"] = Path(args.mjcf) / SCENE_MJCF_NAME
     if args.rrd is not None:
-        from cell.rerun_scene import write_scene_recording
+        outputs["rrd"] = args.rrd
+    for option, path in outputs.items():
+        validate_output(path, inputs, f"--{option}")
 
-        data = mujoco.MjData(model)
-        mujoco.mj_resetDataKeyframe(model, data, model.key("home").id)
-        mujoco.mj_forward(model, data)
-        logged = write_scene_recording(model, data, args.rrd)
-        print(f"wrote {args.rrd} ({logged} geoms)")
+    spec = build_scene_spec(layout)
+    model = spec.compile()
+    with atomic_outputs(list(outputs.values()), inputs) as pending:
+        files = dict(zip(outputs, pending))
+        if "mjcf" in files:
+            files["mjcf"].write_text(spec.to_xml())
+        if "rrd" in files:
+            from cell.rerun_scene import write_scene_recording
+
+            data = mujoco.MjData(model)
+            mujoco.mj_resetDataKeyframe(model, data, model.key("home").id)
+            mujoco.mj_forward(model, data)
+            logged = write_scene_recording(model, data, files["rrd"])
+    if "mjcf" in outputs:
+        print(f"wrote {outputs['mjcf']}")
+    if "rrd" in outputs:
+        print(f"wrote {outputs['rrd']} ({logged} geoms)")
     return 0

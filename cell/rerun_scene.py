@@ -1,12 +1,11 @@
 """The static cell as a rerun recording: every geom at its pose, named by its body."""
 
-from pathlib import Path
-
 import mujoco
 import numpy as np
 import rerun as rr
 
-from twin.atomic import atomic_path
+from twin.atomic import PendingOutput
+from twin.rrd import write_recording
 
 APPLICATION_ID = "yumi_cell"
 # Collision geoms of the robot overlap its visual geoms; they go under their own root to be toggled.
@@ -65,12 +64,6 @@ def log_static_scene(model: mujoco.MjModel, data: mujoco.MjData, recording: rr.R
     return logged
 
 
-def write_scene_recording(model: mujoco.MjModel, data: mujoco.MjData, path: str | Path) -> int:
-    """Write the static scene to an .rrd file atomically; returns the number of geoms logged."""
-    with atomic_path(path) as tmp:
-        recording = rr.RecordingStream(APPLICATION_ID)
-        recording.save(tmp)
-        logged = log_static_scene(model, data, recording)
-        recording.flush()
-        recording.disconnect()
-    return logged
+def write_scene_recording(model: mujoco.MjModel, data: mujoco.MjData, output: PendingOutput) -> int:
+    """Write the static scene as a recording into `output`; returns the number of geoms logged."""
+    return write_recording(output, APPLICATION_ID, lambda recording: log_static_scene(model, data, recording))

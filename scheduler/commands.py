@@ -15,6 +15,7 @@ from scheduler.recording import write_learning_curves
 from scheduler.scenarios import THESIS_SCENARIOS, build_scenario
 from scheduler.schedule import format_schedule, schedule_steps
 from scheduler.strategies import STRATEGIES
+from twin.atomic import validate_output
 from twin.durations import RewardModel, read_durations, reward_model
 from twin.errors import YumiCellError
 from twin.mdp import AssemblyMDP, compile_workflow
@@ -52,6 +53,9 @@ def _plan(args: argparse.Namespace) -> int:
 
 
 def _train(args: argparse.Namespace) -> int:
+    inputs = [args.workflow, args.durations]
+    if args.rrd is not None:
+        validate_output(args.rrd, inputs, "--rrd")  # before the training, not after it
     mdp, rewards = _load(args)
     if args.seeds < 1 or args.jobs < 1:
         raise YumiCellError("--seeds and --jobs must be at least 1")
@@ -65,8 +69,8 @@ def _train(args: argparse.Namespace) -> int:
                             m=args.m, eps1=args.eps1)
     results = train_seeds(scenario.mdp, rewards, config, list(range(args.seeds)),
                           optimum.cycle_time, jobs=args.jobs)
-    if args.rrd:
-        write_learning_curves(args.rrd, results, optimum.cycle_time)
+    if args.rrd is not None:
+        write_learning_curves(args.rrd, results, optimum.cycle_time, inputs)
     median = median_episodes(results)
     phases = [r.learning_phase_time for r in results if r.learning_phase_time is not None]
     if args.json:
@@ -101,7 +105,7 @@ def _train(args: argparse.Namespace) -> int:
           f"({converged}/{len(results)} seeds converged)")
     if phases:
         print(f"mean learning phase         {np.mean(phases):.1f} s over the converged seeds")
-    if args.rrd:
+    if args.rrd is not None:
         print(f"learning curves written to  {args.rrd}")
     return 0
 

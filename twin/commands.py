@@ -3,15 +3,17 @@
 import argparse
 import json
 
-from twin.atomic import write_text_atomic
+from twin.atomic import validate_output, write_text_atomic
 from twin.mdp import compile_workflow
 
 
 def _compile(args: argparse.Namespace) -> int:
+    if args.out is not None:
+        validate_output(args.out, [args.workflow], "--out")
     mdp = compile_workflow(args.workflow)
     summary = mdp.summary()
-    if args.out:
-        write_text_atomic(args.out, json.dumps(mdp.to_json(), indent=1) + "\n")
+    if args.out is not None:
+        write_text_atomic(args.out, json.dumps(mdp.to_json(), indent=1) + "\n", [args.workflow])
     if args.json:
         print(json.dumps(summary))
         return 0
@@ -22,7 +24,7 @@ def _compile(args: argparse.Namespace) -> int:
         ("states", f"{summary['states']} (initial and absorbing included)"),
         ("actions", f"{summary['actions']} distinct action vectors"),
         ("state-action pairs", f"{summary['state_action_pairs']} admissible"),
-    ] + ([("MDP written to", args.out)] if args.out else [])
+    ] + ([("MDP written to", args.out)] if args.out is not None else [])
     for name, value in rows:
         print(f"{name:<22}{value}")
     return 0

@@ -26,3 +26,10 @@ class DurationsError(InputFileError):
 
 class InadmissibleActionError(YumiCellError):
     """An action that the MDP does not admit in the current state."""
+
+
+class OutputFileError(YumiCellError):
+    """An output that must not or cannot be written; the message names the file the user gave."""
+
+    def __init__(self, path: object, message: str) -> None:
+        super().__init__(f"{path}: {message}")
