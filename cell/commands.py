@@ -63,7 +63,7 @@ def run_scene(args: argparse.Namespace) -> int:
         raise YumiCellError("nothing to write; give --rrd FILE and/or --mjcf DIR")
     import mujoco
 
-    from cell.scene import ROBOT_XML, build_scene_spec
+    from cell.scene import ROBOT_XML, build_scene_spec, compile_scene_spec
     from twin.atomic import atomic_outputs, refuse_empty_path, validate_output
 
     layout = _layout(args)
@@ -78,7 +78,7 @@ def run_scene(args: argparse.Namespace) -> int:
         validate_output(path, inputs, f"--{option}")
 
     spec = build_scene_spec(layout)
-    model = spec.compile()
+    model = compile_scene_spec(spec, layout)
     with atomic_outputs(list(outputs.values()), inputs) as pending:
         files = dict(zip(outputs, pending))
         if "mjcf" in files:

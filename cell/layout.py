@@ -14,6 +14,15 @@ ARMS = ("right", "left")
 # The 8 pieces of the Domyos shaker 500 ml (thesis §4.2); the caps support is shaped for the caps.
 SHAKER_PIECES = ("glass", "foot", "large_cap", "small_cap", "filter", "vortex", "manual", "label")
 GEOM_TYPES = ("box", "cylinder", "capsule", "sphere")
+# Thesis table 4.2 (assets/cell/README.md, "who uses what"): the pieces each arm picks from a
+# warehouse, and the static elements it works at; each needs a target for that arm.
+ARM_PIECES = {"right": ("small_cap", "large_cap", "vortex", "label", "manual"),
+              "left": ("glass", "filter", "manual")}
+ARM_ELEMENTS = {"right": ("caps_support",), "left": ("caps_support", "hand_press", "box")}
+# The robot's base on the table: the datasheet footprint, 0.399 m deep (x) and 0.496 m wide (y),
+# centred 0.07 m behind the base origin (base_collision in assets/yumi/yumi.xml).
+ROBOT_FOOTPRINT_SIZE = np.array([0.399, 0.496])
+ROBOT_FOOTPRINT_OFFSET = np.array([-0.07, 0.0])
 
 
 class LayoutError(InputFileError):
@@ -164,6 +173,27 @@ class PiecePlacement:
 
 
 @dataclass(frozen=True)
+class Footprint:
+    """An axis-aligned rectangle on the table top; `key` is the layout key that places it."""
+
+    name: str
+    key: str
+    center: np.ndarray
+    size: np.ndarray
+
+    def overlaps(self, other: "Footprint") -> bool:
+        """Whether the two share area (touching edges do not count)."""
+        return bool(np.all(np.abs(self.center - other.center) < (self.size + other.size) / 2 - FOOTPRINT_TOLERANCE))
+
+    def within(self, other: "Footprint") -> bool:
+        return bool(np.all(np.abs(self.center - other.center) <= (other.size - self.size) / 2 + FOOTPRINT_TOLERANCE))
+
+    def __str__(self) -> str:
+        low, high = self.center - self.size / 2, self.center + self.size / 2
+        return f"x {low[0]:.3f} to {high[0]:.3f} m, y {low[1]:.3f} to {high[1]:.3f} m"
+
+
+@dataclass(frozen=True)
 class Layout:
     path: Path
     table: Table
@@ -176,6 +206,19 @@ class Layout:
     caps_support: CapsSupport
     hand_press: HandPress
     box: Box
+
+    def footprints(self) -> list[Footprint]:
+        """What stands on the table top: the robot's base, the warehouses and the static elements
+        (the human's work area is a marked zone, not an obstacle)."""
+        return [
+            Footprint("the robot's base", "robot.base", self.robot_base + ROBOT_FOOTPRINT_OFFSET,
+                      ROBOT_FOOTPRINT_SIZE),
+            *(Footprint(f"warehouses.{w.name}", f"warehouses.{w.name}.center", w.center, w.size)
+              for w in self.warehouses.values()),
+            Footprint("caps_support", "caps_support.center", self.caps_support.center, self.caps_support.size[:2]),
+            Footprint("hand_press", "hand_press.center", self.hand_press.center, self.hand_press.base_size[:2]),
+            Footprint("box", "box.center", self.box.center, self.box.size[:2]),
+        ]
 
     def piece_placements(self) -> list[PiecePlacement]:
         """Every piece of every warehouse, centred in its pocket on the plate."""
@@ -195,6 +238,13 @@ WAREHOUSE_RIM = 0.01
 POCKET_WALL_THICKNESS = 0.004
 POCKET_WALL_HEIGHT = 0.006
 WAREHOUSE_PLATE_THICKNESS = 0.01
+# Rounding allowed when footprints meet edge to edge (m).
+FOOTPRINT_TOLERANCE = 1e-9
+
+
+def _is_finite_number(value: object) -> bool:
+    # TOML has nan and inf; bool is an int to Python.
+    return not isinstance(value, bool) and isinstance(value, (int, float)) and math.isfinite(value)
 
 
 class _Section:
@@ -204,8 +254,12 @@ class _Section:
         if not isinstance(values, dict):
             raise LayoutError(path, name, "expected a table")
         self.path, self.name, self.values = path, name, values
+        # What the loader read, to refuse the rest (a typo, a table in the wrong place).
+        self.read: set[str] = set()
+        self.children: list[_Section] = []
 
     def _get(self, key: str) -> object:
+        self.read.add(key)
         if key not in self.values:
             raise LayoutError(self.path, self.name or "top level", f"missing key '{key}'")
         return self.values[key]
@@ -213,22 +267,35 @@ class _Section:
     def _fail(self, key: str, message: str) -> LayoutError:
         return LayoutError(self.path, f"{self.name}.{key}", message)
 
+    def _child(self, name: str, values: object) -> "_Section":
+        child = _Section(self.path, name, values)
+        self.children.append(child)
+        return child
+
     def section(self, key: str) -> "_Section":
-        return _Section(self.path, f"{self.name}.{key}" if self.name else key, self._get(key))
+        return self._child(f"{self.name}.{key}" if self.name else key, self._get(key))
+
+    def refuse_unknown_keys(self) -> None:
+        """After loading: a key that nothing read is an error naming it and the known ones."""
+        for key in self.values:
+            if key not in self.read:
+                raise LayoutError(self.path, f"{self.name}.{key}" if self.name else key,
+                                  f"unknown key; known here: {', '.join(sorted(self.read))}")
+        for child in self.children:
+            child.refuse_unknown_keys()
 
     def number(self, key: str, positive: bool = False) -> float:
         value = self._get(key)
-        if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
-            raise self._fail(key, f"expected a number, got {value!r}")
+        if not _is_finite_number(value):
+            raise self._fail(key, f"expected a finite number, got {value!r}")
         if positive and value <= 0:
             raise self._fail(key, f"must be positive, got {value!r}")
         return float(value)
 
     def vector(self, key: str, length: int, positive: bool = False) -> np.ndarray:
         value = self._get(key)
-        if (not isinstance(value, list) or len(value) != length
-                or any(isinstance(v, bool) or not isinstance(v, (int, float)) for v in value)):
-            raise self._fail(key, f"expected a list of {length} numbers, got {value!r}")
+        if not isinstance(value, list) or len(value) != length or not all(map(_is_finite_number, value)):
+            raise self._fail(key, f"expected a list of {length} finite numbers, got {value!r}")
         if positive and min(value) <= 0:
             raise self._fail(key, f"every entry must be positive, got {value!r}")
         return np.array(value, dtype=float)
@@ -242,11 +309,12 @@ class _Section:
 
     def tables(self, key: str, required: bool = True) -> list["_Section"]:
         if not required and key not in self.values:
+            self.read.add(key)
             return []
         value = self._get(key)
         if not isinstance(value, list):
             raise self._fail(key, "expected a list of tables")
-        return [_Section(self.path, f"{self.name}.{key}[{i}]", item) for i, item in enumerate(value)]
+        return [self._child(f"{self.name}.{key}[{i}]", item) for i, item in enumerate(value)]
 
     def targets(self) -> tuple[Target, ...]:
         return tuple(
@@ -305,7 +373,7 @@ def load_layout(path: str | Path = DEFAULT_LAYOUT) -> Layout:
     support = root.section("caps_support")
     press = root.section("hand_press")
     box = root.section("box")
-    return Layout(
+    layout = Layout(
         path=path,
         table=Table(table.number("top_height", positive=True), table.vector("center", 2),
                     table.vector("size", 3, positive=True), table.number("leg_radius", positive=True)),
@@ -325,3 +393,56 @@ def load_layout(path: str | Path = DEFAULT_LAYOUT) -> Layout:
         box=Box(box.vector("center", 2), box.vector("size", 3, positive=True),
                 box.number("wall", positive=True), box.targets()),
     )
+    root.refuse_unknown_keys()
+    _check_sizes(layout)
+    _check_footprints(layout)
+    _check_targets(layout)
+    return layout
+
+
+def _check_sizes(layout: Layout) -> None:
+    """Sizes that would give MuJoCo a geom of no or negative size."""
+    table, box = layout.table, layout.box
+    if table.size[2] >= table.top_height:
+        raise LayoutError(layout.path, "table.size", f"the top ({table.size[2]:g} m thick) must be thinner than "
+                          f"top_height ({table.top_height:g} m): the legs hold it up")
+    if 2 * box.wall >= min(box.size[:2]):
+        raise LayoutError(layout.path, "box.wall", f"a wall ({box.wall:g} m) must be thinner than half the box "
+                          f"({min(box.size[:2]) / 2:g} m)")
+
+
+def _check_footprints(layout: Layout) -> None:
+    """Everything within the table top, nothing overlapping, each piece within its pocket."""
+    table = Footprint("the table top", "table", layout.table.center, layout.table.size[:2])
+    footprints = layout.footprints()
+    for i, footprint in enumerate(footprints):
+        if not footprint.within(table):
+            raise LayoutError(layout.path, footprint.key, f"{footprint.name} ({footprint}) is not within "
+                              f"{table.name} ({table})")
+        for other in footprints[:i]:
+            if footprint.overlaps(other):
+                raise LayoutError(layout.path, footprint.key, f"{footprint.name} ({footprint}) overlaps "
+                                  f"{other.name} ({other})")
+    for warehouse in layout.warehouses.values():
+        kind = layout.pieces[warehouse.piece]
+        low, high = kind.bounds
+        extent, pocket = (high - low)[:2], warehouse.pitch - POCKET_WALL_THICKNESS
+        if np.any(extent > pocket + FOOTPRINT_TOLERANCE):
+            raise LayoutError(layout.path, f"warehouses.{warehouse.name}.pitch",
+                              f"a {kind.name} ({extent[0]:.3f} x {extent[1]:.3f} m) does not fit its pocket "
+                              f"({pocket[0]:.3f} x {pocket[1]:.3f} m: the pitch less a {POCKET_WALL_THICKNESS} m wall)")
+
+
+def _check_targets(layout: Layout) -> None:
+    """A target for every arm at every element it uses (ARM_PIECES, ARM_ELEMENTS)."""
+    for arm, pieces in ARM_PIECES.items():
+        for piece in pieces:
+            if not any(w.piece == piece and any(t.arm == arm for t in w.targets)
+                       for w in layout.warehouses.values()):
+                raise LayoutError(layout.path, "warehouses", f"no warehouse of {piece} pieces has a target for "
+                                  f"the {arm} arm, which picks them (thesis table 4.2)")
+    for arm, elements in ARM_ELEMENTS.items():
+        for element in elements:
+            if not any(t.arm == arm for t in getattr(layout, element).targets):
+                raise LayoutError(layout.path, f"{element}.targets",
+                                  f"the {arm} arm works here and needs a target (thesis table 4.2)")

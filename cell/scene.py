@@ -1,5 +1,6 @@
 """The assembly cell as a MuJoCo scene, composed with MjSpec from the robot file and the layout."""
 
+import re
 from pathlib import Path
 
 import mujoco
@@ -10,6 +11,7 @@ from cell.layout import (
     POCKET_WALL_THICKNESS,
     WAREHOUSE_PLATE_THICKNESS,
     Layout,
+    LayoutError,
     Warehouse,
     load_layout,
 )
@@ -189,6 +191,28 @@ def build_scene_spec(layout: Layout, free_pieces: bool = True) -> mujoco.MjSpec:
     return spec
 
 
+def compile_scene_spec(spec: mujoco.MjSpec, layout: Layout) -> mujoco.MjModel:
+    """Compile the cell built from `layout`.
+
+    load_layout refuses the sizes MuJoCo is known to reject; should MuJoCo still refuse the
+    scene, the layout is at fault (the robot file is fixed), so the error names the layout file
+    and the element MuJoCo names.
+    """
+    try:
+        return spec.compile()
+    except ValueError as error:
+        message = str(error).removeprefix("Error: ")
+        found = re.search(r"Element name '([^']*)', id (\d+)", message)
+        element = "scene"
+        if found and found.group(1):
+            element = f"scene element {found.group(1)}"
+        elif found and message.splitlines()[0].endswith("in geom"):
+            geom = spec.geoms[int(found.group(2))]  # unnamed: say whose geom it is
+            element = f"scene geom {found.group(2)} of body {geom.parent.name}"
+        raise LayoutError(layout.path, element, f"MuJoCo refuses the scene: {message.splitlines()[0]}") from None
+
+
 def compile_scene(layout: Layout | None = None, free_pieces: bool = True) -> mujoco.MjModel:
     """Compile the cell of `layout` (the default layout file when None)."""
-    return build_scene_spec(layout or load_layout(), free_pieces).compile()
+    layout = layout or load_layout()
+    return compile_scene_spec(build_scene_spec(layout, free_pieces), layout)

@@ -1,7 +1,9 @@
 """The cell's sub-commands and the layout file's user errors."""
 
 import argparse
+import dataclasses
 import json
+import re
 from pathlib import Path
 
 import mujoco
@@ -13,6 +15,7 @@ from cell import commands
 from cell.layout import DEFAULT_LAYOUT, LayoutError, load_layout
 from cell.rerun_scene import geom_entity_path
 from cell.scene import compile_scene
+from scheduler.cli import main
 from twin.errors import YumiCellError
 
 
@@ -101,3 +104,83 @@ def test_layout_errors_name_the_file_and_the_element(tmp_path: Path, old: str, n
 def test_a_missing_layout_file_is_a_user_error(tmp_path: Path) -> None:
     with pytest.raises(YumiCellError, match="cannot be read"):
         _run(["reach", "--layout", str(tmp_path / "nowhere.toml")])
+
+
+def _refused(path: Path, *parts: str) -> str:
+    """The one-line LayoutError of `path`, which names the file and each of `parts`."""
+    with pytest.raises(LayoutError) as error:
+        load_layout(path)
+    message = str(error.value)
+    assert message.startswith(f"{path}: ") and "\n" not in message, message
+    for part in parts:
+        assert part in message, message
+    return message
+
+
+@pytest.mark.parametrize(("old", "new", "parts"), [
+    ("size = [1.20, 1.70, 0.04]", "size = [1.20, 1.70, 0.80]", ["table.size", "top_height"]),
+    ("wall = 0.005", "wall = 0.09", ["box.wall", "half"]),
+])
+def test_sizes_that_mujoco_would_reject_are_refused_naming_the_key(tmp_path: Path, old: str, new: str,
+                                                                   parts: list[str]) -> None:
+    _refused(_broken_layout(tmp_path, old, new), *parts)
+
+
+def test_a_scene_mujoco_cannot_compile_is_a_layout_error_naming_the_geom() -> None:
+    layout = load_layout()
+    thick_top = dataclasses.replace(layout, table=dataclasses.replace(layout.table, size=np.array([1.2, 1.7, 0.8])))
+    with pytest.raises(LayoutError) as error:
+        compile_scene(thick_top)
+    assert str(error.value).startswith(f"{DEFAULT_LAYOUT}: ") and "table_leg_1" in str(error.value)
+    assert "\n" not in str(error.value)
+
+
+@pytest.mark.parametrize(("old", "new", "key"), [
+    ("center = [0.39, -0.18]", "center = [nan, -0.18]", "warehouses.small_caps.center"),
+    ("size = [0.10, 0.16, 0.03]", "size = [inf, 0.16, 0.03]", "caps_support.size"),
+    ("at = [0, 0, 0.075]", "at = [0, 0, -inf]", "box.targets[0].at"),
+])
+def test_coordinates_that_are_not_finite_are_refused(tmp_path: Path, old: str, new: str, key: str) -> None:
+    _refused(_broken_layout(tmp_path, old, new), key, "finite")
+
+
+@pytest.mark.parametrize(("old", "new", "parts"), [
+    ("center = [0.32, 0.37]", "center = [0.52, 0.30]", ["warehouses.glasses", "warehouses.filters", "overlap"]),
+    ("center = [0.25, 0.62]", "center = [0.25, 0.85]", ["box", "table top"]),
+    ("base = [0.0, 0.0]", "base = [0.15, 0.0]", ["the robot's base", "overlap"]),
+    ("center = [0.40, 0.0]", "center = [0.56, 0.0]", ["caps_support", "warehouses.manuals", "overlap"]),
+    ("pitch = [0.09, 0.09]", "pitch = [0.06, 0.09]", ["warehouses.feet.pitch", "foot", "pocket"]),
+])
+def test_elements_that_overlap_or_leave_the_table_are_refused(tmp_path: Path, old: str, new: str,
+                                                              parts: list[str]) -> None:
+    _refused(_broken_layout(tmp_path, old, new), *parts)
+
+
+@pytest.mark.parametrize(("old", "new", "parts"), [
+    ("[table]", "[warehouse.x]\npiece = \"glass\"\n\n[table]", ["warehouse: unknown", "warehouses"]),
+    ('piece = "glass"', 'piece = "glass"\ncentre = [0.3, 0.3]', ["warehouses.glasses.centre: unknown", "center"]),
+    ("at = [0, 0, 0.075], yaw = 60 }", "at = [0, 0, 0.075], yaw = 60, speed = 1 }",
+     ["box.targets[0].speed: unknown", "yaw"]),
+])
+def test_unknown_tables_and_keys_are_refused_naming_the_known_ones(tmp_path: Path, old: str, new: str,
+                                                                   parts: list[str]) -> None:
+    _refused(_broken_layout(tmp_path, old, new), *parts)
+
+
+def test_every_arm_has_a_target_at_each_element_it_uses(tmp_path: Path) -> None:
+    vortexes = 'pitch = [0.08, 0.08]\ntargets = [{ arm = "right", at = [0, 0, 0], yaw = -30 }]'
+    _refused(_broken_layout(tmp_path, vortexes, "pitch = [0.08, 0.08]"), "vortex", "right arm")
+    box_target = 'targets = [{ arm = "left", at = [0, 0, 0.075], yaw = 60 }]'
+    _refused(_broken_layout(tmp_path, box_target, ""), "box.targets", "left arm")
+
+
+def test_reach_refuses_a_layout_without_targets(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    # One-line lists of targets, and lists over several lines.
+    without = re.sub(r"^targets = (\[\{.*|\[\n(  .*\n)*\])\n", "", DEFAULT_LAYOUT.read_text(encoding="utf-8"),
+                     flags=re.MULTILINE)
+    assert not re.search(r"^targets", without, flags=re.MULTILINE)
+    path = tmp_path / "layout.toml"
+    path.write_text(without, encoding="utf-8")
+    assert main(["reach", "--layout", str(path)]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and str(path) in err and "target" in err, err

@@ -6,7 +6,7 @@ import mujoco
 import numpy as np
 import pytest
 
-from cell.layout import SHAKER_PIECES, load_layout
+from cell.layout import ROBOT_FOOTPRINT_OFFSET, ROBOT_FOOTPRINT_SIZE, SHAKER_PIECES, load_layout
 from cell.scene import compile_scene
 
 HOLD_SECONDS = 10.0
@@ -48,6 +48,12 @@ def test_robot_stands_on_the_table(model: mujoco.MjModel, layout) -> None:
     assert data.body("yumi_body").xpos[2] == pytest.approx(layout.table.top_height)
     top = model.geom("table_top")
     assert data.geom_xpos[top.id][2] + model.geom_size[top.id][2] == pytest.approx(layout.table.top_height)
+
+
+def test_the_layouts_robot_footprint_is_the_models_base(model: mujoco.MjModel) -> None:
+    base = model.geom("base_collision")
+    np.testing.assert_allclose(2 * model.geom_size[base.id][:2], ROBOT_FOOTPRINT_SIZE)
+    np.testing.assert_allclose(model.geom_pos[base.id][:2], ROBOT_FOOTPRINT_OFFSET)
 
 
 def test_warehouses_are_on_the_side_of_the_arm_that_uses_them(layout) -> None:
