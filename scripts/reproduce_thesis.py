@@ -23,7 +23,7 @@ from scheduler.policy_iteration import reference_optimum  # noqa: E402
 from scheduler.scenarios import THESIS_SCENARIOS, build_scenario  # noqa: E402
 from scheduler.schedule import format_schedule  # noqa: E402
 from scheduler.strategies import ALPHA_TRENDS, EPSILON_TRENDS, EXPONENTIAL_RATE  # noqa: E402
-from twin.atomic import write_text_atomic  # noqa: E402
+from twin.atomic import validate_output, write_text_atomic  # noqa: E402
 from twin.durations import read_durations, reward_model  # noqa: E402
 from twin.mdp import compile_workflow  # noqa: E402
 
@@ -217,6 +217,7 @@ def main() -> int:
     parser.add_argument("--jobs", type=int, default=2)
     parser.add_argument("--out", default=str(ROOT / "docs/results.md"))
     args = parser.parse_args()
+    validate_output(args.out, [SHAKER, DURATIONS], "--out")  # before minutes of runs, not after
     study = Study(args.seeds, args.jobs)
     scenarios, full_mdp_runs = scenario_tables(study)
     lines = [
@@ -240,7 +241,7 @@ def main() -> int:
         f"k = {EXPONENTIAL_RATE:g}; episodes per run: Q-learning {DEFAULT_EPISODES['q-learning']}, "
         f"Delayed Q-learning {DEFAULT_EPISODES['delayed-q']}._",
     ]
-    write_text_atomic(args.out, "\n".join(lines) + "\n")
+    write_text_atomic(args.out, "\n".join(lines) + "\n", [SHAKER, DURATIONS])
     print(f"wrote {args.out}", file=sys.stderr)
     return 0
 
