@@ -39,11 +39,14 @@ def test_each_arm_has_seven_hinges_with_datasheet_limits(model: mujoco.MjModel, 
     assert len(arm_hinges) == 7
 
 
+JOINT_ACTUATORS = 16  # then the two vacuum pads
+
+
 def test_every_joint_has_a_position_actuator(model: mujoco.MjModel) -> None:
-    driven = {model.joint(model.actuator_trnid[a, 0]).name for a in range(model.nu)}
+    driven = {model.joint(model.actuator_trnid[a, 0]).name for a in range(JOINT_ACTUATORS)}
     expected = {f"yumi_joint_{axis}_{side}" for axis in range(1, 8) for side in "rl"}
     assert driven == expected | {"gripper_r_joint", "gripper_l_joint"}
-    for a in range(model.nu):
+    for a in range(JOINT_ACTUATORS):
         assert model.actuator_gaintype[a] == mujoco.mjtGain.mjGAIN_FIXED
         np.testing.assert_allclose(model.actuator_ctrlrange[a], model.jnt_range[model.actuator_trnid[a, 0]])
 
@@ -109,8 +112,8 @@ def test_servos_track_a_timed_move_without_overshoot(model: mujoco.MjModel, join
 
 
 def test_every_servo_is_well_damped(model: mujoco.MjModel) -> None:
-    """A small step on each actuator settles with under 5 % overshoot (no oscillation)."""
-    for actuator in range(model.nu):
+    """A small step on each joint actuator settles with under 5 % overshoot (no oscillation)."""
+    for actuator in range(JOINT_ACTUATORS):
         data = mujoco.MjData(model)
         mujoco.mj_resetDataKeyframe(model, data, model.key("home").id)
         joint = model.actuator_trnid[actuator, 0]
@@ -123,3 +126,19 @@ def test_every_servo_is_well_damped(model: mujoco.MjModel) -> None:
             overshoot = max(overshoot, (data.qpos[model.jnt_qposadr[joint]] - goal) / step)
         assert overshoot < 0.05, model.actuator(actuator).name
         assert data.qpos[model.jnt_qposadr[joint]] == pytest.approx(goal, abs=1e-5)
+
+
+@pytest.mark.parametrize("side", ["r", "l"])
+def test_vacuum_pad_beside_the_fingers(model: mujoco.MjModel, side: str) -> None:
+    actuator = model.actuator(f"vacuum_{side}")
+    assert actuator.id >= JOINT_ACTUATORS
+    assert model.actuator_trntype[actuator.id] == mujoco.mjtTrn.mjTRN_BODY
+    assert model.body(actuator.trnid[0]).name == f"gripper_{side}_vacuum"
+    np.testing.assert_allclose(actuator.ctrlrange, [0.0, 1.0])
+    data = mujoco.MjData(model)
+    mujoco.mj_resetDataKeyframe(model, data, model.key("home").id)
+    mujoco.mj_forward(model, data)
+    tcp, pad = data.site(f"tcp_{side}"), data.site(f"vacuum_{side}")
+    offset = pad.xmat.reshape(3, 3).T @ (pad.xpos - tcp.xpos)  # in the tool frame
+    np.testing.assert_allclose(offset, [0.0, 0.04, 0.0077], atol=1e-4)
+    np.testing.assert_allclose(pad.xmat, tcp.xmat, atol=1e-9)  # tool z out of the pad, like the TCP

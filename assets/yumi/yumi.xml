@@ -46,6 +46,19 @@
         <default class="collision_body"><geom type="box" contype="1" conaffinity="7"/></default>
         <default class="collision_r"><geom contype="2" conaffinity="5"/></default>
         <default class="collision_l"><geom contype="4" conaffinity="3"/></default>
+        <!-- Fingers and vacuum pads: stiff contacts (solref 4 ms, critically damped; solimp
+             0.99-0.999 within 1 mm), measured to hold a 4 g piece with 0.5 mm penetration where
+             the defaults let the fingers sink through it (shared/facts/physics.md). -->
+        <default class="grip_r">
+          <geom contype="2" conaffinity="5" solref="0.004 1" solimp="0.99 0.999 0.001 0.5 2"/>
+          <default class="finger_r"/>
+          <default class="pad_r"/>
+        </default>
+        <default class="grip_l">
+          <geom contype="4" conaffinity="3" solref="0.004 1" solimp="0.99 0.999 0.001 0.5 2"/>
+          <default class="finger_l"/>
+          <default class="pad_l"/>
+        </default>
       </default>
     </default>
   </default>
@@ -105,15 +118,23 @@
                       <geom class="visual_gripper" type="cylinder" pos="0 0 0.004" size="0.03 0.004"/>
                       <geom class="collision_r" type="box" pos="0 0 0.042" size="0.04 0.03 0.042" mass="0.3"/>
                       <site name="tcp_r" pos="0 0 0.136"/>
+                      <!-- Vacuum module beside the fingers: stem on the housing, pad 8 mm past the fingertips. -->
+                      <geom class="visual_gripper" type="cylinder" pos="0 0.036 0.1039" size="0.006 0.0338"/>
+                      <geom class="collision_r" type="cylinder" pos="0 0.036 0.1039" size="0.006 0.0338" mass="0.02"/>
+                      <body name="gripper_r_vacuum" pos="0 0.04 0.1407" gravcomp="1">
+                        <geom class="visual_gripper" type="cylinder" size="0.01 0.003" rgba="0.1 0.1 0.1 1"/>
+                        <geom class="pad_r" name="gripper_r_vacuum_pad" type="cylinder" size="0.01 0.003" mass="0.005"/>
+                        <site name="vacuum_r" pos="0 0 0.003"/>
+                      </body>
                       <body name="gripper_r_finger_r" pos="0 -0.0065 0.0837" gravcomp="1">
                         <joint name="gripper_r_joint" class="finger"/>
                         <geom class="visual_finger" type="box" pos="-0.005 0 0.026" size="0.005 0.009 0.026"/>
-                        <geom class="collision_r" type="box" pos="-0.005 0 0.026" size="0.005 0.009 0.026" mass="0.025"/>
+                        <geom class="finger_r" type="box" pos="-0.005 0 0.026" size="0.005 0.009 0.026" mass="0.025"/>
                       </body>
                       <body name="gripper_r_finger_l" pos="0 0.0065 0.0837" euler="0 0 3.14159265359" gravcomp="1">
                         <joint name="gripper_r_joint_m" class="finger"/>
                         <geom class="visual_finger" type="box" pos="-0.005 0 0.026" size="0.005 0.009 0.026"/>
-                        <geom class="collision_r" type="box" pos="-0.005 0 0.026" size="0.005 0.009 0.026" mass="0.025"/>
+                        <geom class="finger_r" type="box" pos="-0.005 0 0.026" size="0.005 0.009 0.026" mass="0.025"/>
                       </body>
                     </body>
                   </body>
@@ -162,15 +183,23 @@
                       <geom class="visual_gripper" type="cylinder" pos="0 0 0.004" size="0.03 0.004"/>
                       <geom class="collision_l" type="box" pos="0 0 0.042" size="0.04 0.03 0.042" mass="0.3"/>
                       <site name="tcp_l" pos="0 0 0.136"/>
+                      <!-- Vacuum module beside the fingers: stem on the housing, pad 8 mm past the fingertips. -->
+                      <geom class="visual_gripper" type="cylinder" pos="0 0.036 0.1039" size="0.006 0.0338"/>
+                      <geom class="collision_l" type="cylinder" pos="0 0.036 0.1039" size="0.006 0.0338" mass="0.02"/>
+                      <body name="gripper_l_vacuum" pos="0 0.04 0.1407" gravcomp="1">
+                        <geom class="visual_gripper" type="cylinder" size="0.01 0.003" rgba="0.1 0.1 0.1 1"/>
+                        <geom class="pad_l" name="gripper_l_vacuum_pad" type="cylinder" size="0.01 0.003" mass="0.005"/>
+                        <site name="vacuum_l" pos="0 0 0.003"/>
+                      </body>
                       <body name="gripper_l_finger_r" pos="0 -0.0065 0.0837" gravcomp="1">
                         <joint name="gripper_l_joint" class="finger"/>
                         <geom class="visual_finger" type="box" pos="-0.005 0 0.026" size="0.005 0.009 0.026"/>
-                        <geom class="collision_l" type="box" pos="-0.005 0 0.026" size="0.005 0.009 0.026" mass="0.025"/>
+                        <geom class="finger_l" type="box" pos="-0.005 0 0.026" size="0.005 0.009 0.026" mass="0.025"/>
                       </body>
                       <body name="gripper_l_finger_l" pos="0 0.0065 0.0837" euler="0 0 3.14159265359" gravcomp="1">
                         <joint name="gripper_l_joint_m" class="finger"/>
                         <geom class="visual_finger" type="box" pos="-0.005 0 0.026" size="0.005 0.009 0.026"/>
-                        <geom class="collision_l" type="box" pos="-0.005 0 0.026" size="0.005 0.009 0.026" mass="0.025"/>
+                        <geom class="finger_l" type="box" pos="-0.005 0 0.026" size="0.005 0.009 0.026" mass="0.025"/>
                       </body>
                     </body>
                   </body>
@@ -213,6 +242,10 @@
     <position name="yumi_joint_5_l" joint="yumi_joint_5_l" class="wrist"/>
     <position name="yumi_joint_6_l" joint="yumi_joint_6_l" class="wrist"/>
     <position name="gripper_l" joint="gripper_l_joint" class="finger"/>
+    <!-- Vacuum: ctrl 0 off, 1 on; gain = holding force in N (README: Vacuum). Appended after the
+         16 joint actuators so that ctrl[:16] stays the joints and fingers. -->
+    <adhesion name="vacuum_r" body="gripper_r_vacuum" ctrlrange="0 1" gain="10"/>
+    <adhesion name="vacuum_l" body="gripper_l_vacuum" ctrlrange="0 1" gain="10"/>
   </actuator>
 
   <!-- Datasheet speed limits (rad/s, m/s for a finger); MuJoCo has no joint speed attribute,
@@ -236,17 +269,18 @@
     <numeric name="max_velocity/gripper_l_joint" data="0.025"/>
   </custom>
 
+  <!-- ctrl order: the 16 joint and finger actuators, then vacuum_r, vacuum_l (off). -->
   <!-- qpos order: right joints 1 2 7 3 4 5 6, right fingers, left joints 1 2 7 3 4 5 6, left fingers. -->
   <keyframe>
     <key name="calc"
          qpos="0 -2.2689 -2.3562 0.5236 0 0.6981 0  0 0
                0 -2.2689 2.3562 0.5236 0 0.6981 0  0 0"
          ctrl="0 -2.2689 -2.3562 0.5236 0 0.6981 0  0
-               0 -2.2689 2.3562 0.5236 0 0.6981 0  0"/>
+               0 -2.2689 2.3562 0.5236 0 0.6981 0  0  0 0"/>
     <key name="home"
          qpos="0.7 -1.7 -0.8 1.0 -2.2 1.0 0.0  0.0125 0.0125
                -0.7 -1.7 0.8 1.0 2.2 1.0 0.0  0.0125 0.0125"
          ctrl="0.7 -1.7 -0.8 1.0 -2.2 1.0 0.0  0.0125
-               -0.7 -1.7 0.8 1.0 2.2 1.0 0.0  0.0125"/>
+               -0.7 -1.7 0.8 1.0 2.2 1.0 0.0  0.0125  0 0"/>
   </keyframe>
 </mujoco>
