@@ -14,6 +14,9 @@ ARMS = ("right", "left")
 # The 8 pieces of the Domyos shaker 500 ml (thesis §4.2); the caps support is shaped for the caps.
 SHAKER_PIECES = ("glass", "foot", "large_cap", "small_cap", "filter", "vortex", "manual", "label")
 GEOM_TYPES = ("box", "cylinder", "capsule", "sphere")
+# A ring is written as one entry and built from box segments around the piece's z axis.
+RING = "ring"
+TOOLS = ("tcp", "vacuum")
 
 
 class LayoutError(InputFileError):
@@ -25,11 +28,13 @@ class LayoutError(InputFileError):
 
 @dataclass(frozen=True)
 class Target:
-    """A grasp or press pose: the TCP at `at` from an element's reference point, tool pointing down."""
+    """A grasp or press pose: the tool's site (`tcp` or `vacuum`) at `at` from an element's reference
+    point, tool pointing down."""
 
     arm: str
     at: np.ndarray
     yaw_deg: float
+    tool: str = "tcp"
 
 
 @dataclass(frozen=True)
@@ -38,6 +43,23 @@ class PieceGeom:
     size: tuple[float, ...]
     pos: np.ndarray
     mass: float
+    yaw: float = 0.0  # rad about the piece's z (ring segments)
+
+
+@dataclass(frozen=True)
+class Thread:
+    """A thread on a piece: `pos` where the mating piece's face ends up, `inward` (+1/-1) the sign of
+    the piece's z that points into the thread, `pitch` in m per turn, `turns` to screw it home."""
+
+    name: str
+    pos: np.ndarray
+    inward: int
+    pitch: float
+    turns: float
+
+    @property
+    def travel(self) -> float:
+        return self.pitch * self.turns
 
 
 @dataclass(frozen=True)
@@ -47,11 +69,15 @@ class PieceKind:
     name: str
     rgba: tuple[float, float, float, float]
     geoms: tuple[PieceGeom, ...]
+    sites: dict[str, np.ndarray]
+    thread: Thread | None = None
 
     def half_extents(self, geom: PieceGeom) -> np.ndarray:
         """Axis-aligned half extents of one primitive."""
         if geom.type == "box":
-            return np.array(geom.size[:3])
+            c, s = abs(np.cos(geom.yaw)), abs(np.sin(geom.yaw))
+            hx, hy, hz = geom.size[:3]
+            return np.array([c * hx + s * hy, s * hx + c * hy, hz])
         if geom.type == "sphere":
             return np.full(3, geom.size[0])
         radius, half_length = geom.size[0], geom.size[1]
@@ -123,6 +149,8 @@ class HandPress:
     column_height: float
     lever_length: float
     knob_radius: float
+    ram_travel: float
+    pinion_radius: float
     targets: tuple[Target, ...]
 
     def knob_center(self, table_top: float) -> np.ndarray:
@@ -250,21 +278,51 @@ class _Section:
 
     def targets(self) -> tuple[Target, ...]:
         return tuple(
-            Target(arm=t.text("arm", ARMS), at=t.vector("at", 3), yaw_deg=t.number("yaw"))
+            Target(arm=t.text("arm", ARMS), at=t.vector("at", 3), yaw_deg=t.number("yaw"),
+                   tool=t.text("tool", TOOLS) if "tool" in t.values else "tcp")
             for t in self.tables("targets", required=False)
         )
+
+
+def _ring_segments(geom: _Section) -> list[PieceGeom]:
+    """A ring (inner radius, outer radius, half-height) as `segments` boxes around z; each box
+    reaches the outer circle, so the wall has no gaps."""
+    inner, outer, half_height = geom.vector("size", 3, positive=True)
+    if inner >= outer:
+        raise geom._fail("size", "a ring's inner radius must be below its outer radius")
+    count = int(geom.number("segments", positive=True))
+    center, mass = geom.vector("pos", 3), geom.number("mass", positive=True)
+    radius, half_width = (inner + outer) / 2, outer * math.tan(math.pi / count)
+    segments = []
+    for k in range(count):
+        angle = 2 * math.pi * k / count
+        pos = center + radius * np.array([math.cos(angle), math.sin(angle), 0.0])
+        segments.append(PieceGeom("box", ((outer - inner) / 2, half_width, half_height), pos, mass / count, angle))
+    return segments
 
 
 def _piece(section: _Section, name: str) -> PieceKind:
     geoms = []
     for geom in section.tables("geoms"):
-        kind = geom.text("type", GEOM_TYPES)
+        kind = geom.text("type", (*GEOM_TYPES, RING))
+        if kind == RING:
+            geoms.extend(_ring_segments(geom))
+            continue
         size_length = {"box": 3, "sphere": 1}.get(kind, 2)
         geoms.append(PieceGeom(kind, tuple(geom.vector("size", size_length, positive=True)),
                                geom.vector("pos", 3), geom.number("mass", positive=True)))
     if not geoms:
         raise LayoutError(section.path, f"{section.name}.geoms", "a piece needs at least one geom")
-    return PieceKind(name, tuple(section.vector("rgba", 4)), tuple(geoms))
+    sites = {site.text("name"): site.vector("pos", 3) for site in section.tables("sites", required=False)}
+    thread = None
+    if "thread" in section.values:
+        t = section.section("thread")
+        inward = t.number("inward")
+        if inward not in (1.0, -1.0):
+            raise LayoutError(section.path, f"{t.name}.inward", "must be 1 or -1")
+        thread = Thread(t.text("name"), t.vector("pos", 3), int(inward), t.number("pitch", positive=True),
+                        t.number("turns", positive=True))
+    return PieceKind(name, tuple(section.vector("rgba", 4)), tuple(geoms), sites, thread)
 
 
 def _warehouse(section: _Section, name: str, pieces: dict[str, PieceKind]) -> Warehouse:
@@ -321,7 +379,9 @@ def load_layout(path: str | Path = DEFAULT_LAYOUT) -> Layout:
         hand_press=HandPress(press.vector("center", 2), press.vector("base_size", 3, positive=True),
                              press.number("column_height", positive=True),
                              press.number("lever_length", positive=True),
-                             press.number("knob_radius", positive=True), press.targets()),
+                             press.number("knob_radius", positive=True),
+                             press.number("ram_travel", positive=True),
+                             press.number("pinion_radius", positive=True), press.targets()),
         box=Box(box.vector("center", 2), box.vector("size", 3, positive=True),
                 box.number("wall", positive=True), box.targets()),
     )

@@ -51,6 +51,12 @@ class ReachTarget:
     yaw_deg: float
     touched_body: str
     near_body: str | None = None
+    tool: str = "tcp"
+
+    @property
+    def site(self) -> str:
+        """The gripper site brought to the pose: the fingers' tip or the vacuum pad's face."""
+        return f"{self.tool}_{SIDE[self.arm]}"
 
     @property
     def rotation(self) -> np.ndarray:
@@ -88,7 +94,8 @@ def reach_targets(layout: Layout) -> list[ReachTarget]:
     targets = []
 
     def add(target: Target, name: str, reference: np.ndarray, touched: str, near: str | None = None) -> None:
-        targets.append(ReachTarget(target.arm, name, reference + target.at, target.yaw_deg, touched, near))
+        targets.append(ReachTarget(target.arm, name, reference + target.at, target.yaw_deg, touched, near,
+                                   target.tool))
 
     placements = layout.piece_placements()
     for warehouse in layout.warehouses.values():
@@ -104,7 +111,7 @@ def reach_targets(layout: Layout) -> list[ReachTarget]:
     press = layout.hand_press
     knob_top = press.knob_center(top) + np.array([0.0, 0.0, press.knob_radius])
     for target in press.targets:
-        add(target, "hand_press", knob_top, "hand_press")
+        add(target, "hand_press", knob_top, "hand_press_lever")
     box = layout.box
     for target in box.targets:
         add(target, "box", np.array([*box.center, top + box.size[2]]), "box")
@@ -160,7 +167,7 @@ class ReachSolver:
         arm_dofs = {model.jnt_dofadr[j] for j in self._arm_joints(model, target.arm)}
         # The other arm and the fingers stay where home put them.
         freeze = mink.DofFreezingTask(model, dof_indices=[d for d in range(model.nv) if d not in arm_dofs])
-        frame = mink.FrameTask(f"tcp_{SIDE[target.arm]}", "site", position_cost=1.0, orientation_cost=1.0,
+        frame = mink.FrameTask(target.site, "site", position_cost=1.0, orientation_cost=1.0,
                                lm_damping=1e-3)
         frame.set_target(mink.SE3.from_rotation_and_translation(mink.SO3.from_matrix(target.rotation),
                                                                 target.position))
@@ -187,7 +194,7 @@ class ReachSolver:
         mujoco.mj_resetDataKeyframe(model, data, self.home_key)
         data.qpos[:robot_qpos.size] = robot_qpos  # the robot's joints come first in both models
         mujoco.mj_forward(model, data)
-        site = data.site(f"tcp_{SIDE[target.arm]}")
+        site = data.site(target.site)
         position_error = np.linalg.norm(site.xpos - target.position)
         relative = target.rotation.T @ site.xmat.reshape(3, 3)
         orientation_error = np.arccos(np.clip((np.trace(relative) - 1) / 2, -1.0, 1.0))

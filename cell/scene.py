@@ -10,6 +10,7 @@ from cell.layout import (
     POCKET_WALL_THICKNESS,
     WAREHOUSE_PLATE_THICKNESS,
     Layout,
+    Thread,
     Warehouse,
     load_layout,
 )
@@ -20,6 +21,36 @@ ROBOT_XML = Path(__file__).resolve().parents[1] / "assets" / "yumi" / "yumi.xml"
 CELL_CONTYPE, CELL_CONAFFINITY = 1, 7
 # Polypropylene on 3D-printed PLA and on the gripper: a dry plastic contact.
 PIECE_FRICTION = (0.6, 0.01, 0.0005)
+# Stiff contacts on pieces and on every cell surface a piece rests on or is pressed on: a 4 ms
+# critically damped spring reaching 0.99-0.999 impedance within 1 mm. With MuJoCo's defaults a 4 g
+# piece sank 2-3 mm under 10 N of finger force; with these, 0.5 mm (shared/facts/physics.md).
+STIFF_SOLREF = (0.004, 1.0)
+STIFF_SOLIMP = (0.99, 0.999, 0.001, 0.5, 2.0)
+# Elliptic friction cones with impratio 10 stopped a held piece creeping out of the fingers
+# (0.07 mm/s with the pyramidal default) at no measurable cost (physics.md).
+IMPRATIO = 10.0
+# Mechanisms' equalities (threads, press rack): stiff, or the coupling yields under the screwing torque.
+COUPLING_SOLREF = (0.004, 1.0)
+COUPLING_SOLIMP = (0.99, 0.999, 0.001, 0.5, 2.0)
+# Slide armature of a thread (kg): below it the coupled hinge/slide pair is too light to integrate
+# stably at 2 ms (physics.md); hinge damping stands for the thread's friction (assumed).
+THREAD_SLIDE_ARMATURE = 0.05
+THREAD_TURN_DAMPING = 0.002
+THREAD_CARRIER_MASS = 0.001
+# Which piece presses into / onto which, per product (thesis table 4.1): (child, parent) warehouses.
+SNAP_FITS = (
+    ("filters", "large_caps"),      # Press_Filter
+    ("vortexes", "filters"),        # Press_Vortex
+    ("glasses", "feet"),            # Press_Glass
+    ("labels", "manuals"),          # Manual_ready
+    ("human_labels", "manuals"),    # Manual_ready by the human
+)
+# Which piece screws onto which piece's thread (Screw_C1, Screw_C2): (child, parent) warehouses.
+THREADED = (("small_caps", "large_caps"), ("large_caps", "glasses"))
+# Hand press: lever and ram masses (steel, assumed), return spring of the lever.
+LEVER_MASS, KNOB_MASS, RAM_MASS = 0.15, 0.03, 0.2
+LEVER_SPRING_NM_PER_RAD = 0.5
+LEVER_SPRING_PRELOAD_RAD = 1.0  # springref this far above the rest stop: 0.5 N m holds it up
 GEOM_TYPES = {
     "box": mujoco.mjtGeom.mjGEOM_BOX,
     "cylinder": mujoco.mjtGeom.mjGEOM_CYLINDER,
@@ -44,14 +75,32 @@ def _padded(values: object) -> list[float]:
     return size + [0.0] * (3 - len(size))
 
 
+def snap_name(cell: int, child: str, parent: str) -> str:
+    """The weld equality of a press fit: `child` warehouse's piece of product `cell` on `parent`'s."""
+    return f"snap_{cell}_{child}_{parent}"
+
+
+def screw_name(cell: int, child: str, parent: str) -> str:
+    """The weld equality that engages `child`'s piece on the thread of `parent`'s piece."""
+    return f"screw_{cell}_{child}_{parent}"
+
+
+def leash_name(cell: int) -> str:
+    """The tendon from the small cap to the leash's end of the large cap of product `cell`."""
+    return f"leash_{cell}"
+
+
 def _static_geom(body: mujoco.MjsBody, name: str, kind: str, pos: object, size: object,
-                 color: str, collides: bool = True, quat: object = (1.0, 0.0, 0.0, 0.0)) -> None:
-    body.add_geom(
+                 color: str, collides: bool = True, quat: object = (1.0, 0.0, 0.0, 0.0),
+                 mass: float | None = None) -> None:
+    geom = body.add_geom(
         name=name, type=GEOM_TYPES[kind], pos=[float(v) for v in pos], size=_padded(size),
         quat=[float(v) for v in quat], rgba=COLORS[color],
         contype=CELL_CONTYPE if collides else 0, conaffinity=CELL_CONAFFINITY if collides else 0,
-        group=0 if collides else 1,
+        group=0 if collides else 1, solref=STIFF_SOLREF, solimp=STIFF_SOLIMP,
     )
+    if mass is not None:
+        geom.mass = mass
 
 
 def _add_surroundings(spec: mujoco.MjSpec) -> None:
@@ -112,7 +161,9 @@ def _add_caps_support(spec: mujoco.MjSpec, layout: Layout) -> None:
                      [radius, 0.002], "support")
 
 
-def _add_hand_press(spec: mujoco.MjSpec, layout: Layout) -> None:
+def _add_hand_press(spec: mujoco.MjSpec, layout: Layout, movable: bool) -> None:
+    """Base, column and head (static); a lever on a hinge at the head with the knob at its end; a
+    ram on a vertical slide, geared to the lever (rack and pinion) by a joint equality."""
     press = layout.hand_press
     top = layout.table.top_height
     body = spec.worldbody.add_body(name="hand_press", pos=[*press.center, top])
@@ -125,12 +176,38 @@ def _add_hand_press(spec: mujoco.MjSpec, layout: Layout) -> None:
     head_z = bz + press.column_height - 0.03
     _static_geom(body, "hand_press_head", "box", [column_x / 2, 0, head_z], [column_x / 2 + column, 0.025, 0.03],
                  "metal")
-    _static_geom(body, "hand_press_ram", "cylinder", [0, 0, head_z - 0.06], [0.012, 0.03], "metal")
     knob = press.knob_center(top) - np.array([*press.center, top])
-    # The lever: a capsule turned from z onto x, from the press axis to the knob.
-    _static_geom(body, "hand_press_lever", "capsule", [knob[0] / 2, 0, knob[2]],
-                 [0.008, abs(knob[0]) / 2], "metal", quat=[np.sqrt(0.5), 0, np.sqrt(0.5), 0])
-    _static_geom(body, "hand_press_knob", "sphere", knob, [press.knob_radius], "knob")
+    lever_angle = press.ram_travel / press.pinion_radius
+    # The lever turns about -y so that a positive angle takes the knob (at -x) down.
+    lever = body.add_body(name="hand_press_lever", pos=[0, 0, knob[2]])
+    if movable:
+        lever.add_joint(name="hand_press_lever_hinge", type=mujoco.mjtJoint.mjJNT_HINGE, axis=[0, -1, 0],
+                        range=[0, lever_angle], stiffness=LEVER_SPRING_NM_PER_RAD,
+                        springref=-LEVER_SPRING_PRELOAD_RAD, damping=0.05, armature=0.001)
+    # A capsule turned from z onto x, from the press axis to the knob.
+    _static_geom(lever, "hand_press_lever_bar", "capsule", [knob[0] / 2, 0, 0],
+                 [0.008, abs(knob[0]) / 2], "metal", quat=[np.sqrt(0.5), 0, np.sqrt(0.5), 0], mass=LEVER_MASS)
+    _static_geom(lever, "hand_press_knob", "sphere", [knob[0], 0, 0], [press.knob_radius], "knob", mass=KNOB_MASS)
+    # Ram at rest: its plate 15 mm above the rim of a glass standing on a foot on the base.
+    piece_stack = layout.pieces["foot"].height + layout.pieces["glass"].height
+    ram_bottom = bz + piece_stack + press.ram_travel / 2
+    ram = body.add_body(name="hand_press_ram", pos=[0, 0, ram_bottom])
+    if movable:
+        ram.add_joint(name="hand_press_ram_slide", type=mujoco.mjtJoint.mjJNT_SLIDE, axis=[0, 0, -1],
+                      range=[0, press.ram_travel], damping=5.0)
+    rod_length = head_z - ram_bottom
+    _static_geom(ram, "hand_press_ram_rod", "cylinder", [0, 0, rod_length / 2], [0.012, rod_length / 2], "metal",
+                 mass=RAM_MASS * 0.7)
+    _static_geom(ram, "hand_press_ram_plate", "cylinder", [0, 0, 0.003], [0.04, 0.003], "metal", mass=RAM_MASS * 0.3)
+    # The lever and the ram run inside the head; a static parent does not filter its children's contacts.
+    for first, second in (("hand_press_lever", "hand_press_ram"), ("hand_press_lever", "hand_press"),
+                          ("hand_press_ram", "hand_press")):
+        spec.add_exclude(bodyname1=first, bodyname2=second)
+    if not movable:
+        return
+    spec.add_equality(name="hand_press_rack", type=mujoco.mjtEq.mjEQ_JOINT, name1="hand_press_ram_slide",
+                      name2="hand_press_lever_hinge", data=[0, press.pinion_radius] + [0.0] * 10,
+                      solref=COUPLING_SOLREF, solimp=COUPLING_SOLIMP)
 
 
 def _add_box(spec: mujoco.MjSpec, layout: Layout) -> None:
@@ -148,8 +225,30 @@ def _add_box(spec: mujoco.MjSpec, layout: Layout) -> None:
         _static_geom(body, name, "box", pos, size, "cardboard")
 
 
+def _yaw_quat(yaw: float) -> list[float]:
+    return [float(np.cos(yaw / 2)), 0.0, 0.0, float(np.sin(yaw / 2))]
+
+
+def _add_thread_carrier(piece: mujoco.MjsBody, name: str, thread: Thread) -> list[float]:
+    """A light body on the thread's axis: a hinge and a slide along its z (into the piece),
+    coupled by the pitch. At the slide's end its origin is at `thread.pos`. Returns its qpos (both 0)."""
+    flip = [1.0, 0.0, 0.0, 0.0] if thread.inward > 0 else [0.0, 1.0, 0.0, 0.0]
+    start = thread.pos - thread.inward * thread.travel * np.array([0.0, 0.0, 1.0])
+    carrier = piece.add_body(name=name, pos=start.tolist(), quat=flip)
+    # Its mass and inertia, as a non-colliding sphere (an MJCF export keeps a geom's mass).
+    carrier.add_geom(name=f"{name}_inertia", type=mujoco.mjtGeom.mjGEOM_SPHERE, size=[0.005, 0, 0],
+                     mass=THREAD_CARRIER_MASS, contype=0, conaffinity=0, group=4)
+    turns = 2 * np.pi * thread.turns
+    carrier.add_joint(name=f"{name}_turn", type=mujoco.mjtJoint.mjJNT_HINGE, axis=[0, 0, 1], range=[0, turns],
+                      damping=THREAD_TURN_DAMPING, armature=1e-6)
+    carrier.add_joint(name=f"{name}_advance", type=mujoco.mjtJoint.mjJNT_SLIDE, axis=[0, 0, 1],
+                      range=[0, thread.travel], armature=THREAD_SLIDE_ARMATURE)
+    return [0.0, 0.0]
+
+
 def _add_pieces(spec: mujoco.MjSpec, layout: Layout, free_pieces: bool) -> np.ndarray:
-    """One piece per warehouse cell; returns their qpos (position, unit quaternion) when free."""
+    """One piece per warehouse cell; returns their qpos (position, unit quaternion, thread carriers)
+    when free."""
     qpos = []
     for placement in layout.piece_placements():
         body = spec.worldbody.add_body(name=placement.body, pos=placement.pos.tolist())
@@ -159,20 +258,61 @@ def _add_pieces(spec: mujoco.MjSpec, layout: Layout, free_pieces: bool) -> np.nd
         for index, geom in enumerate(placement.kind.geoms):
             body.add_geom(
                 name=f"{placement.body}_geom_{index}", type=GEOM_TYPES[geom.type], size=_padded(geom.size),
-                pos=geom.pos.tolist(), mass=geom.mass, rgba=placement.kind.rgba,
+                pos=geom.pos.tolist(), quat=_yaw_quat(geom.yaw), mass=geom.mass, rgba=placement.kind.rgba,
                 contype=CELL_CONTYPE, conaffinity=CELL_CONAFFINITY, friction=PIECE_FRICTION,
+                solref=STIFF_SOLREF, solimp=STIFF_SOLIMP,
             )
+        for site, pos in placement.kind.sites.items():
+            body.add_site(name=f"{placement.body}_{site}", pos=pos.tolist())
+        thread = placement.kind.thread
+        if free_pieces and thread is not None:
+            qpos.extend(_add_thread_carrier(body, f"{placement.body}_{thread.name}", thread))
     return np.array(qpos)
+
+
+def _piece_body(layout: Layout, warehouse: str, cell: int) -> str:
+    return f"{warehouse}_{cell}_{layout.warehouses[warehouse].piece}"
+
+
+def _add_attachments(spec: mujoco.MjSpec, layout: Layout) -> None:
+    """Per product: inactive press-fit and thread welds, thread couplings, a slack leash tendon.
+    cell/assembly.py switches them on when the physics says the parts went together."""
+    weld = dict(type=mujoco.mjtEq.mjEQ_WELD, objtype=mujoco.mjtObj.mjOBJ_BODY, active=False,
+                solref=STIFF_SOLREF, solimp=STIFF_SOLIMP)
+    for cell in range(1, 7):
+        for child, parent in SNAP_FITS:
+            spec.add_equality(name=snap_name(cell, child, parent), name1=_piece_body(layout, child, cell),
+                              name2=_piece_body(layout, parent, cell), **weld)
+        for child, parent in THREADED:
+            parent_body = _piece_body(layout, parent, cell)
+            carrier = f"{parent_body}_{layout.pieces[layout.warehouses[parent].piece].thread.name}"
+            thread = layout.pieces[layout.warehouses[parent].piece].thread
+            spec.add_equality(name=f"{carrier}_coupling", type=mujoco.mjtEq.mjEQ_JOINT, name1=f"{carrier}_advance",
+                              name2=f"{carrier}_turn", data=[0, thread.pitch / (2 * np.pi)] + [0.0] * 10,
+                              solref=COUPLING_SOLREF, solimp=COUPLING_SOLIMP)
+            spec.add_equality(name=screw_name(cell, child, parent), name1=_piece_body(layout, child, cell),
+                              name2=carrier, **weld)
+        # Slack until the leash is pressed on: range far beyond any distance in the cell.
+        tendon = spec.add_tendon(name=leash_name(cell), limited=True, range=[0.0, 10.0], width=0.002,
+                                 rgba=[0.1, 0.35, 0.75, 1], solref_limit=STIFF_SOLREF)
+        tendon.wrap_site(f"{_piece_body(layout, 'small_caps', cell)}_leash_seat")
+        tendon.wrap_site(f"{_piece_body(layout, 'large_caps', cell)}_leash_end")
 
 
 def build_scene_spec(layout: Layout, free_pieces: bool = True) -> mujoco.MjSpec:
     """The cell: the robot file on the table, the static elements and the pieces.
 
-    With free_pieces=False the pieces are welded where they stand: the same geometry with only the
-    robot's degrees of freedom, which is what inverse kinematics needs.
+    With free_pieces=False the pieces, the threads and the press's lever and ram are welded where
+    they stand: the same geometry with only the robot's degrees of freedom, which is what inverse
+    kinematics needs.
     """
     spec = mujoco.MjSpec.from_file(str(ROBOT_XML))
     spec.modelname = "yumi_cell"
+    spec.option.cone = mujoco.mjtCone.mjCONE_ELLIPTIC
+    spec.option.impratio = IMPRATIO
+    # Resting pieces sleep (their trees skip the solver) and wake when anything touches them:
+    # about ten times the speed of the cell at rest (physics.md).
+    spec.option.enableflags |= mujoco.mjtEnableBit.mjENBL_SLEEP
     robot_keys = {key.name: np.array(key.qpos) for key in spec.keys}
     spec.body("yumi_body").pos = [*layout.robot_base, layout.table.top_height]
     _add_surroundings(spec)
@@ -180,12 +320,14 @@ def build_scene_spec(layout: Layout, free_pieces: bool = True) -> mujoco.MjSpec:
     for warehouse in layout.warehouses.values():
         _add_warehouse(spec, layout, warehouse)
     _add_caps_support(spec, layout)
-    _add_hand_press(spec, layout)
+    _add_hand_press(spec, layout, movable=free_pieces)
     _add_box(spec, layout)
     piece_qpos = _add_pieces(spec, layout, free_pieces)
-    # The robot's joints come first in qpos (its body is the first in the tree); the pieces follow.
+    if free_pieces:
+        _add_attachments(spec, layout)
+    # qpos follows the tree: the robot's joints, the press's lever and ram (at rest), the pieces.
     for key in spec.keys:
-        key.qpos = np.concatenate([robot_keys[key.name], piece_qpos])
+        key.qpos = np.concatenate([robot_keys[key.name], [0.0, 0.0] if free_pieces else [], piece_qpos])
     return spec
 
 

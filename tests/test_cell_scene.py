@@ -78,14 +78,18 @@ def test_each_warehouse_holds_six_pieces_within_the_payload(model: mujoco.MjMode
 
 
 def _static_bodies(model: mujoco.MjModel) -> list[int]:
+    """The cell's elements: bodies on the world (a press's lever and ram belong to the press)."""
     names = ("warehouse_", "caps_support", "hand_press", "box", "yumi_body")
-    return [b for b in range(1, model.nbody) if model.body(b).name.startswith(names)]
+    return [b for b in range(1, model.nbody)
+            if model.body_parentid[b] == 0 and model.body(b).name.startswith(names)]
 
 
 def test_static_elements_do_not_overlap_and_stand_on_the_table(model: mujoco.MjModel, layout) -> None:
     data = mujoco.MjData(model)
     mujoco.mj_forward(model, data)
-    geoms = {b: [g for g in range(model.ngeom) if model.geom_bodyid[g] == b and model.geom_contype[g]]
+    # The robot's arms are its own business (test_yumi_model); its body is an element here.
+    geoms = {b: [g for g in range(model.ngeom) if model.body_rootid[model.geom_bodyid[g]] == b and model.geom_contype[g]
+                 and (b != model.body("yumi_body").id or model.geom_bodyid[g] == b)]
              for b in _static_bodies(model)}
     fromto = np.zeros(6)
     for a, b in itertools.combinations(geoms, 2):
