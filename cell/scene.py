@@ -277,8 +277,10 @@ def _piece_body(layout: Layout, warehouse: str, cell: int) -> str:
 def _add_attachments(spec: mujoco.MjSpec, layout: Layout) -> None:
     """Per product: inactive press-fit and thread welds, thread couplings, a slack leash tendon.
     cell/assembly.py switches them on when the physics says the parts went together."""
+    # Weld data: anchor 0, relpose (set when it switches on), torquescale 1; without it the spec's
+    # default data (a joint equality's polycoef 0 1 0 ...) would make the anchor (0, 1, 0).
     weld = dict(type=mujoco.mjtEq.mjEQ_WELD, objtype=mujoco.mjtObj.mjOBJ_BODY, active=False,
-                solref=STIFF_SOLREF, solimp=STIFF_SOLIMP)
+                data=[0.0] * 6 + [1.0, 0.0, 0.0, 0.0, 1.0, 0.0], solref=STIFF_SOLREF, solimp=STIFF_SOLIMP)
     for cell in range(1, 7):
         for child, parent in SNAP_FITS:
             spec.add_equality(name=snap_name(cell, child, parent), name1=_piece_body(layout, child, cell),
@@ -293,7 +295,8 @@ def _add_attachments(spec: mujoco.MjSpec, layout: Layout) -> None:
             spec.add_equality(name=screw_name(cell, child, parent), name1=_piece_body(layout, child, cell),
                               name2=carrier, **weld)
         # Slack until the leash is pressed on: range far beyond any distance in the cell.
-        tendon = spec.add_tendon(name=leash_name(cell), limited=True, range=[0.0, 10.0], width=0.002,
+        # The lower limit lies below any length: a zero-length tendon at its limit has no direction.
+        tendon = spec.add_tendon(name=leash_name(cell), limited=True, range=[-1.0, 10.0], width=0.002,
                                  rgba=[0.1, 0.35, 0.75, 1], solref_limit=STIFF_SOLREF)
         tendon.wrap_site(f"{_piece_body(layout, 'small_caps', cell)}_leash_seat")
         tendon.wrap_site(f"{_piece_body(layout, 'large_caps', cell)}_leash_end")
