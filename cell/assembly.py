@@ -140,7 +140,7 @@ class Assembly:
                     and _aligned(data, child, parent, np.zeros(3), 1.0, None)):
                 new.append(self._weld(data, eq, child, parent, "snap"))
         for eq, child, carrier, point, sign in self._screws:
-            if (not data.eq_active[eq] and self._turning_in(data, child, carrier, sign)
+            if (not data.eq_active[eq] and self._turning_in(data, child, carrier)
                     and _aligned(data, child, carrier, point, sign, THREAD_START_TOLERANCE_M)):
                 new.append(self._weld(data, eq, child, carrier, "screw"))
         for tendon, small, large, cell in self._leashes:
@@ -163,7 +163,7 @@ class Assembly:
             forces[(pair[0], pair[1])] = forces.get((pair[0], pair[1]), 0.0) + wrench[0]
         return forces
 
-    def _turning_in(self, data: mujoco.MjData, child: int, carrier: int, sign: float) -> bool:
+    def _turning_in(self, data: mujoco.MjData, child: int, carrier: int) -> bool:
         """Is the child turning about the carrier's z in the screwing sense (right-hand thread)?"""
         velocity = np.zeros(6)
         mujoco.mj_objectVelocity(self.model, data, mujoco.mjtObj.mjOBJ_BODY, child, velocity, 0)
