@@ -51,6 +51,12 @@ class ReachTarget:
     yaw_deg: float
     touched_body: str
     near_body: str | None = None
+    tool: str = "tcp"
+
+    @property
+    def site(self) -> str:
+        """The gripper site brought to the pose: the fingers' tip or the vacuum pad's face."""
+        return f"{self.tool}_{SIDE[self.arm]}"
 
     @property
     def rotation(self) -> np.ndarray:
@@ -88,7 +94,8 @@ def reach_targets(layout: Layout) -> list[ReachTarget]:
     targets = []
 
     def add(target: Target, name: str, reference: np.ndarray, touched: str, near: str | None = None) -> None:
-        targets.append(ReachTarget(target.arm, name, reference + target.at, target.yaw_deg, touched, near))
+        targets.append(ReachTarget(target.arm, name, reference + target.at, target.yaw_deg, touched, near,
+                                   target.tool))
 
     placements = layout.piece_placements()
     for warehouse in layout.warehouses.values():
@@ -104,7 +111,7 @@ def reach_targets(layout: Layout) -> list[ReachTarget]:
     press = layout.hand_press
     knob_top = press.knob_center(top) + np.array([0.0, 0.0, press.knob_radius])
     for target in press.targets:
-        add(target, "hand_press", knob_top, "hand_press")
+        add(target, "hand_press", knob_top, "hand_press_lever")
     box = layout.box
     for target in box.targets:
         add(target, "box", np.array([*box.center, top + box.size[2]]), "box")
@@ -181,7 +188,7 @@ class ReachSolver:
         configuration.update_from_keyframe("home")
         # The other arm and the fingers stay where home put them.
         freeze = freeze_all_but_arm(model, target.arm)
-        frame = tcp_frame_task(target.arm, target.position, target.rotation)
+        frame = tcp_frame_task(target.arm, target.position, target.rotation, target.site)
         posture = mink.PostureTask(model, cost=POSTURE_COST)
         posture.set_target_from_configuration(configuration)
         limits = [self.configuration_limit, self._collision_limit(target)]
@@ -205,7 +212,7 @@ class ReachSolver:
         mujoco.mj_resetDataKeyframe(model, data, self.home_key)
         data.qpos[:robot_qpos.size] = robot_qpos  # the robot's joints come first in both models
         mujoco.mj_forward(model, data)
-        site = data.site(tcp_site(target.arm))
+        site = data.site(target.site)
         position_error = np.linalg.norm(site.xpos - target.position)
         relative = target.rotation.T @ site.xmat.reshape(3, 3)
         orientation_error = np.arccos(np.clip((np.trace(relative) - 1) / 2, -1.0, 1.0))

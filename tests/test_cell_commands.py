@@ -168,7 +168,7 @@ def test_unknown_tables_and_keys_are_refused_naming_the_known_ones(tmp_path: Pat
 
 
 def test_every_arm_has_a_target_at_each_element_it_uses(tmp_path: Path) -> None:
-    vortexes = 'pitch = [0.08, 0.08]\ntargets = [{ arm = "right", at = [0, 0, 0], yaw = -30 }]'
+    vortexes = 'pitch = [0.08, 0.08]\ntargets = [{ arm = "right", at = [0, 0, 0], yaw = -30, tool = "vacuum" }]'
     _refused(_broken_layout(tmp_path, vortexes, "pitch = [0.08, 0.08]"), "vortex", "right arm")
     box_target = 'targets = [{ arm = "left", at = [0, 0, 0.075], yaw = 60 }]'
     _refused(_broken_layout(tmp_path, box_target, ""), "box.targets", "left arm")
