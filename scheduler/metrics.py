@@ -2,6 +2,7 @@
 regret (eq. 5.9), human and robot wait times (§5.2.3), throughput (eq. 5.12) and OEE (eq. 5.14–5.19).
 """
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -85,16 +86,29 @@ class WaitSplit:
 
 @dataclass(frozen=True)
 class ScheduleIndexes:
-    """The industrial indexes of one schedule at given durations (thesis §5.2.3)."""
+    """The industrial indexes of one schedule at given durations (thesis §5.2.3); the rates are None
+    where they are undefined: a cycle time of 0 s (or one so small that they overflow)."""
 
     cycle_time: float
     human_wait: float
     robot_wait: float
-    throughput_per_hour: float
-    human_efficiency: float
-    robot_efficiency: float
-    human_oee: float
-    robot_oee: float
+    throughput_per_hour: float | None
+    human_efficiency: float | None
+    robot_efficiency: float | None
+    human_oee: float | None
+    robot_oee: float | None
+
+
+def _per_cycle(value: float, cycle_time: float) -> float | None:
+    """`value / cycle_time`, None when the cycle time is 0 or the quotient overflows."""
+    if cycle_time == 0:
+        return None
+    quotient = value / cycle_time
+    return quotient if math.isfinite(quotient) else None
+
+
+def _oee(efficiency: float | None) -> float | None:
+    return None if efficiency is None else UTILISATION * efficiency * QUALITY  # eq. 5.14–5.19
 
 
 def schedule_indexes(split: WaitSplit, step_durations: np.ndarray) -> ScheduleIndexes:
@@ -102,12 +116,12 @@ def schedule_indexes(split: WaitSplit, step_durations: np.ndarray) -> ScheduleIn
     (eq. 5.14–5.19; the thesis' "both options"). The utilised time of one product is its cycle time."""
     cycle_time = float(step_durations.max(axis=1).sum())
     human_wait, robot_wait = (float(w.sum()) for w in split.wait_times(step_durations))
-    human_efficiency = 1.0 - human_wait / cycle_time  # eq. 5.16
-    robot_efficiency = 1.0 - robot_wait / cycle_time
+    human_share, robot_share = (_per_cycle(wait, cycle_time) for wait in (human_wait, robot_wait))
+    human_efficiency = None if human_share is None else 1.0 - human_share  # eq. 5.16
+    robot_efficiency = None if robot_share is None else 1.0 - robot_share
     return ScheduleIndexes(
         cycle_time=cycle_time, human_wait=human_wait, robot_wait=robot_wait,
-        throughput_per_hour=WORK_IN_PROGRESS / cycle_time * 3600.0,
+        throughput_per_hour=_per_cycle(WORK_IN_PROGRESS * 3600.0, cycle_time),
         human_efficiency=human_efficiency, robot_efficiency=robot_efficiency,
-        human_oee=UTILISATION * human_efficiency * QUALITY,
-        robot_oee=UTILISATION * robot_efficiency * QUALITY,
+        human_oee=_oee(human_efficiency), robot_oee=_oee(robot_efficiency),
     )

@@ -1,6 +1,7 @@
 """Policy iteration and `yumi-cell plan` on the shaker: thesis table 5.9 and §5.2.3."""
 
 import json
+import re
 
 import pytest
 
@@ -51,3 +52,24 @@ def test_plan_cli_json(capsys):
 def test_plan_cli_reports_a_missing_file(capsys, tmp_path):
     assert main(["plan", str(SHAKER), "--durations", str(tmp_path / "none.toml")]) == 2
     assert "none.toml" in capsys.readouterr().err
+
+
+def _strict_json(text):
+    def refuse(constant):
+        raise ValueError(f"not strict JSON: {constant}")
+
+    return json.loads(text, parse_constant=refuse)
+
+
+@pytest.mark.parametrize("mean", ["0", "1e-320"])
+def test_plan_of_a_zero_or_tiny_cycle_time_has_undefined_rates(capsys, tmp_path, mean):
+    # Every mean 0: the cycle time is 0 s and throughput, efficiency, OEE divide by it.
+    text = re.sub(r"mean = [0-9.]+", f"mean = {mean}", THESIS_DURATIONS.read_text())
+    durations = tmp_path / "zero.toml"
+    durations.write_text(text)
+    assert main(["plan", str(SHAKER), "--durations", str(durations), "--json"]) == 0
+    result = _strict_json(capsys.readouterr().out)
+    assert result["throughput_per_hour"] is None
+    assert main(["plan", str(SHAKER), "--durations", str(durations)]) == 0
+    out = capsys.readouterr().out
+    assert re.search(r"throughput +undefined", out) and "inf" not in out

@@ -112,3 +112,19 @@ def test_inadmissible_action_is_a_clear_error(shaker, thesis_rewards):
         env.step(screw)
     with pytest.raises(InadmissibleActionError, match="action 999"):
         env.step(999)
+
+
+@pytest.mark.parametrize("spec, message", [
+    ("mean = 1" + "0" * 400 + ", var = 0.01", r"'mean' must be at most 1000000 s"),
+    ("mean = 1e308, var = 0.01", r"'mean' must be at most 1000000 s"),
+    ("mean = 3.2, var = 1e7", r"'var' must be at most 1000000 s²"),
+    ("mean = nan, var = 0.01", r"'mean' must be a finite number"),
+    ("mean = 3.2, var = inf", r"'var' must be a finite number"),
+], ids=["mean 10**400", "mean 1e308", "var 1e7", "mean nan", "var inf"])
+def test_durations_beyond_the_bounds_are_refused(tmp_path, spec, message):
+    # Bounded so that the sum over any schedule stays finite (1e308 overflowed in the greedy path).
+    path = tmp_path / "bad.toml"
+    path.write_text(f"[Place_C1]\nYuMiR = {{ {spec} }}\n")
+    with pytest.raises(DurationsError, match=message) as error:
+        read_durations(path)
+    assert str(path) in str(error.value) and "[Place_C1] YuMiR" in str(error.value)

@@ -11,8 +11,12 @@ from pathlib import Path
 
 import numpy as np
 
-from twin.errors import DurationsError
+from twin.errors import DurationsError, YumiCellError
 from twin.mdp import WAIT, AssemblyMDP, robot_arms
+
+MAX_MEAN_S = 1e6
+MAX_VAR_S2 = 1e6
+DURATION_BOUNDS = {"mean": (MAX_MEAN_S, "s"), "var": (MAX_VAR_S2, "s²")}
 
 
 @dataclass(frozen=True)
@@ -32,18 +36,42 @@ class DurationTable:
 
     def with_variance(self, agents: set[str], var: float) -> "DurationTable":
         """The same means, with variance `var` for every entry of the given sub-agents."""
-        if not math.isfinite(var) or var < 0:
-            raise DurationsError(self.source, f"variance must be a finite number >= 0, got {var}")
+        try:
+            var = duration_value(var, "var")
+        except ValueError as error:
+            raise YumiCellError(f"the human variance {error}") from None
         return replace(self, entries={
             key: Duration(d.mean, var) if key[1] in agents else d for key, d in self.entries.items()})
 
 
-def _number(value: object, path: str, element: str, field: str) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
-        raise DurationsError(path, f"'{field}' must be a finite number, got {value!r}", element)
+def duration_value(value: object, field: str) -> float:
+    """`value` checked as a `mean` (s) or a `var` (s²): a finite real number from 0 to its bound.
+
+    Raises ValueError saying what the value must be (the caller names where it came from).
+    """
+    bound, unit = DURATION_BOUNDS[field]
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or (
+            isinstance(value, float) and not math.isfinite(value)):
+        raise ValueError(f"must be a finite number, got {_shown(value)}")
     if value < 0:
-        raise DurationsError(path, f"'{field}' must be >= 0, got {value}", element)
+        raise ValueError(f"must be >= 0, got {_shown(value)}")
+    # Compared before any conversion to float: an integer such as 10**400 has no float.
+    if value > bound:
+        raise ValueError(f"must be at most {bound:.0f} {unit} (so that sums over a schedule stay "
+                         f"finite), got {_shown(value)}")
     return float(value)
+
+
+def _shown(value: object) -> str:
+    text = f"{value:g}" if isinstance(value, float) else repr(value)
+    return text if len(text) <= 24 else f"{text[:12]}... ({len(text)} characters)"
+
+
+def _number(value: object, path: str, element: str, field: str) -> float:
+    try:
+        return duration_value(value, field)
+    except ValueError as error:
+        raise DurationsError(path, f"'{field}' {error}", element) from None
 
 
 def read_durations(path: str | Path) -> DurationTable:
