@@ -4,11 +4,11 @@ MuJoCo, mink and rerun are imported inside the handlers, so that other sub-comma
 """
 
 import argparse
-import json
 from pathlib import Path
 from typing import TYPE_CHECKING
 
 from twin.errors import YumiCellError
+from twin.json_output import json_text
 
 if TYPE_CHECKING:
     from cell.layout import Layout
@@ -43,7 +43,7 @@ def run_reach(args: argparse.Namespace) -> int:
 
     results = check_reach(_layout(args))
     if args.json:
-        print(json.dumps([result.as_dict() for result in results], indent=2))
+        print(json_text([result.as_dict() for result in results], indent=2))
     else:
         print(f"{'arm':<6}{'target':<18}{'pos err mm':>11}{'ori err deg':>12}{'margin deg':>11}"
               f"{'collisions':>11}  result")

@@ -2,7 +2,6 @@
 learners (Q-learning, Delayed Q-learning) on the twin's environment (thesis chapter 5)."""
 
 import argparse
-import json
 import os
 
 import numpy as np
@@ -15,8 +14,9 @@ from scheduler.recording import write_learning_curves
 from scheduler.scenarios import THESIS_SCENARIOS, build_scenario
 from scheduler.schedule import format_schedule, schedule_steps
 from scheduler.strategies import STRATEGIES
-from twin.durations import RewardModel, read_durations, reward_model
+from twin.durations import RewardModel, duration_value, read_durations, reward_model
 from twin.errors import YumiCellError
+from twin.json_output import json_text
 from twin.mdp import AssemblyMDP, compile_workflow
 
 
@@ -35,7 +35,7 @@ def _plan(args: argparse.Namespace) -> int:
     optimum = reference_optimum(mdp, rewards)
     indexes = schedule_indexes(WaitSplit.of(mdp), rewards.mean[optimum.path])
     if args.json:
-        print(json.dumps({
+        print(json_text({
             "workflow": mdp.source, "durations": args.durations, "gamma": GAMMA,
             "cycle_time": optimum.cycle_time,
             "schedule": schedule_steps(mdp, optimum.path),
@@ -77,7 +77,7 @@ def _train(args: argparse.Namespace) -> int:
     median = median_episodes(results)
     phases = [r.learning_phase_time for r in results if r.learning_phase_time is not None]
     if args.json:
-        print(json.dumps({
+        print(json_text({
             "workflow": mdp.source, "algorithm": config.algorithm, "episodes": config.episodes,
             "strategy": config.strategy if config.algorithm == "q-learning" else None,
             "averaged_reward": config.averaged_reward if config.algorithm == "q-learning" else None,
@@ -113,10 +113,18 @@ def _train(args: argparse.Namespace) -> int:
     return 0
 
 
+def _variance(text: str) -> float:
+    """argparse type of --human-var: the bounds of a variance in a durations file."""
+    try:
+        return duration_value(float(text), "var")
+    except ValueError as error:
+        raise argparse.ArgumentTypeError(str(error)) from None
+
+
 def _add_model_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("workflow", help="the .drawio workflow")
     parser.add_argument("--durations", required=True, metavar="TOML", help="sub-action durations")
-    parser.add_argument("--human-var", type=float, metavar="V",
+    parser.add_argument("--human-var", type=_variance, metavar="V",
                         help="variance (s²) of every human sub-action (thesis: low 0.25, high 1.0)")
     parser.add_argument("--json", action="store_true", help="print one JSON object")
 

@@ -73,3 +73,12 @@ def test_plan_of_a_zero_or_tiny_cycle_time_has_undefined_rates(capsys, tmp_path,
     assert main(["plan", str(SHAKER), "--durations", str(durations)]) == 0
     out = capsys.readouterr().out
     assert re.search(r"throughput +undefined", out) and "inf" not in out
+
+
+@pytest.mark.parametrize("value", ["-1", "nan", "1e7", "high"])
+def test_a_bad_human_variance_is_an_error_about_the_option(capsys, value):
+    with pytest.raises(SystemExit) as exit_:
+        main(["plan", str(SHAKER), "--durations", str(THESIS_DURATIONS), "--human-var", value])
+    assert exit_.value.code == 2
+    err = capsys.readouterr().err
+    assert "argument --human-var:" in err and THESIS_DURATIONS.name not in err

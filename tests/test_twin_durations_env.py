@@ -64,6 +64,14 @@ def test_samples_are_seeded_truncated_gaussians(shaker, thesis_rewards):
     ("[Place_C1]\nYuMiR = { mean = 'x', var = 0.01 }\n", r"'mean' must be a finite number"),
     ("[Place_C1]\nYuMiR = { mean = 3.2, var = 0.01 }\n", r"\[Place_C1\]: no duration for sub-agent Human"),
     ("[Weld]\nYuMiR = { mean = 3.2, var = 0.01 }\n", r"\[Weld\]: sub-action is not in workflow"),
+    # A misspelt sub-agent used to be dropped silently, and with it the user's number.
+    ("[Place_C1]\nHumna = { mean = 3.9, var = 0.25 }\n",
+     r"\[Place_C1\] Humna: sub-agent Humna is not in workflow .*shaker.drawio.*: Place_C1 is "
+     r"executed by YuMiR, Human"),
+    # YuMiL is in the workflow, but no panel of Place_C1 selects it: the number would be unused.
+    ("[Place_C1]\nYuMiL = { mean = 3.2, var = 0.01 }\n",
+     r"\[Place_C1\] YuMiL: workflow .* does not let YuMiL execute Place_C1 .*YuMiR, Human"),
+    ("[Wait]\nYuMiR = { mean = 1.0, var = 0.0 }\n", r"\[Wait\]: Wait is implicit"),
 ])
 def test_bad_durations_are_one_line_naming_the_table(shaker, tmp_path, text, message):
     path = tmp_path / "bad.toml"

@@ -1,9 +1,9 @@
 """`yumi-cell compile`: a draw.io workflow to its MDP, with the counts a user checks first."""
 
 import argparse
-import json
 
 from twin.atomic import write_text_atomic
+from twin.json_output import json_text
 from twin.mdp import compile_workflow
 
 
@@ -11,9 +11,9 @@ def _compile(args: argparse.Namespace) -> int:
     mdp = compile_workflow(args.workflow)
     summary = mdp.summary()
     if args.out:
-        write_text_atomic(args.out, json.dumps(mdp.to_json(), indent=1) + "\n")
+        write_text_atomic(args.out, json_text(mdp.to_json(), indent=1) + "\n")
     if args.json:
-        print(json.dumps(summary))
+        print(json_text(summary))
         return 0
     rows = [
         ("workflow", summary["workflow"]),

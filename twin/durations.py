@@ -85,6 +85,9 @@ def read_durations(path: str | Path) -> DurationTable:
         raise DurationsError(path, "not a UTF-8 text file") from None
     entries: dict[tuple[str, str], Duration] = {}
     for sub_action, agents in document.items():
+        if sub_action == WAIT:
+            raise DurationsError(path, f"{WAIT} is implicit (0 s, no variance): remove this table",
+                                 f"[{sub_action}]")
         if not isinstance(agents, dict):
             raise DurationsError(path, "expected a table of sub-agents", f"[{sub_action}]")
         for agent, spec in agents.items():
@@ -133,22 +136,39 @@ class RewardModel:
         return -float(self.sample_durations(action, rng).max())
 
 
+def _executors(mdp: AssemblyMDP) -> dict[str, list[str]]:
+    """The sub-agents that `mdp` lets execute each sub-action, in the workflow's order."""
+    executing = {(int(index), k) for row in mdp.action_table for k, index in enumerate(row) if index}
+    return {name: [agent for k, agent in enumerate(mdp.sub_agents) if (i, k) in executing]
+            for i, name in enumerate(mdp.sub_actions) if name != WAIT}
+
+
 def reward_model(mdp: AssemblyMDP, table: DurationTable, human_var: float | None = None) -> RewardModel:
-    """Durations of every action of `mdp`; every (sub-action, sub-agent) the MDP uses must be listed."""
+    """Durations of every action of `mdp`: the table must list exactly the (sub-action, sub-agent)
+    pairs the MDP uses, neither fewer nor more."""
     if human_var is not None:
         table = table.with_variance(human_agents(mdp), human_var)
-    used = {(mdp.sub_actions[i], agent) for row in mdp.action_table
-            for i, agent in zip(row, mdp.sub_agents) if i != 0}
-    unknown = sorted({name for name, _ in table.entries} - set(mdp.sub_actions) - {WAIT})
-    if unknown:
-        raise DurationsError(table.source, f"sub-action is not in workflow {mdp.source}",
-                             f"[{unknown[0]}]")
-    order = {name: i for i, name in enumerate(mdp.sub_actions)} | {a: i for i, a in enumerate(mdp.sub_agents)}
-    missing = sorted(used - set(table.entries), key=lambda key: (order[key[0]], order[key[1]]))
-    if missing:
-        name, agent = missing[0]
-        raise DurationsError(table.source, f"no duration for sub-agent {agent}, which workflow "
-                                           f"{mdp.source} lets execute it", f"[{name}]")
+    executors = _executors(mdp)
+    # Every number in the file must be used: a misspelt name would silently drop the user's duration.
+    for name, agent in table.entries:
+        if name not in executors:
+            raise DurationsError(table.source, f"sub-action is not in workflow {mdp.source}",
+                                 f"[{name}]")
+        who = ", ".join(executors[name])
+        if agent not in mdp.sub_agents:
+            raise DurationsError(table.source, f"sub-agent {agent} is not in workflow {mdp.source} "
+                                               f"({', '.join(mdp.sub_agents)}): {name} is executed "
+                                               f"by {who}", f"[{name}] {agent}")
+        if agent not in executors[name]:
+            raise DurationsError(table.source, f"workflow {mdp.source} does not let {agent} execute "
+                                               f"{name} (only {who}), so this duration would be "
+                                               f"unused", f"[{name}] {agent}")
+    for name, agents in executors.items():
+        for agent in agents:
+            if (name, agent) not in table.entries:
+                raise DurationsError(table.source, f"no duration for sub-agent {agent}, which "
+                                                   f"workflow {mdp.source} lets execute it",
+                                     f"[{name}]")
     mean = np.zeros(mdp.action_table.shape)
     var = np.zeros(mdp.action_table.shape)
     for (a, k), index in np.ndenumerate(mdp.action_table):
