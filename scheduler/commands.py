@@ -6,8 +6,8 @@ import os
 
 import numpy as np
 
-from scheduler.experiments import (ALGORITHMS, DEFAULT_EPISODES, TrainingConfig, median_episodes,
-                                   train_seeds)
+from scheduler.experiments import (ALGORITHMS, DEFAULT_EPISODES, MAX_EPISODES, MAX_SEEDS,
+                                   TrainingConfig, check_run_size, median_episodes, train_seeds)
 from scheduler.metrics import WaitSplit, schedule_indexes
 from scheduler.policy_iteration import GAMMA, reference_optimum
 from scheduler.recording import write_learning_curves
@@ -59,17 +59,18 @@ def _plan(args: argparse.Namespace) -> int:
 
 
 def _train(args: argparse.Namespace) -> int:
-    mdp, rewards = _load(args)
-    if args.seeds < 1 or args.jobs < 1:
-        raise YumiCellError("--seeds and --jobs must be at least 1")
-    # A scenario only pins choices and keeps the optimal path, so its optimum is the full MDP's.
-    optimum = reference_optimum(mdp, rewards)
-    scenario = build_scenario(mdp, optimum, args.scenario)
     config = TrainingConfig(algorithm=args.algorithm,
                             episodes=(DEFAULT_EPISODES[args.algorithm] if args.episodes is None
                                       else args.episodes),
                             strategy=args.strategy, averaged_reward=args.averaged_reward,
                             m=args.m, eps1=args.eps1)
+    if args.seeds < 1 or args.jobs < 1:
+        raise YumiCellError("--seeds and --jobs must be at least 1")
+    check_run_size(config.episodes, args.seeds)
+    mdp, rewards = _load(args)
+    # A scenario only pins choices and keeps the optimal path, so its optimum is the full MDP's.
+    optimum = reference_optimum(mdp, rewards)
+    scenario = build_scenario(mdp, optimum, args.scenario)
     results = train_seeds(scenario.mdp, rewards, config, list(range(args.seeds)),
                           optimum.cycle_time, jobs=args.jobs)
     if args.rrd:
@@ -154,9 +155,12 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                        help="free actions of thesis §5.2.2: 6, 55 or 326 (the full MDP, default)")
     train.add_argument("--episodes", type=int, metavar="N",
                        help=f"learning episodes per seed (default {DEFAULT_EPISODES['q-learning']} "
-                            f"for Q-learning, {DEFAULT_EPISODES['delayed-q']} for Delayed Q)")
-    train.add_argument("--seeds", type=int, default=10, metavar="K", help="seeds 0..K-1 (default 10)")
+                            f"for Q-learning, {DEFAULT_EPISODES['delayed-q']} for Delayed Q; at most "
+                            f"{MAX_EPISODES})")
+    train.add_argument("--seeds", type=int, default=10, metavar="K",
+                       help=f"seeds 0..K-1 (default 10, at most {MAX_SEEDS})")
     train.add_argument("--jobs", type=int, default=os.cpu_count() or 1, metavar="J",
-                       help="parallel processes (default: the CPU count)")
+                       help="parallel processes, at most one per seed and CPU (default: the CPU "
+                            "count)")
     train.add_argument("--rrd", metavar="FILE", help="write the learning curves as a rerun recording")
     train.set_defaults(func=_train)

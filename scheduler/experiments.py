@@ -4,8 +4,12 @@ Seed k gives two independent streams from numpy's SeedSequence(k): the environme
 the learner's exploration; the same seed always gives the same numbers.
 """
 
+import os
+import signal
 import sys
+from collections.abc import Iterator
 from concurrent.futures import ProcessPoolExecutor, as_completed
+from contextlib import contextmanager
 from dataclasses import dataclass
 
 import numpy as np
@@ -24,6 +28,34 @@ ALGORITHMS = ("q-learning", "delayed-q")
 # B-C with averaged reward at high variance (the learning phase sets how fast ε decays), Delayed
 # Q-learning with m = 5 at high variance (~1500 episodes, table 5.5).
 DEFAULT_EPISODES = {"q-learning": 1000, "delayed-q": 2000}
+MAX_EPISODES = 1_000_000
+MAX_SEEDS = 1_000
+# What a run keeps per episode and seed: the four float64 series of its LearningTrace, and
+# Q-learning's α and ε schedules; every seed's trace stays in memory until the run ends.
+BYTES_PER_EPISODE = 6 * 8
+MAX_RECORD_BYTES = 4 * 2**30
+
+
+def _size(n_bytes: int) -> str:
+    for unit, scale in (("TiB", 2**40), ("GiB", 2**30), ("MiB", 2**20)):
+        if n_bytes >= scale:
+            return f"{n_bytes / scale:.1f} {unit}"
+    return f"{n_bytes} bytes"
+
+
+def check_run_size(episodes: int, seeds: int) -> None:
+    """Refuse, before any work, a run whose per-episode records would not fit in memory."""
+    if episodes > MAX_EPISODES:
+        raise YumiCellError(f"--episodes must be at most {MAX_EPISODES}, got {episodes} (its records "
+                            f"would need {_size(episodes * BYTES_PER_EPISODE)} per seed)")
+    needed = seeds * episodes * BYTES_PER_EPISODE
+    if seeds > MAX_SEEDS:
+        raise YumiCellError(f"--seeds must be at most {MAX_SEEDS}, got {seeds} (its records would "
+                            f"need {_size(needed)})")
+    if needed > MAX_RECORD_BYTES:
+        raise YumiCellError(f"--seeds {seeds} with --episodes {episodes} would keep {_size(needed)} "
+                            f"of per-episode records, over the limit of {_size(MAX_RECORD_BYTES)}: "
+                            f"use fewer seeds or episodes")
 
 
 @dataclass(frozen=True)
@@ -81,9 +113,36 @@ def train_seed(mdp: AssemblyMDP, rewards: RewardModel, config: TrainingConfig, s
                       learning_phase_time=learning_phase_time(trace.cycle_times, converged_at))
 
 
+def _leave_signals_to_the_main_process() -> None:
+    """Worker initializer: Ctrl-C reaches the whole process group, but the main process decides;
+    SIGTERM kills (a fork inherits the main process's handler, which would only raise)."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
+
+
+@contextmanager
+def _worker_pool(workers: int) -> Iterator[ProcessPoolExecutor]:
+    """A process pool that, on any exception (an interrupt included), drops the queued seeds and
+    kills the running ones at once, instead of waiting for every remaining seed."""
+    pool = ProcessPoolExecutor(max_workers=workers, initializer=_leave_signals_to_the_main_process)
+    try:
+        yield pool
+    except BaseException:
+        # ProcessPoolExecutor has no public way to stop its workers before Python 3.14.
+        processes = list((pool._processes or {}).values())
+        pool.shutdown(wait=False, cancel_futures=True)
+        for process in processes:
+            process.terminate()
+        for process in processes:
+            process.join()
+        raise
+    pool.shutdown()
+
+
 def train_seeds(mdp: AssemblyMDP, rewards: RewardModel, config: TrainingConfig, seeds: list[int],
                 optimal_cycle_time: float, jobs: int = 1, label: str = "train") -> list[SeedResult]:
-    """`train_seed` for every seed, over `jobs` processes, with a progress line on stderr."""
+    """`train_seed` for every seed, over at most `jobs` processes (no more than the seeds or the
+    CPUs), with a progress line on stderr."""
     results: dict[int, SeedResult] = {}
 
     def progress() -> None:
@@ -91,19 +150,28 @@ def train_seeds(mdp: AssemblyMDP, rewards: RewardModel, config: TrainingConfig, 
         print(f"\r{label}: {len(results)}/{len(seeds)} seeds done", end=end, file=sys.stderr,
               flush=True)
 
+    workers = min(jobs, len(seeds), os.cpu_count() or 1)  # more processes than CPUs only compete
     progress()
-    if jobs <= 1:
-        for seed in seeds:
-            results[seed] = train_seed(mdp, rewards, config, seed, optimal_cycle_time)
-            progress()
-    else:
-        with ProcessPoolExecutor(max_workers=jobs) as pool:
-            futures = [pool.submit(train_seed, mdp, rewards, config, seed, optimal_cycle_time)
-                       for seed in seeds]
-            for future in as_completed(futures):
-                result = future.result()
-                results[result.seed] = result
+    try:
+        if workers <= 1:
+            for seed in seeds:
+                results[seed] = train_seed(mdp, rewards, config, seed, optimal_cycle_time)
                 progress()
+        else:
+            with _worker_pool(workers) as pool:
+                try:
+                    futures = [pool.submit(train_seed, mdp, rewards, config, seed,
+                                           optimal_cycle_time) for seed in seeds]
+                except OSError as error:  # fork refused: a process limit, or no memory
+                    raise YumiCellError(f"could not start {workers} worker processes "
+                                        f"({error.strerror or error}): lower --jobs") from None
+                for future in as_completed(futures):
+                    result = future.result()
+                    results[result.seed] = result
+                    progress()
+    finally:
+        if len(results) < len(seeds):
+            print(file=sys.stderr)  # end the progress line: a message that follows starts afresh
     return [results[seed] for seed in seeds]
 
 

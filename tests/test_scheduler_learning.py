@@ -1,5 +1,8 @@
 """Q-learning, Delayed Q-learning and the episode loop on a small compiled workflow."""
 
+import errno
+import multiprocessing
+import os
 import zlib
 from types import SimpleNamespace
 
@@ -168,3 +171,42 @@ def test_episode_loop_records_every_episode_through_the_environment(small):
     assert np.all(trace.cycle_times > 0)
     # A step's durations split into the longest side and the waits of the other.
     assert np.all(trace.human_waits + trace.robot_waits <= trace.cycle_times + 1e-12)
+
+
+@pytest.fixture
+def process_starts(monkeypatch):
+    """Every process started (multiprocessing), and a switch that makes further starts fail as
+    they do under a process limit (EAGAIN); processes left alive are killed at the end."""
+    started, fail_after = [], []
+    real_start = multiprocessing.process.BaseProcess.start
+
+    def start(process):
+        if fail_after and len(started) >= fail_after[0]:
+            raise BlockingIOError(errno.EAGAIN, "Resource temporarily unavailable")
+        real_start(process)
+        started.append(process)
+
+    monkeypatch.setattr(multiprocessing.process.BaseProcess, "start", start)
+    yield started, fail_after
+    for process in started:
+        if process.is_alive():
+            process.kill()
+            process.join()
+
+
+def test_worker_count_is_capped_by_the_seeds_and_the_cpus(small, process_starts):
+    mdp, rewards, optimum = small
+    started, _ = process_starts
+    train_seeds(mdp, rewards, TrainingConfig("q-learning", 5), [0, 1], optimum.cycle_time, jobs=50)
+    assert len(started) <= min(2, os.cpu_count())
+
+
+def test_workers_that_cannot_start_are_a_clean_error(small, process_starts):
+    mdp, rewards, optimum = small
+    started, fail_after = process_starts
+    fail_after.append(1)
+    with pytest.raises(YumiCellError, match=r"could not start 2 worker processes \(Resource "
+                                            r"temporarily unavailable\): lower --jobs"):
+        train_seeds(mdp, rewards, TrainingConfig("q-learning", 5), [0, 1, 2], optimum.cycle_time,
+                    jobs=2)
+    assert len(started) == 1 and not started[0].is_alive()  # the one that started is stopped

@@ -1,6 +1,7 @@
 """Scenarios of thesis §5.2.2 on the compiled shaker MDP, and `yumi-cell train`."""
 
 import json
+import re
 
 import numpy as np
 import pytest
@@ -80,3 +81,24 @@ def test_train_cli_rejects_bad_settings_with_exit_2(capsys, option, message):
                  "delayed-q", "--scenario", "6", *option])
     assert code == 2
     assert message in capsys.readouterr().err
+
+
+def _train(*options):
+    return main(["train", str(SHAKER), "--durations", str(THESIS_DURATIONS), "--algorithm",
+                 "q-learning", "--jobs", "1", *options])
+
+
+@pytest.mark.parametrize(("option", "message"), [
+    (["--episodes", "1000000000000"], r"--episodes must be at most 1000000, got 1000000000000 "
+                                      r"\(its records would need 43.7 TiB per seed\)"),
+    (["--seeds", "1000000000"], r"--seeds must be at most 1000, got 1000000000 "
+                                r"\(its records would need 43.7 TiB\)"),
+    (["--seeds", "1000", "--episodes", "1000000"], r"would keep 44.7 GiB of per-episode records, "
+                                                   r"over the limit of 4.0 GiB"),
+])
+def test_train_refuses_runs_too_large_for_memory_before_any_work(capsys, monkeypatch, option,
+                                                                 message):
+    monkeypatch.setattr("scheduler.commands.compile_workflow", None)  # no work may start
+    assert _train(*option) == 2
+    err = capsys.readouterr().err
+    assert re.search(message, err) and err.count("\n") == 1
