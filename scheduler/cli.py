@@ -2,6 +2,7 @@
 
 import argparse
 import os
+import signal
 import sys
 from collections.abc import Sequence
 
@@ -25,9 +26,18 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+class Terminated(KeyboardInterrupt):
+    """SIGTERM, raised in the main process so that it stops as on Ctrl-C, its workers included."""
+
+
+def _raise_terminated(signum: int, frame: object) -> None:
+    raise Terminated
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Run one sub-command; user errors are one line on stderr and exit code 2."""
     args = build_parser().parse_args(argv)
+    previous = signal.signal(signal.SIGTERM, _raise_terminated)
     try:
         return int(args.func(args) or 0)
     except YumiCellError as error:
@@ -41,9 +51,13 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"yumi-cell {args.command}: error: {error.filename or ''}: {error.strerror or error}",
               file=sys.stderr)
         return 2
-    except KeyboardInterrupt:
-        print(f"yumi-cell {args.command}: interrupted", file=sys.stderr)
-        return 130
+    except KeyboardInterrupt as interrupt:
+        terminated = isinstance(interrupt, Terminated)
+        print(f"yumi-cell {args.command}: interrupted{' (SIGTERM)' if terminated else ''}",
+              file=sys.stderr)
+        return 128 + (signal.SIGTERM if terminated else signal.SIGINT)  # as a shell reports it
+    finally:
+        signal.signal(signal.SIGTERM, previous)
 
 
 if __name__ == "__main__":
