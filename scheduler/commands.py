@@ -14,6 +14,7 @@ from scheduler.recording import write_learning_curves
 from scheduler.scenarios import THESIS_SCENARIOS, build_scenario
 from scheduler.schedule import format_schedule, schedule_steps
 from scheduler.strategies import STRATEGIES
+from twin.atomic import check_writable
 from twin.durations import RewardModel, duration_value, read_durations, reward_model
 from twin.errors import YumiCellError
 from twin.json_output import json_text
@@ -67,6 +68,8 @@ def _train(args: argparse.Namespace) -> int:
     if args.seeds < 1 or args.jobs < 1:
         raise YumiCellError("--seeds and --jobs must be at least 1")
     check_run_size(config.episodes, args.seeds)
+    if args.rrd:
+        check_writable(args.rrd)  # before the training, not after it
     mdp, rewards = _load(args)
     # A scenario only pins choices and keeps the optimal path, so its optimum is the full MDP's.
     optimum = reference_optimum(mdp, rewards)

@@ -102,3 +102,13 @@ def test_train_refuses_runs_too_large_for_memory_before_any_work(capsys, monkeyp
     assert _train(*option) == 2
     err = capsys.readouterr().err
     assert re.search(message, err) and err.count("\n") == 1
+
+
+@pytest.mark.parametrize("where", ["under a file", "a directory"])
+def test_train_checks_its_rrd_output_before_training(capsys, monkeypatch, tmp_path, where):
+    (tmp_path / "notes.txt").write_text("a file, not a folder")
+    rrd = tmp_path / "notes.txt" / "curves.rrd" if where == "under a file" else tmp_path
+    monkeypatch.setattr("scheduler.commands.train_seeds", None)  # no training may start
+    assert _train("--scenario", "6", "--episodes", "5", "--seeds", "1", "--rrd", str(rrd)) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and str(rrd if where == "a directory" else rrd.parent) in err

@@ -1,5 +1,6 @@
 """Atomic file output: a result either appears whole or the previous file is left untouched."""
 
+import errno
 import os
 import tempfile
 from contextlib import contextmanager
@@ -33,3 +34,23 @@ def write_text_atomic(path: str | os.PathLike[str], text: str) -> None:
             handle.write(text)
             handle.flush()
             os.fsync(handle.fileno())
+
+
+def check_writable(path: str | os.PathLike[str]) -> None:
+    """Raise, before any long work, the OSError that writing `path` with `atomic_path` would raise:
+    `path` is a directory, or its nearest existing ancestor is not a folder we may create files in."""
+    target = Path(path)
+    if target.is_dir():
+        raise IsADirectoryError(errno.EISDIR, os.strerror(errno.EISDIR), str(target))
+    folder = target.absolute().parent
+    while not folder.exists():  # atomic_path creates the missing folders
+        folder = folder.parent
+    if not folder.is_dir():
+        raise NotADirectoryError(errno.ENOTDIR, os.strerror(errno.ENOTDIR), str(folder))
+    # A probe file answers for permissions, read-only mounts and ACLs alike (os.access does not).
+    try:
+        fd, probe = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".probe", dir=folder)
+    except OSError as error:
+        raise type(error)(error.errno, error.strerror, str(target)) from None
+    os.close(fd)
+    os.unlink(probe)
