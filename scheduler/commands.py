@@ -26,9 +26,9 @@ def _load(args: argparse.Namespace) -> tuple[AssemblyMDP, RewardModel]:
     return mdp, reward_model(mdp, read_durations(args.durations), args.human_var)
 
 
-def _rate(value: float | None, decimals: int) -> str:
+def _rate(value: float | None, decimals: int, unit: str = "") -> str:
     """An index that is undefined at a cycle time of 0 s (None) reads "undefined"."""
-    return "undefined" if value is None else f"{value:.{decimals}f}"
+    return "undefined" if value is None else f"{value:.{decimals}f}{unit}"
 
 
 def _plan(args: argparse.Namespace) -> int:
@@ -49,9 +49,7 @@ def _plan(args: argparse.Namespace) -> int:
     print(f"expected cycle time   {indexes.cycle_time:.4f} s  (policy iteration, gamma {GAMMA}, "
           f"{optimum.solution.iterations} iterations)")
     print(f"wait time             human {indexes.human_wait:.4f} s, robot {indexes.robot_wait:.4f} s")
-    throughput = _rate(indexes.throughput_per_hour, 2)
-    print(f"throughput            {throughput}{'' if indexes.throughput_per_hour is None else ' pz/h'}"
-          f" (WIP 1)")
+    print(f"throughput            {_rate(indexes.throughput_per_hour, 2, ' pz/h')} (WIP 1)")
     print(f"efficiency            human {_rate(indexes.human_efficiency, 4)}, "
           f"robot {_rate(indexes.robot_efficiency, 4)}")
     print(f"OEE                   with the human's wait {_rate(indexes.human_oee, 4)}, "

@@ -33,7 +33,7 @@ MAX_SEEDS = 1_000
 # What a run keeps per episode and seed: the four float64 series of its LearningTrace, and
 # Q-learning's α and ε schedules; every seed's trace stays in memory until the run ends.
 BYTES_PER_EPISODE = 6 * 8
-MAX_RECORD_BYTES = 4 * 2**30
+MAX_RECORD_BYTES = 4 * 2**30  # well within the memory of a workstation
 
 
 def _size(n_bytes: int) -> str:

@@ -14,6 +14,8 @@ import numpy as np
 from twin.errors import DurationsError, YumiCellError
 from twin.mdp import WAIT, AssemblyMDP, robot_arms
 
+# Bounds of a duration: a sum over any schedule, a Q-value or a whole learning run stays far from
+# float overflow (1e308 means made the greedy path fail), and 1e6 s is 11 days for one sub-action.
 MAX_MEAN_S = 1e6
 MAX_VAR_S2 = 1e6
 DURATION_BOUNDS = {"mean": (MAX_MEAN_S, "s"), "var": (MAX_VAR_S2, "s²")}
