@@ -2,13 +2,12 @@
 learners (Q-learning, Delayed Q-learning) on the twin's environment (thesis chapter 5)."""
 
 import argparse
-import json
 import os
 
 import numpy as np
 
-from scheduler.experiments import (ALGORITHMS, DEFAULT_EPISODES, TrainingConfig, median_episodes,
-                                   train_seeds)
+from scheduler.experiments import (ALGORITHMS, DEFAULT_EPISODES, MAX_EPISODES, MAX_SEEDS,
+                                   TrainingConfig, check_run_size, median_episodes, train_seeds)
 from scheduler.metrics import WaitSplit, schedule_indexes
 from scheduler.policy_iteration import GAMMA, reference_optimum
 from scheduler.recording import write_learning_curves
@@ -16,8 +15,9 @@ from scheduler.scenarios import THESIS_SCENARIOS, build_scenario
 from scheduler.schedule import format_schedule, schedule_steps
 from scheduler.strategies import STRATEGIES
 from twin.atomic import validate_output
-from twin.durations import RewardModel, read_durations, reward_model
+from twin.durations import RewardModel, duration_value, read_durations, reward_model
 from twin.errors import YumiCellError
+from twin.json_output import json_text
 from twin.mdp import AssemblyMDP, compile_workflow
 
 
@@ -26,12 +26,17 @@ def _load(args: argparse.Namespace) -> tuple[AssemblyMDP, RewardModel]:
     return mdp, reward_model(mdp, read_durations(args.durations), args.human_var)
 
 
+def _rate(value: float | None, decimals: int, unit: str = "") -> str:
+    """An index that is undefined at a cycle time of 0 s (None) reads "undefined"."""
+    return "undefined" if value is None else f"{value:.{decimals}f}{unit}"
+
+
 def _plan(args: argparse.Namespace) -> int:
     mdp, rewards = _load(args)
     optimum = reference_optimum(mdp, rewards)
     indexes = schedule_indexes(WaitSplit.of(mdp), rewards.mean[optimum.path])
     if args.json:
-        print(json.dumps({
+        print(json_text({
             "workflow": mdp.source, "durations": args.durations, "gamma": GAMMA,
             "cycle_time": optimum.cycle_time,
             "schedule": schedule_steps(mdp, optimum.path),
@@ -44,29 +49,30 @@ def _plan(args: argparse.Namespace) -> int:
     print(f"expected cycle time   {indexes.cycle_time:.4f} s  (policy iteration, gamma {GAMMA}, "
           f"{optimum.solution.iterations} iterations)")
     print(f"wait time             human {indexes.human_wait:.4f} s, robot {indexes.robot_wait:.4f} s")
-    print(f"throughput            {indexes.throughput_per_hour:.2f} pz/h (WIP 1)")
-    print(f"efficiency            human {indexes.human_efficiency:.4f}, "
-          f"robot {indexes.robot_efficiency:.4f}")
-    print(f"OEE                   with the human's wait {indexes.human_oee:.4f}, "
-          f"with the robot's wait {indexes.robot_oee:.4f} (utilisation 0.95, quality 0.98)")
+    print(f"throughput            {_rate(indexes.throughput_per_hour, 2, ' pz/h')} (WIP 1)")
+    print(f"efficiency            human {_rate(indexes.human_efficiency, 4)}, "
+          f"robot {_rate(indexes.robot_efficiency, 4)}")
+    print(f"OEE                   with the human's wait {_rate(indexes.human_oee, 4)}, "
+          f"with the robot's wait {_rate(indexes.robot_oee, 4)} (utilisation 0.95, quality 0.98)")
     return 0
 
 
 def _train(args: argparse.Namespace) -> int:
     inputs = [args.workflow, args.durations]
-    if args.rrd is not None:
-        validate_output(args.rrd, inputs, "--rrd")  # before the training, not after it
-    mdp, rewards = _load(args)
-    if args.seeds < 1 or args.jobs < 1:
-        raise YumiCellError("--seeds and --jobs must be at least 1")
-    # A scenario only pins choices and keeps the optimal path, so its optimum is the full MDP's.
-    optimum = reference_optimum(mdp, rewards)
-    scenario = build_scenario(mdp, optimum, args.scenario)
     config = TrainingConfig(algorithm=args.algorithm,
                             episodes=(DEFAULT_EPISODES[args.algorithm] if args.episodes is None
                                       else args.episodes),
                             strategy=args.strategy, averaged_reward=args.averaged_reward,
                             m=args.m, eps1=args.eps1)
+    if args.seeds < 1 or args.jobs < 1:
+        raise YumiCellError("--seeds and --jobs must be at least 1")
+    check_run_size(config.episodes, args.seeds)
+    if args.rrd is not None:
+        validate_output(args.rrd, inputs, "--rrd")  # before the training, not after it
+    mdp, rewards = _load(args)
+    # A scenario only pins choices and keeps the optimal path, so its optimum is the full MDP's.
+    optimum = reference_optimum(mdp, rewards)
+    scenario = build_scenario(mdp, optimum, args.scenario)
     results = train_seeds(scenario.mdp, rewards, config, list(range(args.seeds)),
                           optimum.cycle_time, jobs=args.jobs)
     if args.rrd is not None:
@@ -74,7 +80,7 @@ def _train(args: argparse.Namespace) -> int:
     median = median_episodes(results)
     phases = [r.learning_phase_time for r in results if r.learning_phase_time is not None]
     if args.json:
-        print(json.dumps({
+        print(json_text({
             "workflow": mdp.source, "algorithm": config.algorithm, "episodes": config.episodes,
             "strategy": config.strategy if config.algorithm == "q-learning" else None,
             "averaged_reward": config.averaged_reward if config.algorithm == "q-learning" else None,
@@ -110,10 +116,18 @@ def _train(args: argparse.Namespace) -> int:
     return 0
 
 
+def _variance(text: str) -> float:
+    """argparse type of --human-var: the bounds of a variance in a durations file."""
+    try:
+        return duration_value(float(text), "var")
+    except ValueError as error:
+        raise argparse.ArgumentTypeError(str(error)) from None
+
+
 def _add_model_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("workflow", help="the .drawio workflow")
     parser.add_argument("--durations", required=True, metavar="TOML", help="sub-action durations")
-    parser.add_argument("--human-var", type=float, metavar="V",
+    parser.add_argument("--human-var", type=_variance, metavar="V",
                         help="variance (s²) of every human sub-action (thesis: low 0.25, high 1.0)")
     parser.add_argument("--json", action="store_true", help="print one JSON object")
 
@@ -143,9 +157,12 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                        help="free actions of thesis §5.2.2: 6, 55 or 326 (the full MDP, default)")
     train.add_argument("--episodes", type=int, metavar="N",
                        help=f"learning episodes per seed (default {DEFAULT_EPISODES['q-learning']} "
-                            f"for Q-learning, {DEFAULT_EPISODES['delayed-q']} for Delayed Q)")
-    train.add_argument("--seeds", type=int, default=10, metavar="K", help="seeds 0..K-1 (default 10)")
+                            f"for Q-learning, {DEFAULT_EPISODES['delayed-q']} for Delayed Q; at most "
+                            f"{MAX_EPISODES})")
+    train.add_argument("--seeds", type=int, default=10, metavar="K",
+                       help=f"seeds 0..K-1 (default 10, at most {MAX_SEEDS})")
     train.add_argument("--jobs", type=int, default=os.cpu_count() or 1, metavar="J",
-                       help="parallel processes (default: the CPU count)")
+                       help="parallel processes, at most one per seed and CPU (default: the CPU "
+                            "count)")
     train.add_argument("--rrd", metavar="FILE", help="write the learning curves as a rerun recording")
     train.set_defaults(func=_train)

@@ -64,6 +64,14 @@ def test_samples_are_seeded_truncated_gaussians(shaker, thesis_rewards):
     ("[Place_C1]\nYuMiR = { mean = 'x', var = 0.01 }\n", r"'mean' must be a finite number"),
     ("[Place_C1]\nYuMiR = { mean = 3.2, var = 0.01 }\n", r"\[Place_C1\]: no duration for sub-agent Human"),
     ("[Weld]\nYuMiR = { mean = 3.2, var = 0.01 }\n", r"\[Weld\]: sub-action is not in workflow"),
+    # A misspelt sub-agent used to be dropped silently, and with it the user's number.
+    ("[Place_C1]\nHumna = { mean = 3.9, var = 0.25 }\n",
+     r"\[Place_C1\] Humna: sub-agent Humna is not in workflow .*shaker.drawio.*: Place_C1 is "
+     r"executed by YuMiR, Human"),
+    # YuMiL is in the workflow, but no panel of Place_C1 selects it: the number would be unused.
+    ("[Place_C1]\nYuMiL = { mean = 3.2, var = 0.01 }\n",
+     r"\[Place_C1\] YuMiL: workflow .* does not let YuMiL execute Place_C1 .*YuMiR, Human"),
+    ("[Wait]\nYuMiR = { mean = 1.0, var = 0.0 }\n", r"\[Wait\]: Wait is implicit"),
 ])
 def test_bad_durations_are_one_line_naming_the_table(shaker, tmp_path, text, message):
     path = tmp_path / "bad.toml"
@@ -112,3 +120,19 @@ def test_inadmissible_action_is_a_clear_error(shaker, thesis_rewards):
         env.step(screw)
     with pytest.raises(InadmissibleActionError, match="action 999"):
         env.step(999)
+
+
+@pytest.mark.parametrize("spec, message", [
+    ("mean = 1" + "0" * 400 + ", var = 0.01", r"'mean' must be at most 1000000 s"),
+    ("mean = 1e308, var = 0.01", r"'mean' must be at most 1000000 s"),
+    ("mean = 3.2, var = 1e7", r"'var' must be at most 1000000 s²"),
+    ("mean = nan, var = 0.01", r"'mean' must be a finite number"),
+    ("mean = 3.2, var = inf", r"'var' must be a finite number"),
+], ids=["mean 10**400", "mean 1e308", "var 1e7", "mean nan", "var inf"])
+def test_durations_beyond_the_bounds_are_refused(tmp_path, spec, message):
+    # Bounded so that the sum over any schedule stays finite (1e308 overflowed in the greedy path).
+    path = tmp_path / "bad.toml"
+    path.write_text(f"[Place_C1]\nYuMiR = {{ {spec} }}\n")
+    with pytest.raises(DurationsError, match=message) as error:
+        read_durations(path)
+    assert str(path) in str(error.value) and "[Place_C1] YuMiR" in str(error.value)

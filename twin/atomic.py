@@ -5,6 +5,7 @@ Every command with outputs checks them with `validate_output` before its work an
 through `atomic_outputs`.
 """
 
+import errno
 import os
 import tempfile
 from collections.abc import Iterator, Sequence
@@ -48,7 +49,26 @@ def validate_output(path: PathArg, inputs: Sequence[PathArg] = (), option: str =
     for source in inputs:
         if _same_file(target, Path(source)):
             raise OutputFileError(path, f"is the input {source}; refusing to overwrite it")
+    _probe_folder(path, target)
     return target
+
+
+def _probe_folder(path: PathArg, target: Path) -> None:
+    """Refuse, before any long work, a target whose folder cannot take a new file: its nearest
+    existing ancestor (the missing folders are created on writing) is not a folder, or a probe file
+    cannot be made there (permissions, read-only mounts and ACLs alike; os.access proves nothing
+    for root)."""
+    folder = target.parent
+    while not folder.exists():
+        folder = folder.parent
+    if not folder.is_dir():
+        raise OutputFileError(path, f"cannot be written: {folder} is not a folder")
+    try:
+        fd, probe = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".probe", dir=folder)
+    except OSError as error:
+        raise OutputFileError(path, f"cannot be written ({error.strerror or error})") from None
+    os.close(fd)
+    os.unlink(probe)
 
 
 @contextmanager

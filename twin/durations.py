@@ -11,8 +11,14 @@ from pathlib import Path
 
 import numpy as np
 
-from twin.errors import DurationsError
+from twin.errors import DurationsError, YumiCellError
 from twin.mdp import WAIT, AssemblyMDP, robot_arms
+
+# Bounds of a duration: a sum over any schedule, a Q-value or a whole learning run stays far from
+# float overflow (1e308 means made the greedy path fail), and 1e6 s is 11 days for one sub-action.
+MAX_MEAN_S = 1e6
+MAX_VAR_S2 = 1e6
+DURATION_BOUNDS = {"mean": (MAX_MEAN_S, "s"), "var": (MAX_VAR_S2, "s²")}
 
 
 @dataclass(frozen=True)
@@ -32,18 +38,42 @@ class DurationTable:
 
     def with_variance(self, agents: set[str], var: float) -> "DurationTable":
         """The same means, with variance `var` for every entry of the given sub-agents."""
-        if not math.isfinite(var) or var < 0:
-            raise DurationsError(self.source, f"variance must be a finite number >= 0, got {var}")
+        try:
+            var = duration_value(var, "var")
+        except ValueError as error:
+            raise YumiCellError(f"the human variance {error}") from None
         return replace(self, entries={
             key: Duration(d.mean, var) if key[1] in agents else d for key, d in self.entries.items()})
 
 
-def _number(value: object, path: str, element: str, field: str) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
-        raise DurationsError(path, f"'{field}' must be a finite number, got {value!r}", element)
+def duration_value(value: object, field: str) -> float:
+    """`value` checked as a `mean` (s) or a `var` (s²): a finite real number from 0 to its bound.
+
+    Raises ValueError saying what the value must be (the caller names where it came from).
+    """
+    bound, unit = DURATION_BOUNDS[field]
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or (
+            isinstance(value, float) and not math.isfinite(value)):
+        raise ValueError(f"must be a finite number, got {_shown(value)}")
     if value < 0:
-        raise DurationsError(path, f"'{field}' must be >= 0, got {value}", element)
+        raise ValueError(f"must be >= 0, got {_shown(value)}")
+    # Compared before any conversion to float: an integer such as 10**400 has no float.
+    if value > bound:
+        raise ValueError(f"must be at most {bound:.0f} {unit} (so that sums over a schedule stay "
+                         f"finite), got {_shown(value)}")
     return float(value)
+
+
+def _shown(value: object) -> str:
+    text = f"{value:g}" if isinstance(value, float) else repr(value)
+    return text if len(text) <= 24 else f"{text[:12]}... ({len(text)} characters)"
+
+
+def _number(value: object, path: str, element: str, field: str) -> float:
+    try:
+        return duration_value(value, field)
+    except ValueError as error:
+        raise DurationsError(path, f"'{field}' {error}", element) from None
 
 
 def read_durations(path: str | Path) -> DurationTable:
@@ -57,6 +87,9 @@ def read_durations(path: str | Path) -> DurationTable:
         raise DurationsError(path, "not a UTF-8 text file") from None
     entries: dict[tuple[str, str], Duration] = {}
     for sub_action, agents in document.items():
+        if sub_action == WAIT:
+            raise DurationsError(path, f"{WAIT} is implicit (0 s, no variance): remove this table",
+                                 f"[{sub_action}]")
         if not isinstance(agents, dict):
             raise DurationsError(path, "expected a table of sub-agents", f"[{sub_action}]")
         for agent, spec in agents.items():
@@ -105,22 +138,39 @@ class RewardModel:
         return -float(self.sample_durations(action, rng).max())
 
 
+def _executors(mdp: AssemblyMDP) -> dict[str, list[str]]:
+    """The sub-agents that `mdp` lets execute each sub-action, in the workflow's order."""
+    executing = {(int(index), k) for row in mdp.action_table for k, index in enumerate(row) if index}
+    return {name: [agent for k, agent in enumerate(mdp.sub_agents) if (i, k) in executing]
+            for i, name in enumerate(mdp.sub_actions) if name != WAIT}
+
+
 def reward_model(mdp: AssemblyMDP, table: DurationTable, human_var: float | None = None) -> RewardModel:
-    """Durations of every action of `mdp`; every (sub-action, sub-agent) the MDP uses must be listed."""
+    """Durations of every action of `mdp`: the table must list exactly the (sub-action, sub-agent)
+    pairs the MDP uses, neither fewer nor more."""
     if human_var is not None:
         table = table.with_variance(human_agents(mdp), human_var)
-    used = {(mdp.sub_actions[i], agent) for row in mdp.action_table
-            for i, agent in zip(row, mdp.sub_agents) if i != 0}
-    unknown = sorted({name for name, _ in table.entries} - set(mdp.sub_actions) - {WAIT})
-    if unknown:
-        raise DurationsError(table.source, f"sub-action is not in workflow {mdp.source}",
-                             f"[{unknown[0]}]")
-    order = {name: i for i, name in enumerate(mdp.sub_actions)} | {a: i for i, a in enumerate(mdp.sub_agents)}
-    missing = sorted(used - set(table.entries), key=lambda key: (order[key[0]], order[key[1]]))
-    if missing:
-        name, agent = missing[0]
-        raise DurationsError(table.source, f"no duration for sub-agent {agent}, which workflow "
-                                           f"{mdp.source} lets execute it", f"[{name}]")
+    executors = _executors(mdp)
+    # Every number in the file must be used: a misspelt name would silently drop the user's duration.
+    for name, agent in table.entries:
+        if name not in executors:
+            raise DurationsError(table.source, f"sub-action is not in workflow {mdp.source}",
+                                 f"[{name}]")
+        who = ", ".join(executors[name])
+        if agent not in mdp.sub_agents:
+            raise DurationsError(table.source, f"sub-agent {agent} is not in workflow {mdp.source} "
+                                               f"({', '.join(mdp.sub_agents)}): {name} is executed "
+                                               f"by {who}", f"[{name}] {agent}")
+        if agent not in executors[name]:
+            raise DurationsError(table.source, f"workflow {mdp.source} does not let {agent} execute "
+                                               f"{name} (only {who}), so this duration would be "
+                                               f"unused", f"[{name}] {agent}")
+    for name, agents in executors.items():
+        for agent in agents:
+            if (name, agent) not in table.entries:
+                raise DurationsError(table.source, f"no duration for sub-agent {agent}, which "
+                                                   f"workflow {mdp.source} lets execute it",
+                                     f"[{name}]")
     mean = np.zeros(mdp.action_table.shape)
     var = np.zeros(mdp.action_table.shape)
     for (a, k), index in np.ndenumerate(mdp.action_table):
