@@ -4,12 +4,6 @@ Seed k gives two independent streams from numpy's SeedSequence(k): the environme
 the learner's exploration; the same seed always gives the same numbers.
 """
 
-import os
-import signal
-import sys
-from collections.abc import Iterator
-from concurrent.futures import ProcessPoolExecutor, as_completed
-from contextlib import contextmanager
 from dataclasses import dataclass
 
 import numpy as np
@@ -22,6 +16,7 @@ from twin.durations import RewardModel
 from twin.env import AssemblyEnv
 from twin.errors import YumiCellError
 from twin.mdp import AssemblyMDP
+from twin.parallel import parallel_map
 
 ALGORITHMS = ("q-learning", "delayed-q")
 # Long enough for the thesis' settings to converge in every seed on the full shaker MDP: Q-learning
@@ -113,66 +108,16 @@ def train_seed(mdp: AssemblyMDP, rewards: RewardModel, config: TrainingConfig, s
                       learning_phase_time=learning_phase_time(trace.cycle_times, converged_at))
 
 
-def _leave_signals_to_the_main_process() -> None:
-    """Worker initializer: Ctrl-C reaches the whole process group, but the main process decides;
-    SIGTERM kills (a fork inherits the main process's handler, which would only raise)."""
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
-    signal.signal(signal.SIGTERM, signal.SIG_DFL)
-
-
-@contextmanager
-def _worker_pool(workers: int) -> Iterator[ProcessPoolExecutor]:
-    """A process pool that, on any exception (an interrupt included), drops the queued seeds and
-    kills the running ones at once, instead of waiting for every remaining seed."""
-    pool = ProcessPoolExecutor(max_workers=workers, initializer=_leave_signals_to_the_main_process)
-    try:
-        yield pool
-    except BaseException:
-        # ProcessPoolExecutor has no public way to stop its workers before Python 3.14.
-        processes = list((pool._processes or {}).values())
-        pool.shutdown(wait=False, cancel_futures=True)
-        for process in processes:
-            process.terminate()
-        for process in processes:
-            process.join()
-        raise
-    pool.shutdown()
+def _train_seed_task(task: tuple) -> SeedResult:
+    return train_seed(*task)
 
 
 def train_seeds(mdp: AssemblyMDP, rewards: RewardModel, config: TrainingConfig, seeds: list[int],
                 optimal_cycle_time: float, jobs: int = 1, label: str = "train") -> list[SeedResult]:
-    """`train_seed` for every seed, over at most `jobs` processes (no more than the seeds or the
-    CPUs), with a progress line on stderr."""
-    results: dict[int, SeedResult] = {}
-
-    def progress() -> None:
-        end = "\n" if len(results) == len(seeds) else ""
-        print(f"\r{label}: {len(results)}/{len(seeds)} seeds done", end=end, file=sys.stderr,
-              flush=True)
-
-    workers = min(jobs, len(seeds), os.cpu_count() or 1)  # more processes than CPUs only compete
-    progress()
-    try:
-        if workers <= 1:
-            for seed in seeds:
-                results[seed] = train_seed(mdp, rewards, config, seed, optimal_cycle_time)
-                progress()
-        else:
-            with _worker_pool(workers) as pool:
-                try:
-                    futures = [pool.submit(train_seed, mdp, rewards, config, seed,
-                                           optimal_cycle_time) for seed in seeds]
-                except OSError as error:  # fork refused: a process limit, or no memory
-                    raise YumiCellError(f"could not start {workers} worker processes "
-                                        f"({error.strerror or error}): lower --jobs") from None
-                for future in as_completed(futures):
-                    result = future.result()
-                    results[result.seed] = result
-                    progress()
-    finally:
-        if len(results) < len(seeds):
-            print(file=sys.stderr)  # end the progress line: a message that follows starts afresh
-    return [results[seed] for seed in seeds]
+    """`train_seed` for every seed, over at most `jobs` processes (twin.parallel), with a progress
+    line on stderr."""
+    return parallel_map(_train_seed_task, [(mdp, rewards, config, seed, optimal_cycle_time) for seed in seeds],
+                        jobs, label, "seeds")
 
 
 def median_episodes(results: list[SeedResult]) -> float | None:
