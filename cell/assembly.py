@@ -33,6 +33,8 @@ TILT_TOLERANCE_RAD = np.radians(5.0)
 # axis) and it turns faster than this in the screwing sense.
 THREAD_START_TOLERANCE_M = 1.5e-3
 THREAD_CATCH_SPEED_RAD_S = 0.5
+# Threads are only looked at when the piece is this near the carrier.
+THREAD_NEAR_M = 0.05
 # A leash is pressed on when the contact force between it and the small cap exceeds this.
 LEASH_FORCE_N = SNAP_FORCE_N
 # Where the screwed piece's mating face is, in its frame, and whether its z runs along the
@@ -80,14 +82,45 @@ def relative_pose(data: mujoco.MjData, body1: int, body2: int) -> np.ndarray:
     return np.concatenate([rot1.T @ (data.xpos[body2] - pos1), relative])
 
 
+def weld_now(model: mujoco.MjModel, data: mujoco.MjData, eq: int, body2: int | None = None) -> None:
+    """Switch weld `eq` on, holding its bodies in the pose they have now; `body2` first retargets
+    the weld's second body (one weld then serves a hand and whatever piece it takes)."""
+    if body2 is not None:
+        model.eq_obj2id[eq] = body2
+    mujoco.mj_kinematics(model, data)  # after mj_step, xpos lags qpos by one step
+    model.eq_data[eq, 0:3] = 0.0  # anchor at body2's origin
+    model.eq_data[eq, 3:10] = relative_pose(data, int(model.eq_obj1id[eq]), int(model.eq_obj2id[eq]))
+    data.eq_active[eq] = 1
+
+
+@dataclass(frozen=True)
+class Thread:
+    """One thread: the weld that engages `child` on `carrier` (a body of `parent`), and the
+    carrier's coupled hinge and slide."""
+
+    eq: int
+    child: int
+    carrier: int
+    parent: int
+    mating_point: np.ndarray
+    axis_sign: float
+    turn_qpos: int
+    advance_qpos: int
+    travel: float
+    turns: float
+
+
 class Assembly:
     """Watches one model's attachments. It writes the welds' relpose and the leashes' range into
-    `model` when they switch on, so use one Assembly (and one simulation) per model."""
+    `model` when they switch on (and restores them on `reset`), so use one Assembly per model."""
 
     def __init__(self, model: mujoco.MjModel) -> None:
         self.model = model
         self.events: list[Event] = []
-        self._snaps, self._screws, self._leashes = [], [], []
+        self._initial = (model.eq_data.copy(), model.eq_obj2id.copy(), model.tendon_range.copy())
+        self._snaps: list[tuple[int, int, int, float]] = []
+        self.threads: dict[str, Thread] = {}
+        self._leashes: list[tuple[int, int, int]] = []
         for eq in range(model.neq):
             name = model.equality(eq).name
             if model.eq_type[eq] != mujoco.mjtEq.mjEQ_WELD or not name.startswith(("snap_", "screw_")):
@@ -98,39 +131,82 @@ class Assembly:
                 self._snaps.append((eq, child, parent, force))
             else:
                 point, sign = THREAD_MATING[_child_warehouse(name)]
-                self._screws.append((eq, child, parent, point, sign))
+                carrier_name = model.body(parent).name
+                turn = model.joint(f"{carrier_name}_turn").id
+                advance = model.joint(f"{carrier_name}_advance").id
+                self.threads[carrier_name] = Thread(
+                    eq, child, parent, int(model.body_parentid[parent]), point, sign,
+                    int(model.jnt_qposadr[turn]), int(model.jnt_qposadr[advance]),
+                    float(model.jnt_range[advance, 1]), float(model.jnt_range[turn, 1]))
         for tendon in range(model.ntendon):
-            name = model.tendon(tendon).name
-            if name.startswith("leash_"):
-                cell = name.removeprefix("leash_")
+            if model.tendon(tendon).name.startswith("leash_"):
                 small = model.site_bodyid[model.wrap_objid[model.tendon_adr[tendon]]]
                 large = model.site_bodyid[model.wrap_objid[model.tendon_adr[tendon] + 1]]
-                self._leashes.append((tendon, int(small), int(large), cell))
+                self._leashes.append((tendon, int(small), int(large)))
+        # Body pairs whose contact force matters, as keys low * nbody + high, for a fast filter.
+        pairs = [(c, p) for _, c, p, _ in self._snaps] + [(s, l) for _, s, l in self._leashes]
+        self._watched_keys = np.array(sorted({min(a, b) * model.nbody + max(a, b) for a, b in pairs}))
+        self._links: list[tuple[int, int]] = []
+
+    def reset(self, data: mujoco.MjData) -> None:
+        """Forget every attachment (for a simulation reset to its keyframe)."""
+        eq_data, eq_obj2id, tendon_range = self._initial
+        self.model.eq_data[:], self.model.eq_obj2id[:], self.model.tendon_range[:] = eq_data, eq_obj2id, tendon_range
+        self.events, self._links = [], []
 
     # -- queries ------------------------------------------------------------------------------
-    def is_attached(self, child: str, parent: str) -> bool:
-        """Is body `child` snapped onto, or screwed on the thread of, body `parent`?"""
-        child_id, parent_id = self.model.body(child).id, self.model.body(parent).id
-        # A thread's weld holds the piece to the carrier, a child body of `parent`.
-        return any(c == child_id and parent_id in (p, self.model.body_parentid[p])
-                   for c, p in self._attached_pairs())
+    def is_attached(self, child: int, parent: int) -> bool:
+        """Is body `child` snapped onto, screwed on the thread of, or leashed to body `parent`?"""
+        return (child, parent) in self._links
+
+    def group(self, body: int) -> set[int]:
+        """The body and every piece attached to it, directly or through others."""
+        group, frontier = {body}, [body]
+        while frontier:
+            current = frontier.pop()
+            for a, b in self._links:
+                for here, there in ((a, b), (b, a)):
+                    if here == current and there not in group:
+                        group.add(there)
+                        frontier.append(there)
+        return group
 
     def thread_progress(self, carrier: str, data: mujoco.MjData) -> float:
         """How far a thread is screwed (0 at its start, 1 home), by its carrier body's name."""
-        joint = self.model.joint(f"{carrier}_advance")
-        low, high = self.model.jnt_range[joint.id]
-        return float((data.qpos[self.model.jnt_qposadr[joint.id]] - low) / (high - low))
+        thread = self.threads[carrier]
+        return float(data.qpos[thread.advance_qpos] / thread.travel)
 
-    def is_tethered(self, cell: int) -> bool:
-        """Is product `cell`'s small cap held by its large cap's leash?"""
-        return any(e.kind == "leash" and e.name == f"leash_{cell}" for e in self.events)
+    def is_engaged(self, carrier: str, data: mujoco.MjData) -> bool:
+        return bool(data.eq_active[self.threads[carrier].eq])
 
-    def _attached_pairs(self) -> list[tuple[int, int]]:
-        switched_on = {e.name for e in self.events}
-        return [(c, p) for eq, c, p, *_ in self._snaps + self._screws
-                if self.model.equality(eq).name in switched_on]
+    def thread_start_pose(self, carrier: str, data: mujoco.MjData) -> tuple[np.ndarray, np.ndarray]:
+        """Where the screwed piece's origin and rotation must be for its mating face to sit at the
+        thread's start, coaxial (its z along or against the carrier's, as the piece mates)."""
+        thread = self.threads[carrier]
+        start = data.xpos[thread.carrier] - data.xmat[thread.carrier].reshape(3, 3)[:, 2] * \
+            (thread.travel - data.qpos[thread.advance_qpos])
+        axes = data.xmat[thread.carrier].reshape(3, 3)
+        rotation = axes if thread.axis_sign > 0 else axes @ np.diag([1.0, -1.0, -1.0])
+        return start - rotation @ thread.mating_point, rotation
 
-    # -- the update ---------------------------------------------------------------------------
+    # -- switching on -------------------------------------------------------------------------
+    def attach(self, data: mujoco.MjData, child: int, parent: int) -> None:
+        """Make an attachment as a person would (the human's sub-actions): the pair's press fit or leash."""
+        for eq, c, p, _ in self._snaps:
+            if (c, p) == (child, parent):
+                self.events.append(self._weld(data, eq, c, p, "snap"))
+                return
+        for tendon, small, large in self._leashes:
+            if (small, large) == (child, parent):
+                self.events.append(self._tether(data, tendon, small, large))
+                return
+        raise KeyError(f"no attachment of {self.model.body(child).name} to {self.model.body(parent).name}")
+
+    def engage(self, data: mujoco.MjData, carrier: str) -> None:
+        """Engage a thread as a person would: the piece is welded to the carrier where it is."""
+        thread = self.threads[carrier]
+        self.events.append(self._weld(data, thread.eq, thread.child, thread.carrier, "screw"))
+
     def update(self, data: mujoco.MjData) -> list[Event]:
         """Switch on whatever the current state warrants; returns the new events."""
         forces = self._contact_forces(data)
@@ -139,28 +215,32 @@ class Assembly:
             if (not data.eq_active[eq] and forces.get((min(child, parent), max(child, parent)), 0.0) > threshold
                     and _aligned(data, child, parent, np.zeros(3), 1.0, None)):
                 new.append(self._weld(data, eq, child, parent, "snap"))
-        for eq, child, carrier, point, sign in self._screws:
-            if (not data.eq_active[eq] and self._turning_in(data, child, carrier)
-                    and _aligned(data, child, carrier, point, sign, THREAD_START_TOLERANCE_M)):
-                new.append(self._weld(data, eq, child, carrier, "screw"))
-        for tendon, small, large, cell in self._leashes:
-            if (not self.is_tethered(int(cell))
+        for thread in self.threads.values():
+            if (not data.eq_active[thread.eq]
+                    and np.linalg.norm(data.xpos[thread.child] - data.xpos[thread.carrier]) < THREAD_NEAR_M
+                    and self._turning_in(data, thread.child, thread.carrier)
+                    and _aligned(data, thread.child, thread.carrier, thread.mating_point, thread.axis_sign,
+                                 THREAD_START_TOLERANCE_M)):
+                new.append(self._weld(data, thread.eq, thread.child, thread.carrier, "screw"))
+        for tendon, small, large in self._leashes:
+            if ((small, large) not in self._links
                     and forces.get((min(small, large), max(small, large)), 0.0) > LEASH_FORCE_N):
-                length = max(float(data.ten_length[tendon]), 1e-3)
-                self.model.tendon_range[tendon, 1] = length
-                new.append(Event(float(data.time), "leash", self.model.tendon(tendon).name))
+                new.append(self._tether(data, tendon, small, large))
         self.events.extend(new)
         return new
 
     def _contact_forces(self, data: mujoco.MjData) -> dict[tuple[int, int], float]:
-        """Total normal contact force per pair of bodies (lower id first)."""
+        """Total normal contact force per watched pair of bodies (lower id first)."""
         forces: dict[tuple[int, int], float] = {}
+        if not data.ncon or not len(self._watched_keys):
+            return forces
+        bodies = np.sort(self.model.geom_bodyid[data.contact.geom[:data.ncon]], axis=1)
+        watched = np.flatnonzero(np.isin(bodies[:, 0] * self.model.nbody + bodies[:, 1], self._watched_keys))
         wrench = np.zeros(6)
-        for index in range(data.ncon):
-            contact = data.contact[index]
-            pair = sorted((int(self.model.geom_bodyid[contact.geom1]), int(self.model.geom_bodyid[contact.geom2])))
-            mujoco.mj_contactForce(self.model, data, index, wrench)
-            forces[(pair[0], pair[1])] = forces.get((pair[0], pair[1]), 0.0) + wrench[0]
+        for index in watched:
+            mujoco.mj_contactForce(self.model, data, int(index), wrench)
+            pair = (int(bodies[index, 0]), int(bodies[index, 1]))
+            forces[pair] = forces.get(pair, 0.0) + wrench[0]
         return forces
 
     def _turning_in(self, data: mujoco.MjData, child: int, carrier: int) -> bool:
@@ -174,10 +254,15 @@ class Assembly:
 
     def _weld(self, data: mujoco.MjData, eq: int, child: int, parent: int, kind: str) -> Event:
         """Switch weld `eq` on, holding child and parent in the pose they have now."""
-        mujoco.mj_kinematics(self.model, data)  # after mj_step, xpos lags qpos by one step
-        self.model.eq_data[eq, 3:10] = relative_pose(data, child, parent)
-        data.eq_active[eq] = 1
+        weld_now(self.model, data, eq)
+        # A thread's weld holds the piece to the carrier, a child body of the threaded piece.
+        self._links.append((child, int(self.model.body_parentid[parent]) if kind == "screw" else parent))
         return Event(float(data.time), kind, self.model.equality(eq).name)
+
+    def _tether(self, data: mujoco.MjData, tendon: int, small: int, large: int) -> Event:
+        self.model.tendon_range[tendon, 1] = max(float(data.ten_length[tendon]), 1e-3)
+        self._links.append((small, large))
+        return Event(float(data.time), "leash", self.model.tendon(tendon).name)
 
 
 def _child_warehouse(screw_name: str) -> str:

@@ -166,6 +166,10 @@ class ArmIK:
     def __init__(self, model: mujoco.MjModel) -> None:
         self.model = model
         self.configuration = mink.Configuration(model)
+        margin = 1.01 * LIMIT_MARGIN_RAD
+        limited = model.jnt_limited.astype(bool)
+        self._inner_low = np.where(limited, model.jnt_range[:, 0] + margin, -np.inf)[model.jnt_qposadr.argsort()]
+        self._inner_high = np.where(limited, model.jnt_range[:, 1] - margin, np.inf)[model.jnt_qposadr.argsort()]
         arm_joints = [name for arm in ("right", "left") for name in arm_joint_names(arm)]
         self.limits = [
             mink.ConfigurationLimit(model, min_distance_from_limits=LIMIT_MARGIN_RAD),
@@ -173,7 +177,10 @@ class ArmIK:
         ]
 
     def _load(self, q_full: np.ndarray) -> None:
-        self.configuration.update(np.asarray(q_full, float)[:self.model.nq].copy())
+        # Joints at a limit (open fingers at 25 mm) would make ConfigurationLimit's margin infeasible
+        # even for the frozen ones: the solve starts from them kept just inside their margins.
+        q = np.clip(np.asarray(q_full, float)[:self.model.nq], self._inner_low, self._inner_high)
+        self.configuration.update(q)
 
     def _arm_q(self, arm: str) -> np.ndarray:
         return self.configuration.q[arm_qpos_addresses(self.model, arm)].copy()

@@ -123,6 +123,14 @@ def arm_joint_names(arm: str) -> list[str]:
     return [f"yumi_joint_{axis}_{SIDE[arm]}" for axis in ARM_AXES]
 
 
+# The suction cup's stroke (assets/yumi/yumi.xml): extended for vacuum work, else retracted.
+VACUUM_EXTENDED, VACUUM_RETRACTED = 0.0, -0.028
+
+
+def vacuum_stroke_joint(arm: str) -> str:
+    return f"gripper_{SIDE[arm]}_vacuum_stroke"
+
+
 def tcp_site(arm: str) -> str:
     return f"tcp_{SIDE[arm]}"
 
@@ -186,6 +194,10 @@ class ReachSolver:
     def solve(self, target: ReachTarget) -> ReachResult:
         model, configuration = self.ik_model, self.configuration
         configuration.update_from_keyframe("home")
+        if target.tool == "vacuum":  # the suction cup extended, as it is for vacuum work
+            q = configuration.q.copy()
+            q[model.jnt_qposadr[model.joint(vacuum_stroke_joint(target.arm)).id]] = VACUUM_EXTENDED
+            configuration.update(q)
         # The other arm and the fingers stay where home put them.
         freeze = freeze_all_but_arm(model, target.arm)
         frame = tcp_frame_task(target.arm, target.position, target.rotation, target.site)

@@ -26,7 +26,7 @@ def _color(model: mujoco.MjModel, geom: int) -> np.ndarray:
     return (np.clip(rgba, 0.0, 1.0) * 255).astype(np.uint8)
 
 
-def _shape(model: mujoco.MjModel, geom: int) -> object | None:
+def geom_shape(model: mujoco.MjModel, geom: int) -> object | None:
     """The rerun archetype of one MuJoCo primitive in the geom's own frame."""
     size, color = model.geom_size[geom], [_color(model, geom)]
     kind = model.geom_type[geom]
@@ -50,7 +50,7 @@ def log_static_scene(model: mujoco.MjModel, data: mujoco.MjData, recording: rr.R
     recording.log("/", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
     logged = 0
     for geom in range(model.ngeom):
-        shape = _shape(model, geom)
+        shape = geom_shape(model, geom)
         if shape is None:
             continue
         quaternion = np.empty(4)

@@ -148,6 +148,10 @@ def _add_warehouse(spec: mujoco.MjSpec, layout: Layout, warehouse: Warehouse) ->
             size[other] = pockets[other] / 2 + POCKET_WALL_THICKNESS / 2
             size[2] = POCKET_WALL_HEIGHT / 2
             _static_geom(body, f"warehouse_{warehouse.name}_wall_{'xy'[axis]}{k}", "box", pos, size, "printed")
+    # Each pocket's floor centre: where a piece is put back in its cell (`cell.<warehouse>`).
+    for cell, center in enumerate(warehouse.cell_centers(), start=1):
+        body.add_site(name=f"warehouse_{warehouse.name}_cell_{cell}",
+                      pos=[*(center - warehouse.center), plate_top])
 
 
 def _add_caps_support(spec: mujoco.MjSpec, layout: Layout) -> None:
@@ -161,6 +165,7 @@ def _add_caps_support(spec: mujoco.MjSpec, layout: Layout) -> None:
                                ("small_cap_seat", support.small_cap_seat, 0.8 * small_r)):
         _static_geom(body, f"caps_support_{name}", "cylinder", [*seat, support.size[2] + 0.002],
                      [radius, 0.002], "support")
+        body.add_site(name=f"caps_support_{name}", pos=[*seat, support.size[2] + 0.004])
 
 
 def _add_hand_press(spec: mujoco.MjSpec, layout: Layout, movable: bool) -> None:
@@ -190,6 +195,9 @@ def _add_hand_press(spec: mujoco.MjSpec, layout: Layout, movable: bool) -> None:
     _static_geom(lever, "hand_press_lever_bar", "capsule", [knob[0] / 2, 0, 0],
                  [0.008, abs(knob[0]) / 2], "metal", quat=[np.sqrt(0.5), 0, np.sqrt(0.5), 0], mass=LEVER_MASS)
     _static_geom(lever, "hand_press_knob", "sphere", [knob[0], 0, 0], [press.knob_radius], "knob", mass=KNOB_MASS)
+    # Where the arm pushes (the knob's top), and where a glass on its foot stands under the ram.
+    lever.add_site(name="hand_press_knob", pos=[knob[0], 0, press.knob_radius])
+    body.add_site(name="hand_press_bed", pos=[0, 0, bz])
     # Ram at rest: its plate 15 mm above the rim of a glass standing on a foot on the base.
     piece_stack = layout.pieces["foot"].height + layout.pieces["glass"].height
     ram_bottom = bz + piece_stack + press.ram_travel / 2
@@ -218,6 +226,7 @@ def _add_box(spec: mujoco.MjSpec, layout: Layout) -> None:
     sx, sy, sz = box.size
     w = box.wall
     _static_geom(body, "box_floor", "box", [0, 0, w / 2], [sx / 2, sy / 2, w / 2], "cardboard")
+    body.add_site(name="box_floor", pos=[0, 0, w])
     for name, pos, size in (
         ("box_wall_front", [sx / 2 - w / 2, 0, sz / 2], [w / 2, sy / 2, sz / 2]),
         ("box_wall_back", [-sx / 2 + w / 2, 0, sz / 2], [w / 2, sy / 2, sz / 2]),
@@ -304,6 +313,21 @@ def _add_attachments(spec: mujoco.MjSpec, layout: Layout) -> None:
         tendon.wrap_site(f"{_piece_body(layout, 'large_caps', cell)}_leash_end")
 
 
+HUMAN_HAND_BODY = "human_hand"
+HUMAN_GRIP_WELD = "human_grip"
+
+
+def _add_human_hand(spec: mujoco.MjSpec) -> None:
+    """The human's hand (cell/human.py): a mocap body, no collision, and the weld by which it holds
+    one piece at a time (its second body is retargeted to that piece; the table stands in)."""
+    hand = spec.worldbody.add_body(name=HUMAN_HAND_BODY, mocap=True, pos=[0.9, 0.0, 1.2])
+    hand.add_geom(name="human_hand_marker", type=mujoco.mjtGeom.mjGEOM_SPHERE, size=[0.025, 0, 0],
+                  rgba=[0.95, 0.75, 0.6, 0.6], contype=0, conaffinity=0, group=1)
+    spec.add_equality(name=HUMAN_GRIP_WELD, type=mujoco.mjtEq.mjEQ_WELD, name1=HUMAN_HAND_BODY, name2="table",
+                      objtype=mujoco.mjtObj.mjOBJ_BODY, active=False, solref=[0.01, 1.0],
+                      data=[0.0] * 6 + [1.0, 0.0, 0.0, 0.0, 1.0, 0.0])
+
+
 def build_scene_spec(layout: Layout, free_pieces: bool = True) -> mujoco.MjSpec:
     """The cell: the robot file on the table, the static elements and the pieces.
 
@@ -330,6 +354,7 @@ def build_scene_spec(layout: Layout, free_pieces: bool = True) -> mujoco.MjSpec:
     piece_qpos = _add_pieces(spec, layout, free_pieces)
     if free_pieces:
         _add_attachments(spec, layout)
+        _add_human_hand(spec)
     # qpos follows the tree: the robot's joints, the press's lever and ram (at rest), the pieces.
     for key in spec.keys:
         key.qpos = np.concatenate([robot_keys[key.name], [0.0, 0.0] if free_pieces else [], piece_qpos])

@@ -56,7 +56,7 @@ def _press_glass_on_foot(model, data, force: float, offset: float = 0.0, steps: 
 def test_a_press_fit_snaps_with_force_and_alignment(cell) -> None:
     model, data = cell
     assembly = _press_glass_on_foot(model, data, force=2 * SNAP_FORCE_N)
-    assert assembly.is_attached("glasses_1_glass", "feet_1_foot")
+    assert assembly.is_attached(model.body("glasses_1_glass").id, model.body("feet_1_foot").id)
     assert [e.name for e in assembly.events] == ["snap_1_glasses_feet"]
     mujoco.mj_forward(model, data)
     assert _equality_violation(model, data, "snap_1_glasses_feet") < 1e-4
@@ -70,7 +70,7 @@ def test_a_press_fit_snaps_with_force_and_alignment(cell) -> None:
 def test_no_snap_when_the_force_is_low(cell) -> None:
     model, data = cell
     assembly = _press_glass_on_foot(model, data, force=0.3 * SNAP_FORCE_N)
-    assert not assembly.is_attached("glasses_1_glass", "feet_1_foot") and not assembly.events
+    assert not assembly.is_attached(model.body("glasses_1_glass").id, model.body("feet_1_foot").id) and not assembly.events
 
 
 def test_no_snap_when_misaligned(cell) -> None:
@@ -97,7 +97,7 @@ def test_hand_press_drives_the_ram_and_snaps_the_glass_into_the_foot(cell, layou
         mujoco.mj_step(model, data)
         assembly.update(data)
     assert data.qpos[ram] > 0.005
-    assert assembly.is_attached("glasses_1_glass", "feet_1_foot")
+    assert assembly.is_attached(model.body("glasses_1_glass").id, model.body("feet_1_foot").id)
 
 
 def test_a_thread_engages_when_turned_and_screws_home(cell, layout) -> None:
@@ -115,7 +115,7 @@ def test_a_thread_engages_when_turned_and_screws_home(cell, layout) -> None:
     mujoco.mj_forward(model, data)
     assembly = Assembly(model)
     assembly.update(data)
-    assert assembly.is_attached("small_caps_1_small_cap", "large_caps_1_large_cap")
+    assert assembly.is_attached(small, model.body("large_caps_1_large_cap").id)
     mujoco.mj_forward(model, data)
     assert _equality_violation(model, data, "screw_1_small_caps_large_caps") < 1e-4
     carrier = "large_caps_1_large_cap_spout"

@@ -171,8 +171,12 @@ def test_vacuum_pad_beside_the_fingers(model: mujoco.MjModel, side: str) -> None
     np.testing.assert_allclose(actuator.ctrlrange, [0.0, 1.0])
     data = mujoco.MjData(model)
     mujoco.mj_resetDataKeyframe(model, data, model.key("home").id)
-    mujoco.mj_forward(model, data)
-    tcp, pad = data.site(f"tcp_{side}"), data.site(f"vacuum_{side}")
-    offset = pad.xmat.reshape(3, 3).T @ (pad.xpos - tcp.xpos)  # in the tool frame
-    np.testing.assert_allclose(offset, [0.0, 0.04, 0.0077], atol=1e-4)
-    np.testing.assert_allclose(pad.xmat, tcp.xmat, atol=1e-9)  # tool z out of the pad, like the TCP
+    stroke = model.actuator(f"vacuum_{side}_stroke").id
+    # Home keeps the cup retracted, 20 mm behind the fingertips; its stroke extends it 8 mm past them.
+    for position, depth in ((data.ctrl[stroke], -0.0203), (0.0, 0.0077)):
+        data.qpos[model.jnt_qposadr[model.joint(f"gripper_{side}_vacuum_stroke").id]] = position
+        mujoco.mj_forward(model, data)
+        tcp, pad = data.site(f"tcp_{side}"), data.site(f"vacuum_{side}")
+        offset = pad.xmat.reshape(3, 3).T @ (pad.xpos - tcp.xpos)  # in the tool frame
+        np.testing.assert_allclose(offset, [0.0, 0.04, depth], atol=1e-4)
+        np.testing.assert_allclose(pad.xmat, tcp.xmat, atol=1e-9)  # tool z out of the pad, like the TCP

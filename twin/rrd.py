@@ -1,8 +1,11 @@
 """Rerun recordings (.rrd) that are written whole or not at all: every recording goes through
 `write_recording`."""
 
+import subprocess
+import sys
 import warnings
 from collections.abc import Callable
+from pathlib import Path
 from typing import TypeVar
 
 import rerun as rr
@@ -11,6 +14,17 @@ from twin.atomic import PendingOutput
 from twin.errors import OutputFileError
 
 Logged = TypeVar("Logged")
+
+
+def record_in_memory(application_id: str, log: Callable[[rr.RecordingStream], Logged],
+                     recording_id: str | None = None) -> tuple[bytes, Logged]:
+    """The encoded recording of what `log` logs (footer included), and what `log` returns."""
+    recording = rr.RecordingStream(application_id, recording_id=recording_id)
+    stream = recording.binary_stream()
+    logged = log(recording)
+    data = stream.read()  # flushes every logged message first
+    recording.disconnect()
+    return data + (stream.read() or b""), logged
 
 
 def write_recording(output: PendingOutput, application_id: str,
@@ -22,15 +36,21 @@ def write_recording(output: PendingOutput, application_id: str,
     reported, and read back in full — its footer included — before it may replace the target.
     """
     with output.naming_errors():
-        recording = rr.RecordingStream(application_id)
-        stream = recording.binary_stream()
-        logged = log(recording)
-        data = stream.read()  # flushes every logged message first
-        recording.disconnect()
-        data += stream.read() or b""
+        data, logged = record_in_memory(application_id, log)
     output.write_bytes(data)
     _verify_recording(output)
     return logged
+
+
+def merge_recordings(parts: list[Path], output: PendingOutput) -> None:
+    """Merge recordings of one recording id (e.g. written by several processes) into `output`,
+    checked complete like any recording (a merely concatenated .rrd is not readable)."""
+    completed = subprocess.run([sys.executable, "-m", "rerun", "rrd", "merge", *map(str, parts),
+                                "-o", str(output.tmp)], capture_output=True, text=True)
+    if completed.returncode != 0:
+        reason = (completed.stderr.strip().splitlines() or ["rerun rrd merge failed"])[-1]
+        raise OutputFileError(output.name, f"the recordings could not be merged ({reason})")
+    _verify_recording(output)
 
 
 def _verify_recording(output: PendingOutput) -> None:

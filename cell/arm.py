@@ -1,0 +1,95 @@
+"""One YuMi arm in the simulated cell: its joints, actuators, tool sites, and the reference it tracks.
+
+The arm's position actuators follow a reference `q_ref` with velocity feed-forward
+(`ctrl = q_ref + (kv/kp)·qd_ref`, physics.md: it removes most of the 20 ms lag); every skill moves
+the arm only by changing that reference, and the executor steps the physics.
+"""
+
+from dataclasses import dataclass
+
+import mujoco
+import numpy as np
+
+from cell.motion import arm_actuators, servo_lead
+from cell.reach import SIDE, arm_joint_names, vacuum_stroke_joint
+
+def subtree_bodies(model: mujoco.MjModel, root: int) -> set[int]:
+    """The body `root` and every body below it."""
+    bodies = {root}
+    for body in range(root + 1, model.nbody):
+        if model.body_parentid[body] in bodies:
+            bodies.add(body)
+    return bodies
+
+
+@dataclass
+class Arm:
+    """Handles of one arm in a compiled cell model, and the reference it is commanded to."""
+
+    side: str
+    model: mujoco.MjModel
+    qpos_adr: np.ndarray
+    dof_adr: np.ndarray
+    joint_ids: np.ndarray
+    actuators: np.ndarray
+    feed_forward: np.ndarray
+    finger_actuator: int
+    finger_qpos_adr: int
+    finger_geoms: np.ndarray
+    vacuum_actuator: int
+    stroke_actuator: int
+    stroke_qpos_adr: int
+    tcp_site: int
+    vacuum_site: int
+    bodies: frozenset[int]
+    q_ref: np.ndarray
+
+    @classmethod
+    def of(cls, model: mujoco.MjModel, side: str) -> "Arm":
+        s = SIDE[side]
+        joints = np.array([model.joint(name).id for name in arm_joint_names(side)])
+        actuators = arm_actuators(model, side)
+        finger_joint = model.joint(f"gripper_{s}_joint").id
+        fingers = [model.body(f"gripper_{s}_finger_{f}").id for f in ("r", "l")]
+        finger_geoms = np.array([g for g in range(model.ngeom)
+                                 if model.geom_bodyid[g] in fingers and model.geom_contype[g]])
+        return cls(
+            side=side, model=model,
+            qpos_adr=model.jnt_qposadr[joints].copy(), dof_adr=model.jnt_dofadr[joints].copy(),
+            joint_ids=joints, actuators=actuators, feed_forward=servo_lead(model, actuators),
+            finger_actuator=model.actuator(f"gripper_{s}").id,
+            finger_qpos_adr=int(model.jnt_qposadr[finger_joint]), finger_geoms=finger_geoms,
+            vacuum_actuator=model.actuator(f"vacuum_{s}").id,
+            stroke_actuator=model.actuator(f"vacuum_{s}_stroke").id,
+            stroke_qpos_adr=int(model.jnt_qposadr[model.joint(vacuum_stroke_joint(side)).id]),
+            tcp_site=model.site(f"tcp_{s}").id, vacuum_site=model.site(f"vacuum_{s}").id,
+            bodies=frozenset(subtree_bodies(model, model.body(f"yumi_link_1_{s}").id)),
+            q_ref=np.zeros(len(joints)),
+        )
+
+    def q(self, data: mujoco.MjData) -> np.ndarray:
+        return data.qpos[self.qpos_adr].copy()
+
+    def command(self, data: mujoco.MjData, q_ref: np.ndarray, qd_ref: np.ndarray | None = None) -> None:
+        """Track `q_ref` (with velocity `qd_ref` as feed-forward)."""
+        self.q_ref = np.array(q_ref, dtype=float)
+        data.ctrl[self.actuators] = self.q_ref + (0.0 if qd_ref is None else self.feed_forward * qd_ref)
+
+    def hold(self, data: mujoco.MjData) -> None:
+        """Hold the last reference, at rest."""
+        data.ctrl[self.actuators] = self.q_ref
+
+    def site_pose(self, data: mujoco.MjData, site: int) -> tuple[np.ndarray, np.ndarray]:
+        return data.site_xpos[site].copy(), data.site_xmat[site].reshape(3, 3).copy()
+
+    def site_jacobian(self, data: mujoco.MjData, site: int) -> np.ndarray:
+        """6×7 Jacobian (linear over angular) of a tool site on the arm's joints."""
+        jacp, jacr = np.zeros((3, self.model.nv)), np.zeros((3, self.model.nv))
+        mujoco.mj_jacSite(self.model, data, jacp, jacr, site)
+        return np.vstack([jacp[:, self.dof_adr], jacr[:, self.dof_adr]])
+
+    def joint_limit_violation(self, data: mujoco.MjData) -> float:
+        """How far (rad) the arm's joints are past their limits; 0 when within."""
+        low, high = self.model.jnt_range[self.joint_ids].T
+        q = data.qpos[self.qpos_adr]
+        return float(max(0.0, np.max(low - q), np.max(q - high)))

@@ -1,0 +1,247 @@
+"""Duration calibration: every robot sub-action, per arm, executed in physics in every warehouse
+cell, from the WIP it needs; the simulated times become a durations table that `plan` and `train`
+read unchanged.
+
+The WIP a sub-action starts from is the first state of the compiled MDP in which the workflow
+admits it; the cell is brought there by applying the sub-actions on the way kinematically (the
+human hand of `cell/human.py`), which takes simulated time that is not counted.
+"""
+
+import time
+from collections import deque
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import mujoco
+import numpy as np
+
+from cell.executor import Execution, execute_step
+from cell.layout import Layout
+from cell.agents import HUMAN
+from cell.simulation import CellSim
+from cell.subactions import SkillBook
+from twin.durations import DurationTable, read_durations
+from twin.mdp import WAIT, AssemblyMDP
+from twin.parallel import parallel_map
+from twin.rrd import record_in_memory
+
+ASSETS = Path(__file__).resolve().parents[1] / "assets"
+DEFAULT_WORKFLOW = ASSETS / "workflows" / "shaker.drawio"
+DEFAULT_HUMAN = ASSETS / "durations" / "human.toml"
+THESIS_DURATIONS = ASSETS / "durations" / "thesis.toml"
+# Each piece the setup carries takes this long: fast, since the setup is not timed.
+SETUP_SECONDS_PER_SUB_ACTION = 0.8
+SETTLE_SECONDS = 0.3
+
+
+@dataclass(frozen=True)
+class RunTask:
+    """One calibration run: a sub-action by its arm(s), in one cell, the `run`-th time there."""
+
+    sub_action: str
+    agents: tuple[str, ...]
+    cell: int
+    run: int
+    setup: tuple[tuple[str, ...], ...]
+    perturb_mm: float
+    perturb_deg: float
+    seed: int
+
+
+@dataclass
+class RunResult:
+    task: RunTask
+    executions: list[Execution]
+    sim_time: float
+
+    @property
+    def ok(self) -> bool:
+        return all(e.ok for e in self.executions)
+
+
+@dataclass
+class CalibrationRow:
+    """One sub-action and arm over every run: the durations table's row and what went wrong."""
+
+    sub_action: str
+    agent: str
+    durations: list[float] = field(default_factory=list)
+    runs: int = 0
+    failures: list[dict[str, object]] = field(default_factory=list)
+
+    @property
+    def mean(self) -> float | None:
+        return float(np.mean(self.durations)) if self.durations else None
+
+    @property
+    def var(self) -> float | None:
+        if not self.durations:
+            return None
+        return float(np.var(self.durations, ddof=1)) if len(self.durations) > 1 else 0.0
+
+
+def setup_path(mdp: AssemblyMDP, sub_action: str, agents: tuple[str, ...]) -> tuple[tuple[str, ...], ...]:
+    """The sub-actions, step by step, of a shortest path of the MDP to a state that admits
+    `sub_action` by `agents` (breadth first from the null WIP)."""
+    columns = [mdp.sub_agents.index(agent) for agent in agents]
+    parents: dict[int, tuple[int, int] | None] = {mdp.initial_state: None}
+    queue = deque([mdp.initial_state])
+    while queue:
+        state = queue.popleft()
+        for action in mdp.admissible_actions(state):
+            vector = mdp.action_vector(int(action))
+            if all(vector[c] == sub_action for c in columns):
+                steps = []
+                while parents[state] is not None:
+                    state, previous = parents[state]
+                    steps.append(tuple(s for s in mdp.action_vector(previous) if s != WAIT))
+                return tuple(dict.fromkeys(steps[::-1]))
+            successor = int(mdp.successor[state, action])
+            if successor not in parents:
+                parents[successor] = (state, int(action))
+                queue.append(successor)
+    raise KeyError(f"the workflow never admits {sub_action} by {', '.join(agents)}")
+
+
+def perturb_pieces(cell: CellSim, product: int, max_mm: float, max_deg: float,
+                   rng: np.random.Generator) -> None:
+    """Move each piece of a product up to `max_mm` in the table's plane and turn it up to `max_deg`."""
+    model, data = cell.model, cell.data
+    for body in cell.product_bodies(product):
+        joint = model.body_jntadr[body]
+        address = model.jnt_qposadr[joint]
+        radius, angle = max_mm * 1e-3 * np.sqrt(rng.uniform()), rng.uniform(0, 2 * np.pi)
+        data.qpos[address:address + 2] += radius * np.array([np.cos(angle), np.sin(angle)])
+        yaw = np.radians(rng.uniform(-max_deg, max_deg))
+        turn = np.array([np.cos(yaw / 2), 0.0, 0.0, np.sin(yaw / 2)])
+        quaternion = np.zeros(4)
+        mujoco.mju_mulQuat(quaternion, turn, data.qpos[address + 3:address + 7])
+        data.qpos[address + 3:address + 7] = quaternion
+
+
+def _settle(cell: CellSim, seconds: float) -> None:
+    end = cell.data.time + seconds
+    while cell.data.time < end:
+        for arm in cell.arms.values():
+            arm.hold(cell.data)
+        cell.step()
+
+
+def run_task(cell: CellSim, book: SkillBook, task: RunTask) -> RunResult:
+    """Reset the cell, bring product `task.cell` to the WIP, execute the sub-action and time it."""
+    cell.reset()
+    if task.perturb_mm or task.perturb_deg:
+        perturb_pieces(cell, task.cell, task.perturb_mm, task.perturb_deg,
+                       np.random.default_rng([task.seed, task.cell, task.run]))
+    mujoco.mj_forward(cell.model, cell.data)
+    _settle(cell, SETTLE_SECONDS)
+    for step in task.setup:
+        for name in step:
+            execute_step(cell, book, {HUMAN: name}, task.cell, {HUMAN: SETUP_SECONDS_PER_SUB_ACTION})
+    _settle(cell, SETTLE_SECONDS)
+    start = cell.data.time
+    executions = execute_step(cell, book, {agent: task.sub_action for agent in task.agents}, task.cell)
+    return RunResult(task, executions, cell.data.time - start)
+
+
+def calibration_tasks(mdp: AssemblyMDP, book: SkillBook, cells: list[int], runs_per_cell: int,
+                      perturb: tuple[float, float], seed: int) -> list[RunTask]:
+    tasks = []
+    for sub_action, agents in book.robot_runs():
+        setup = setup_path(mdp, sub_action, agents)
+        for cell in cells:
+            for run in range(runs_per_cell):
+                tasks.append(RunTask(sub_action, agents, cell, run, setup, *perturb, seed))
+    return tasks
+
+
+def summarise(results: list[RunResult]) -> list[CalibrationRow]:
+    """One row per sub-action and arm, in the order the tasks came."""
+    rows: dict[tuple[str, str], CalibrationRow] = {}
+    for result in results:
+        for execution in result.executions:
+            key = (execution.sub_action, execution.agent)
+            row = rows.setdefault(key, CalibrationRow(*key))
+            row.runs += 1
+            if execution.ok:
+                row.durations.append(float(execution.duration))
+            else:
+                row.failures.append({"cell": result.task.cell, "run": result.task.run,
+                                     "cause": execution.cause, "detail": execution.detail})
+    return list(rows.values())
+
+
+def durations_toml(rows: list[CalibrationRow], human: DurationTable, header: str) -> str:
+    """The calibrated table in the format of `assets/durations/thesis.toml`: robot rows simulated,
+    human rows from `human`, sub-actions in the order of the human table."""
+    robot = {}
+    for row in rows:
+        if row.mean is not None:
+            robot.setdefault(row.sub_action, {})[row.agent] = (row.mean, row.var)
+    names = list(dict.fromkeys([name for name, _ in human.entries] + list(robot)))
+    lines = [f"# {line}" if line else "#" for line in header.splitlines()]
+    for name in names:
+        lines += ["", f"[{name}]"]
+        for agent, (mean, var) in robot.get(name, {}).items():
+            lines.append(f"{agent} = {{ mean = {mean:.4f}, var = {var:.6f} }}")
+        for (sub_action, agent), duration in human.entries.items():
+            if sub_action == name:
+                lines.append(f"{agent} = {{ mean = {duration.mean:.4f}, var = {duration.var:.4f} }}")
+    return "\n".join(lines) + "\n"
+
+
+# Each run is recorded on the shared time line in a slot of its own, so that runs from different
+# worker processes never overlap when their recordings are merged.
+RECORDING_SLOT_SECONDS = 120.0
+CALIBRATION_APPLICATION_ID = "yumi_cell_calibration"
+
+_worker: dict[str, object] = {}
+
+
+def _start_worker(layout: Layout, book: SkillBook, recording_dir: str | None) -> None:
+    """Per process: one cell simulation for all its runs."""
+    _worker.update(cell=CellSim(layout), book=book, recording_dir=recording_dir)
+
+
+def _run_indexed(indexed: tuple[int, RunTask]) -> RunResult:
+    """One run; with a recording directory, the run is recorded into a part file of its own."""
+    index, task = indexed
+    cell, book, recording_dir = _worker["cell"], _worker["book"], _worker["recording_dir"]
+    if recording_dir is None:
+        return run_task(cell, book, task)
+
+    def record(recording: "object") -> RunResult:
+        from cell.recorder import PoseRecorder
+
+        cell.reset()
+        recorder = PoseRecorder(cell.model, cell.data, recording, time_offset=index * RECORDING_SLOT_SECONDS)
+        recorder.annotate("runs", f"{task.sub_action} by {'+'.join(task.agents)}, cell {task.cell}, "
+                                  f"run {task.run + 1}", 0.0)
+        cell.recorder = recorder
+        try:
+            result = run_task(cell, book, task)
+        finally:
+            cell.recorder = None
+        for execution in result.executions:
+            verdict = "ok" if execution.ok else f"FAILED: {execution.cause}: {execution.detail}"
+            recorder.annotate(f"agents/{execution.agent}", f"{execution.sub_action} {verdict}",
+                              execution.end if execution.end is not None else cell.data.time)
+        return result
+
+    data, result = record_in_memory(CALIBRATION_APPLICATION_ID, record, recording_id=CALIBRATION_APPLICATION_ID)
+    (Path(recording_dir) / f"run-{index:05d}.rrd").write_bytes(data)
+    return result
+
+
+def run_calibration(layout: Layout, book: SkillBook, tasks: list[RunTask], jobs: int,
+                    recording_dir: str | None = None) -> tuple[list[RunResult], float]:
+    """Every task, over `jobs` processes; returns the results (in task order) and the wall time."""
+    started = time.perf_counter()
+    results = parallel_map(_run_indexed, list(enumerate(tasks)), jobs, "calibrate", "runs",
+                           initializer=_start_worker, initargs=(layout, book, recording_dir))
+    return results, time.perf_counter() - started
+
+
+def thesis_means() -> dict[tuple[str, str], float]:
+    """Thesis table 5.1 (RobotStudio's robot durations), to compare the simulated ones with."""
+    return {key: d.mean for key, d in read_durations(THESIS_DURATIONS).entries.items()}

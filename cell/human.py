@@ -1,0 +1,109 @@
+"""Human sub-actions, applied kinematically: there is no human model, so a mocap "hand" carries each
+piece along a path over the human's duration and leaves it where the sub-action puts it, attached
+as a robot would attach it. Any order the workflow allows can then be executed in the cell."""
+
+import mujoco
+import numpy as np
+
+from cell.skills import Skill
+from cell.agents import HUMAN
+from cell.poses import upright_on
+from cell.subactions import SubAction
+from cell.assembly import weld_now
+from cell.scene import HUMAN_GRIP_WELD, HUMAN_HAND_BODY
+
+# The hand lifts a piece this high over everything on the way, and sets it down this far above its place.
+CARRY_HEIGHT = 0.12
+SET_DOWN_HEIGHT = 0.002
+# Fraction of each carry spent lifting, travelling and lowering.
+PHASES = (0.25, 0.5, 0.25)
+# Fraction of a screwing sub-action spent turning the thread home.
+SCREW_SHARE = 0.4
+
+
+def _smooth(s: float) -> float:
+    """A rest-to-rest blend (quintic smoothstep) of 0..1."""
+    s = min(max(s, 0.0), 1.0)
+    return s * s * s * (10 - 15 * s + 6 * s * s)
+
+
+class HumanHand:
+    """The mocap hand of one cell simulation."""
+
+    def __init__(self, cell: "object") -> None:
+        self.cell, self.model, self.data = cell, cell.model, cell.data
+        self.mocap = int(self.model.body_mocapid[self.model.body(HUMAN_HAND_BODY).id])
+        self.weld = self.model.equality(HUMAN_GRIP_WELD).id
+        self.hand_body = self.model.body(HUMAN_HAND_BODY).id
+
+    def _carry(self, body: int, goal: np.ndarray, goal_rotation: np.ndarray, seconds: float,
+               set_down: bool = True) -> Skill:
+        """Grip `body` where it is, carry its origin to `goal` turning it to `goal_rotation` over
+        `seconds`, let go. The hand passes through things (there is no human model): the carried
+        pieces do not collide until they are set down."""
+        model, data = self.model, self.data
+        start = data.xpos[body].copy()
+        start_quat, goal_quat = data.xquat[body].copy(), np.zeros(4)
+        mujoco.mju_mat2Quat(goal_quat, goal_rotation.flatten())
+        data.mocap_pos[self.mocap], data.mocap_quat[self.mocap] = start, start_quat
+        mujoco.mj_kinematics(model, data)
+        weld_now(model, data, self.weld, body)
+        carried = [g for g in range(model.ngeom) if model.geom_bodyid[g] in self.cell.assembly.group(body)]
+        collision_bits = model.geom_contype[carried].copy(), model.geom_conaffinity[carried].copy()
+        model.geom_contype[carried] = model.geom_conaffinity[carried] = 0
+        high = max(start[2], goal[2]) + CARRY_HEIGHT
+        waypoints = [start, np.array([*start[:2], high]), np.array([*goal[:2], high]), goal]
+        t0 = data.time
+        quaternion = np.zeros(4)
+        for phase, fraction in enumerate(PHASES):
+            duration = max(fraction * seconds, model.opt.timestep)
+            phase_start = data.time
+            while (t := data.time - phase_start) < duration:
+                blend = _smooth(t / duration)
+                data.mocap_pos[self.mocap] = waypoints[phase] + (waypoints[phase + 1] - waypoints[phase]) * blend
+                # The piece turns while it travels (phase 1), e.g. the upper part overturned onto the glass.
+                turned = blend if phase == 1 else float(phase > 1)
+                mujoco.mju_slerp(quaternion, start_quat, goal_quat, turned)
+                data.mocap_quat[self.mocap] = quaternion
+                yield
+        model.geom_contype[carried], model.geom_conaffinity[carried] = collision_bits
+        if set_down:
+            data.eq_active[self.weld] = 0
+        while data.time - t0 < seconds:
+            yield
+
+    def _turn_home(self, carrier: str, seconds: float) -> Skill:
+        """Turn an engaged thread to its end (the carrier's coupled hinge and slide together)."""
+        thread = self.cell.assembly.threads[carrier]
+        start = self.data.time
+        while (t := self.data.time - start) < seconds:
+            fraction = _smooth(t / seconds)
+            self.data.qpos[thread.turn_qpos] = fraction * thread.turns
+            self.data.qpos[thread.advance_qpos] = fraction * thread.travel
+            yield
+        self.data.qpos[thread.turn_qpos], self.data.qpos[thread.advance_qpos] = thread.turns, thread.travel
+
+    def perform(self, sub_action: SubAction, product: int, duration: float) -> Skill:
+        """Carry every piece the sub-action moves to its place, then make its attachments."""
+        moves = [r for r in sub_action.results if r.at is not None or r.screwed_on is not None]
+        share = duration / max(len(moves), 1)
+        start = self.data.time
+        assembly = self.cell.assembly
+        for result in sub_action.results:
+            body = self.cell.piece_body(result.piece, product, HUMAN)
+            if result.at is not None:
+                position, rotation = self.cell.frame(result.at, product, HUMAN)
+                goal = position + rotation[:, 2] * (result.height + SET_DOWN_HEIGHT)
+                yield from self._carry(body, goal, upright_on(rotation, self.data.xmat[body].reshape(3, 3),
+                                                              result.yaw_deg), share)
+            if result.attached_to is not None:
+                assembly.attach(self.data, body, self.cell.piece_body(result.attached_to, product, HUMAN))
+            if result.screwed_on is not None:
+                carrier = self.cell.thread_name(result.screwed_on, product)
+                position, rotation = assembly.thread_start_pose(carrier, self.data)
+                yield from self._carry(body, position, rotation, share * (1 - SCREW_SHARE), set_down=False)
+                assembly.engage(self.data, carrier)
+                yield from self._turn_home(carrier, share * SCREW_SHARE)
+                self.data.eq_active[self.weld] = 0
+        while self.data.time - start < duration:
+            yield

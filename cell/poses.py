@@ -1,0 +1,26 @@
+"""Rotations of tools and pieces in the cell (world frame: z up)."""
+
+import numpy as np
+
+
+def yaw_of(rotation: np.ndarray) -> float:
+    """Angle (rad) of a frame's x axis from world x, about z."""
+    return float(np.arctan2(rotation[1, 0], rotation[0, 0]))
+
+
+def turn_about_z(angle: float) -> np.ndarray:
+    c, s = np.cos(angle), np.sin(angle)
+    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+
+
+def tool_down(yaw: float) -> np.ndarray:
+    """Tool z pointing down, its x (the fingers' opening) at `yaw` rad from world x."""
+    c, s = np.cos(yaw), np.sin(yaw)
+    return np.array([[c, s, 0.0], [s, -c, 0.0], [0.0, 0.0, -1.0]])
+
+
+def upright_on(frame: np.ndarray, piece: np.ndarray, yaw_deg: float | None) -> np.ndarray:
+    """The rotation that stands a piece on a frame (its z along the frame's z), turned about that
+    axis to `yaw_deg` from world x, or keeping the piece's yaw when None."""
+    yaw = np.radians(yaw_deg) if yaw_deg is not None else yaw_of(piece)
+    return frame @ turn_about_z(yaw - yaw_of(frame))

@@ -1,0 +1,163 @@
+"""The simulated cell at work: the MuJoCo model and data, its arms, the attachments, and queries on
+the simulated state (pieces of a product, named frames, contact forces) that skills and checks use."""
+
+from functools import cached_property
+
+import mujoco
+import numpy as np
+
+from cell.agents import AGENT_ARMS, HUMAN
+from cell.arm import Arm, subtree_bodies
+from cell.assembly import Assembly
+from cell.layout import Layout, PiecePlacement
+from cell.motion import ArmIK, arm_limits
+from cell.recorder import PoseRecorder
+from cell.scene import build_scene_spec
+
+
+
+class CellSim:
+    """One simulation of the cell: reset to `home` with every piece in its warehouse cell."""
+
+    def __init__(self, layout: Layout) -> None:
+        self.layout = layout
+        self.spec = build_scene_spec(layout)
+        self.model = self.spec.compile()
+        self.data = mujoco.MjData(self.model)
+        self.arms = {side: Arm.of(self.model, side) for side in ("right", "left")}
+        self.ik = ArmIK(build_scene_spec(layout, free_pieces=False).compile())
+        self.limits = {side: arm_limits(self.model, side) for side in self.arms}
+        self.assembly = Assembly(self.model)
+        self.recorder: PoseRecorder | None = None
+        self._home = self.model.key("home").id
+        self.robot_bodies = frozenset(subtree_bodies(self.model, self.model.body("yumi_body").id))
+        self.reset()
+
+    def reset(self) -> None:
+        self.assembly.reset(self.data)
+        mujoco.mj_resetDataKeyframe(self.model, self.data, self._home)
+        mujoco.mj_forward(self.model, self.data)
+        for arm in self.arms.values():
+            arm.q_ref = arm.q(self.data)
+
+    def thread_name(self, thread: str, product: int) -> str:
+        """The carrier body of a thread named `piece.thread` (e.g. `large_cap.spout`) of a product."""
+        kind, name = thread.split(".", 1)
+        return f"{self.model.body(self.piece_body(kind, product)).name}_{name}"
+
+    def at_rest(self, body: int, speed: float = 0.01) -> bool:
+        """Whether a body moves slower than `speed` (m/s, and rad/s)."""
+        return bool(np.abs(self.data.cvel[body]).max() < speed)
+
+    def step(self) -> None:
+        mujoco.mj_step(self.model, self.data)
+        self.assembly.update(self.data)
+        if self.recorder is not None:
+            self.recorder.log(self.data)
+
+    def home_q(self, side: str) -> np.ndarray:
+        return self.model.key_qpos[self._home][self.arms[side].qpos_adr].copy()
+
+    # ---- pieces and frames -------------------------------------------------------------------
+
+    @cached_property
+    def placements(self) -> list[PiecePlacement]:
+        return self.layout.piece_placements()
+
+    def _warehouse_for(self, kind: str, agent: str | None) -> str:
+        """The warehouse an agent takes a kind of piece from: the arm's own, or one no arm uses."""
+        holders = [w for w in self.layout.warehouses.values() if w.piece == kind]
+        if not holders:
+            raise KeyError(f"no warehouse holds '{kind}'")
+        side = AGENT_ARMS.get(agent or "")
+        for warehouse in holders:
+            arms = {t.arm for t in warehouse.targets}
+            if (side in arms) if side else (agent == HUMAN and not arms):
+                return warehouse.name
+        return holders[0].name
+
+    def piece_body(self, kind: str, product: int, agent: str | None = None) -> int:
+        """The body of product `product`'s piece of this kind (from warehouse cell `product`)."""
+        warehouse = self._warehouse_for(kind, agent)
+        return self.model.body(f"{warehouse}_{product}_{kind}").id
+
+    def product_bodies(self, product: int) -> list[int]:
+        """Every piece body of one product (both label warehouses included)."""
+        return [self.model.body(p.body).id for p in self.placements if p.cell == product]
+
+    def piece_height(self, kind: str) -> float:
+        return self.layout.pieces[kind].height
+
+    def pick_yaw(self, side: str, kind: str) -> float:
+        """The yaw (rad) the layout chose for this arm's grasps in the warehouse of this piece."""
+        for warehouse in self.layout.warehouses.values():
+            if warehouse.piece == kind:
+                for target in warehouse.targets:
+                    if target.arm == side:
+                        return float(np.radians(target.yaw_deg))
+        return 0.0
+
+    def frame(self, name: str, product: int, agent: str | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """Position and rotation of a named frame: `element.site`, `piece.site` or `cell.<warehouse>`."""
+        owner, site = name.split(".", 1)
+        if owner == "cell":
+            site_name = f"warehouse_{site}_cell_{product}"
+        elif owner in self.layout.pieces:
+            site_name = f"{self.model.body(self.piece_body(owner, product, agent)).name}_{site}"
+        else:
+            site_name = f"{owner}_{site}"
+        site_id = self.model.site(site_name).id
+        return self.data.site_xpos[site_id].copy(), self.data.site_xmat[site_id].reshape(3, 3).copy()
+
+    def frame_body(self, name: str, product: int, agent: str | None = None) -> int:
+        """The body a named frame belongs to (what a press on that frame touches)."""
+        owner, site = name.split(".", 1)
+        if owner == "cell":
+            return self.model.body(f"warehouse_{site}").id
+        if owner in self.layout.pieces:
+            return self.piece_body(owner, product, agent)
+        return int(self.model.site_bodyid[self.model.site(f"{owner}_{site}").id])
+
+    # ---- contacts ------------------------------------------------------------------------------
+
+    def _contact_bodies(self) -> np.ndarray:
+        """Bodies of both geoms of every active contact, shape (ncon, 2)."""
+        geoms = self.data.contact.geom[:self.data.ncon]
+        return self.model.geom_bodyid[geoms] if len(geoms) else np.zeros((0, 2), dtype=int)
+
+    def contact_force(self, bodies: frozenset[int] | set[int], others: set[int] | None = None) -> float:
+        """Total normal force (N) on `bodies` from contacts with `others` (with anything when None)."""
+        pairs = self._contact_bodies()
+        if not len(pairs):
+            return 0.0
+        mine = np.isin(pairs, list(bodies))
+        other = ~mine if others is None else np.isin(pairs, list(others))
+        hits = np.flatnonzero((mine[:, 0] & other[:, 1]) | (mine[:, 1] & other[:, 0]))
+        wrench = np.zeros(6)
+        total = 0.0
+        for index in hits:
+            mujoco.mj_contactForce(self.model, self.data, int(index), wrench)
+            total += wrench[0]
+        return total
+
+    def touching(self, geoms: set[int], body: int) -> bool:
+        """Whether every one of `geoms` touches `body` (both fingers on a piece)."""
+        contacts = self.data.contact.geom[:self.data.ncon]
+        touched = set()
+        for g1, g2 in contacts:
+            if g1 in geoms and self.model.geom_bodyid[g2] == body:
+                touched.add(int(g1))
+            elif g2 in geoms and self.model.geom_bodyid[g1] == body:
+                touched.add(int(g2))
+        # A finger has one collision box; "every finger" is every geom given.
+        return touched == set(geoms)
+
+    def contacts_with(self, bodies: frozenset[int]) -> set[tuple[int, int]]:
+        """(body in `bodies`, other body) of every contact of `bodies` with a body outside them."""
+        pairs = self._contact_bodies()
+        if not len(pairs):
+            return set()
+        mine = np.isin(pairs, list(bodies))
+        first, second = mine[:, 0] & ~mine[:, 1], mine[:, 1] & ~mine[:, 0]
+        return ({(int(a), int(b)) for a, b in pairs[first]}
+                | {(int(b), int(a)) for a, b in pairs[second]})

@@ -1,0 +1,365 @@
+"""Skill primitives of the YuMi arms, and the interpreter that runs a sub-action's steps.
+
+Every primitive is a generator: it writes the arm's commands for the coming physics step and
+yields, and the executor steps the physics once for all the arms (and the human) that are working.
+So the two arms run concurrently in one simulation. A primitive that cannot do its job raises
+`SkillFailure` with one of `CAUSES`; its success is read from the simulated state, never assumed.
+
+Moves: joint-space point-to-point moves and straight tool lines, timed by ruckig (`cell/motion.py`).
+Contact work (pressing, screwing) is a differential-kinematics loop on the tool's twist, with the
+press force from MuJoCo's contact forces (an admittance law, physics.md).
+"""
+
+from collections.abc import Generator
+from dataclasses import dataclass
+
+import mujoco
+import numpy as np
+
+from cell.arm import Arm
+from cell.motion import MotionError, plan_joint_move, plan_tcp_line
+from cell.poses import tool_down, upright_on, yaw_of
+from cell.reach import VACUUM_EXTENDED, VACUUM_RETRACTED
+from cell.subactions import Step
+
+Skill = Generator[None, None, None]
+
+CAUSES = ("ik", "missing piece", "grasp missed", "dropped", "collision", "force never reached",
+          "not attached", "thread not engaged", "timeout", "joint limit", "instability", "misplaced")
+
+# Heights of the approach and retreat lines above a grasp, a seat or a press point (m).
+CLEARANCE = 0.06
+# Fingers: stroke speed of the Smart Gripper (25 mm/s, facts SG) and the squeeze once in contact.
+FINGER_SPEED = 0.025
+FINGER_OPEN = 0.025
+FINGER_HOME = 0.0125
+# Fingertips this far above the bottom of a piece stay clear of the 6 mm pocket walls (physics.md).
+DEFAULT_GRASP_HEIGHT = 0.008
+# A grasp or a vacuum hold counts when the piece has followed a lift within this fraction.
+LIFT_FOLLOW_FRACTION = 0.8
+VACUUM_SETTLE = 0.1
+STROKE_TOLERANCE = 0.0005
+# The admittance of the press loop (physics.md: 2e-4 (m/s)/N held 20 N within 10 %), its speed
+# bound, and how long the force must hold within 10 % before the press counts.
+PRESS_ADMITTANCE = 2e-4
+PRESS_MAX_SPEED = 0.02
+PRESS_HOLD = 0.25
+PRESS_TIMEOUT = 3.0
+# Screwing by wrist strokes (§4.1: the YuMi screws by turning its wrist and regrasping).
+SCREW_STROKE = np.radians(150.0)
+SCREW_SPEED = 3.0  # rad/s of the wrist during a stroke
+SCREW_MAX_STROKES = 8
+DAMPING = 1e-4
+
+
+class SkillFailure(Exception):
+    """A primitive that did not achieve its result; `cause` is one of CAUSES."""
+
+    def __init__(self, cause: str, detail: str) -> None:
+        assert cause in CAUSES, cause
+        super().__init__(f"{cause}: {detail}")
+        self.cause, self.detail = cause, detail
+
+
+@dataclass
+class Held:
+    """A piece in the hand, and how it is held."""
+
+    body: int
+    mode: str  # "fingers" or "vacuum"
+
+
+class ArmSkills:
+    """The primitives of one arm working on one product of the cell."""
+
+    def __init__(self, cell: "object", arm: Arm, product: int, agent: str) -> None:
+        self.cell, self.arm, self.product, self.agent = cell, arm, product, agent
+        self.model, self.data = cell.model, cell.data
+        self.held: Held | None = None
+
+    # ---- motion ------------------------------------------------------------------------------
+
+    def _follow(self, trajectory: "object") -> Skill:
+        start = self.data.time
+        while (t := self.data.time - start) < trajectory.duration:
+            q, qd = trajectory.sample(t)
+            self.arm.command(self.data, q, qd)
+            yield
+        q, _ = trajectory.sample(trajectory.duration)
+        self.arm.command(self.data, q)
+        yield
+
+    def move_to(self, position: np.ndarray, rotation: np.ndarray, site: int | None = None) -> Skill:
+        """Point-to-point joint move to a tool pose (IK for the goal, ruckig for the timing)."""
+        try:
+            goal = self.cell.ik.solve_pose(self.data.qpos, self.arm.side, position, rotation,
+                                           site=self._site_name(site))
+            trajectory = plan_joint_move(self.arm.q_ref, goal, self.cell.limits[self.arm.side])
+        except MotionError as error:
+            raise SkillFailure("ik", str(error)) from None
+        yield from self._follow(trajectory)
+
+    def move_joints(self, goal: np.ndarray) -> Skill:
+        try:
+            trajectory = plan_joint_move(self.arm.q_ref, goal, self.cell.limits[self.arm.side])
+        except MotionError as error:
+            raise SkillFailure("ik", str(error)) from None
+        yield from self._follow(trajectory)
+
+    def line_to(self, position: np.ndarray, site: int | None = None) -> Skill:
+        """Straight line of a tool site to `position`, orientation kept (approach and retreat)."""
+        try:
+            trajectory = plan_tcp_line(self.cell.ik, self._reference_qpos(), self.arm.side, position,
+                                       site=self._site_name(site))
+        except MotionError as error:
+            raise SkillFailure("ik", str(error)) from None
+        yield from self._follow(trajectory)
+
+    def _site_name(self, site: int | None) -> str | None:
+        return None if site is None else self.model.site(site).name
+
+    def _reference_qpos(self) -> np.ndarray:
+        """The full qpos with this arm at its commanded reference (the line starts where it is told to be)."""
+        qpos = self.data.qpos.copy()
+        qpos[self.arm.qpos_adr] = self.arm.q_ref
+        return qpos
+
+    def twist(self, site: int, linear: np.ndarray, angular: np.ndarray) -> None:
+        """Advance the reference one step along a tool twist (world frame), by damped least squares."""
+        jacobian = self.arm.site_jacobian(self.data, site)
+        twist = np.concatenate([linear, angular])
+        qd = jacobian.T @ np.linalg.solve(jacobian @ jacobian.T + DAMPING * np.eye(6), twist)
+        self.arm.command(self.data, self.arm.q_ref + qd * self.model.opt.timestep, qd)
+
+    def wait(self, seconds: float) -> Skill:
+        end = self.data.time + seconds
+        while self.data.time < end:
+            self.arm.hold(self.data)
+            yield
+
+    # ---- sensing -------------------------------------------------------------------------------
+
+    def piece(self, name: str) -> int:
+        return self.cell.piece_body(name, self.product, self.agent)
+
+    def piece_pose(self, body: int) -> tuple[np.ndarray, np.ndarray]:
+        return self.data.xpos[body].copy(), self.data.xmat[body].reshape(3, 3).copy()
+
+    def contact_force(self, bodies: frozenset[int], others: set[int] | None = None) -> float:
+        """Total normal force (N) between the arm's `bodies` and `others` (anything when None)."""
+        return self.cell.contact_force(self.arm.bodies if bodies is None else bodies, others)
+
+    def fingers_touch(self, body: int) -> bool:
+        return self.cell.touching(set(self.arm.finger_geoms), body)
+
+    # ---- grasping ------------------------------------------------------------------------------
+
+    def _fingers_to(self, opening: float) -> Skill:
+        """Open or close the fingers at their stroke speed to a half-opening (m)."""
+        current = float(self.data.ctrl[self.arm.finger_actuator])
+        step = FINGER_SPEED * self.model.opt.timestep
+        while abs(current - opening) > 1e-9:
+            current += float(np.clip(opening - current, -step, step))
+            self.data.ctrl[self.arm.finger_actuator] = current
+            self.arm.hold(self.data)
+            yield
+        yield from self.wait(0.05)
+
+    def _close_on(self, body: int) -> Skill:
+        """Close at stroke speed until both fingers touch `body`, then squeeze with the full force."""
+        step = FINGER_SPEED * self.model.opt.timestep
+        while not self.fingers_touch(body):
+            setpoint = float(self.data.ctrl[self.arm.finger_actuator]) - step
+            if setpoint < 0.0:
+                raise SkillFailure("grasp missed", f"fingers closed without touching {self.model.body(body).name}")
+            self.data.ctrl[self.arm.finger_actuator] = setpoint
+            self.arm.hold(self.data)
+            yield
+        # Past the contact by force/kp: the 20 N of the servo (facts SG), 10 N on each finger.
+        kp = self.model.actuator_gainprm[self.arm.finger_actuator, 0]
+        force = self.model.actuator_forcerange[self.arm.finger_actuator, 1]
+        self.data.ctrl[self.arm.finger_actuator] = self.data.qpos[self.arm.finger_qpos_adr] - force / kp
+        yield from self.wait(0.1)
+
+    def _lift_and_check(self, body: int, site: int) -> Skill:
+        before = self.data.xpos[body, 2]
+        position, _ = self.arm.site_pose(self.data, site)
+        yield from self.line_to(position + [0.0, 0.0, CLEARANCE], site=site)
+        if self.data.xpos[body, 2] - before < LIFT_FOLLOW_FRACTION * CLEARANCE:
+            raise SkillFailure("grasp missed", f"{self.model.body(body).name} did not follow the lift")
+
+
+    def finger_pick(self, piece: str, grasp_height: float = DEFAULT_GRASP_HEIGHT,
+                    yaw: float | None = None) -> Skill:
+        """Fingers straddle the piece's axis, tips `grasp_height` above its bottom; close, lift."""
+        body = self.piece(piece)
+        position, rotation = self.piece_pose(body)
+        grasp = position + rotation[:, 2] * grasp_height
+        tool = tool_down(np.radians(yaw) if yaw is not None else self.cell.pick_yaw(self.arm.side, piece))
+        yield from self._fingers_to(FINGER_OPEN)
+        yield from self.move_to(grasp + [0.0, 0.0, CLEARANCE], tool)
+        yield from self.line_to(grasp)
+        yield from self._close_on(body)
+        self.held = Held(body, "fingers")
+        yield from self._lift_and_check(body, self.arm.tcp_site)
+
+    def _stroke(self, extended: bool) -> Skill:
+        """Extend the suction cup for vacuum work, or retract it behind the fingertips."""
+        goal = VACUUM_EXTENDED if extended else VACUUM_RETRACTED
+        self.data.ctrl[self.arm.stroke_actuator] = goal
+        while abs(self.data.qpos[self.arm.stroke_qpos_adr] - goal) > STROKE_TOLERANCE:
+            self.arm.hold(self.data)
+            yield
+
+    def vacuum_pick(self, piece: str, at: str | None = None, offset: tuple[float, float] = (0.0, 0.0)) -> Skill:
+        """The pad on a face of the piece (the frame `at`, or its top), at `offset` from the
+        frame's origin in the piece's plane; vacuum on; lift."""
+        body = self.piece(piece)
+        position, rotation = self.cell.frame(at, self.product, self.agent) if at else self.piece_pose(body)
+        height = 0.0 if at else self.cell.piece_height(piece)
+        top = position + rotation @ np.array([*offset, height])
+        tool = tool_down(self.cell.pick_yaw(self.arm.side, piece))
+        site = self.arm.vacuum_site
+        yield from self._stroke(extended=True)
+        yield from self.move_to(top + [0.0, 0.0, CLEARANCE], tool, site=site)
+        # A millimetre into the face: the pad seals against it.
+        yield from self.line_to(top - [0.0, 0.0, 0.001], site=site)
+        self.data.ctrl[self.arm.vacuum_actuator] = 1.0
+        yield from self.wait(VACUUM_SETTLE)
+        self.held = Held(body, "vacuum")
+        yield from self._lift_and_check(body, site)
+
+    def place(self, piece: str, at: str, yaw: float | None = None, release_height: float = 0.002,
+              by: str | None = None, height: float = 0.0) -> Skill:
+        """Carry the held piece over a frame and let go `release_height` above it.
+
+        The piece `by` (the held one by default; another of the held, attached group otherwise) ends
+        with its origin `height` over the frame, upright along the frame's z and turned to `yaw`
+        (degrees from world x; as it is held when not given).
+        """
+        body = self.piece(piece)
+        if self.held is None or self.held.body != body:
+            raise SkillFailure("dropped", f"{self.model.body(body).name} is not in the hand")
+        placed = self.piece(by) if by else body
+        frame_p, frame_r = self.cell.frame(at, self.product, self.agent)
+        placed_p, placed_r = self.piece_pose(placed)
+        site = self.arm.tcp_site if self.held.mode == "fingers" else self.arm.vacuum_site
+        tool_p, tool_r = self.arm.site_pose(self.data, site)
+        # Where the tool is in the placed piece's frame now; the same relation at the target.
+        tool_in_piece_p, tool_in_piece_r = placed_r.T @ (tool_p - placed_p), placed_r.T @ tool_r
+        target_r = upright_on(frame_r, placed_r, yaw)
+        target_p = frame_p + frame_r[:, 2] * (height + release_height)
+        release, release_r = target_p + target_r @ tool_in_piece_p, target_r @ tool_in_piece_r
+        yield from self.move_to(release + [0.0, 0.0, CLEARANCE], release_r, site=site)
+        yield from self.line_to(release, site=site)
+        if self.held.mode == "fingers":
+            yield from self._fingers_to(FINGER_OPEN)
+        else:
+            self.data.ctrl[self.arm.vacuum_actuator] = 0.0
+            yield from self.wait(VACUUM_SETTLE)
+        self.held = None
+        yield from self.line_to(release + [0.0, 0.0, CLEARANCE], site=site)
+        if site == self.arm.vacuum_site:
+            yield from self._stroke(extended=False)
+
+    # ---- contact work --------------------------------------------------------------------------
+
+    def press(self, at: str, force: float, attaches: list[str], tool: str = "fingers",
+              offset: tuple[float, float] = (0.0, 0.0)) -> Skill:
+        """Press down on a frame until the contact force holds at `force` and the pair attaches."""
+        site = self.arm.tcp_site if tool == "fingers" else self.arm.vacuum_site
+        frame_p, _ = self.cell.frame(at, self.product, self.agent)
+        point = frame_p + [*offset, 0.0]
+        _, current_r = self.arm.site_pose(self.data, site)
+        if tool == "fingers":
+            yield from self._fingers_to(0.0)
+        yield from self.move_to(point + [0.0, 0.0, CLEARANCE], tool_down(yaw_of(current_r)), site=site)
+        yield from self.line_to(point + [0.0, 0.0, 0.01], site=site)
+        child, parent = (self.piece(name) for name in attaches)
+        start, held_since = self.data.time, None
+        while True:
+            measured = self.cell.contact_force(self.arm.bodies, None)
+            speed = float(np.clip(PRESS_ADMITTANCE * (force - measured), -PRESS_MAX_SPEED, PRESS_MAX_SPEED))
+            self.twist(site, np.array([0.0, 0.0, -speed]), np.zeros(3))
+            yield
+            within = abs(measured - force) <= 0.1 * force
+            held_since = (held_since or self.data.time) if within else None
+            if held_since is not None and self.data.time - held_since >= PRESS_HOLD \
+                    and self.cell.assembly.is_attached(child, parent):
+                break
+            if self.data.time - start > PRESS_TIMEOUT:
+                if held_since is None:
+                    raise SkillFailure("force never reached", f"{measured:.1f} N of {force:.0f} N on {at}")
+                raise SkillFailure("not attached", f"{attaches[0]} did not attach to {attaches[1]}")
+        position, _ = self.arm.site_pose(self.data, site)
+        yield from self.line_to(position + [0.0, 0.0, CLEARANCE], site=site)
+        if tool == "fingers":
+            yield from self._fingers_to(FINGER_HOME)
+
+    def screw(self, piece: str, thread: str) -> Skill:
+        """Wrist strokes about the thread's axis, regrasping, until the thread reaches its end."""
+        body = self.piece(piece)
+        thread_name = self.cell.thread_name(thread, self.product)
+        pitch = self.cell.assembly.thread_pitch(thread_name)
+        if self.held is None or self.held.body != body:
+            yield from self.finger_pick(piece)
+        for _ in range(SCREW_MAX_STROKES):
+            # Turn clockwise seen from above (a right-hand thread), following the thread down.
+            turned = 0.0
+            while turned < SCREW_STROKE:
+                omega = SCREW_SPEED
+                self.twist(self.arm.tcp_site, np.array([0.0, 0.0, -pitch * omega / (2 * np.pi)]),
+                           np.array([0.0, 0.0, -omega]))
+                turned += omega * self.model.opt.timestep
+                yield
+                if self.cell.assembly.thread_progress(thread_name, self.data) >= 1.0:
+                    break
+            if not self.cell.assembly.is_engaged(thread_name, self.data):
+                raise SkillFailure("thread not engaged", f"{self.model.body(body).name} is not on {thread}")
+            yield from self._fingers_to(FINGER_OPEN)
+            self.held = None
+            if self.cell.assembly.thread_progress(thread_name, self.data) >= 1.0:
+                break
+            # Back over the released cap and regrasp it.
+            q_back = self.arm.q_ref.copy()
+            q_back[-1] += SCREW_STROKE
+            yield from self.move_joints(q_back)
+            yield from self._close_on(body)
+            self.held = Held(body, "fingers")
+        else:
+            raise SkillFailure("timeout", f"{thread} not at its end after {SCREW_MAX_STROKES} strokes")
+        position, _ = self.arm.site_pose(self.data, self.arm.tcp_site)
+        yield from self.line_to(position + [0.0, 0.0, CLEARANCE])
+
+    def wait_for(self, attached: list[str] | None = None, screwed: str | None = None,
+                 facing_up: str | None = None, timeout: float = 30.0) -> Skill:
+        """Hold still until the other arm has attached a pair, finished a thread, or presented a
+        frame facing up (the hand-offs of a bimanual sub-action)."""
+        def done() -> bool:
+            if attached is not None:
+                child, parent = (self.piece(name) for name in attached)
+                return self.cell.assembly.is_attached(child, parent)
+            if screwed is not None:
+                return self.cell.assembly.thread_progress(self.cell.thread_name(screwed, self.product), self.data) >= 1.0
+            _, rotation = self.cell.frame(facing_up, self.product, self.agent)
+            return rotation[2, 2] > np.cos(np.radians(5.0)) and self.cell.at_rest(self.cell.frame_body(
+                facing_up, self.product, self.agent))
+
+        start = self.data.time
+        while not done():
+            if self.data.time - start > timeout:
+                raise SkillFailure("timeout", f"waited {timeout:.0f} s for {attached or screwed or facing_up}")
+            self.arm.hold(self.data)
+            yield
+
+    def home(self) -> Skill:
+        """Back to `home`, fingers at their home opening, vacuum off, at rest."""
+        self.data.ctrl[self.arm.vacuum_actuator] = 0.0
+        yield from self.move_joints(self.cell.home_q(self.arm.side))
+        yield from self._fingers_to(FINGER_HOME)
+
+    def run(self, steps: tuple[Step, ...]) -> Skill:
+        """Interpret a sub-action's steps, then return home (every sub-action ends at home)."""
+        for step in steps:
+            yield from getattr(self, step.primitive)(**step.args)
+        yield from self.home()
