@@ -125,3 +125,24 @@ def test_table_5_9_is_the_unique_shortest_path_of_the_shaker(shaker):
     best, optimal_paths, all_paths = shortest(shaker.initial_state)
     assert best == pytest.approx(43.57, abs=1e-9)
     assert optimal_paths == 1 and all_paths == 1_746_888
+
+
+def test_alternative_fed_only_by_objects_is_offered_from_the_start(write_file):
+    """objects -> Insert_Pin -> Press_Pin, objects -> Insert_Press_Pin, Press_Pin ⇢ Insert_Press_Pin:
+    the one-step alternative starts where the two-step one does, from the null WIP."""
+    spec = DrawingSpec(sub_agents=("ArmR", "ArmL", "Op"))
+    spec.objects.append(("pin", "Pin", 0, 0))
+    spec.panels += [PanelSpec("i", "Insert_Pin", {"Op"}, 200, 0),
+                    PanelSpec("p", "Press_Pin", {"ArmR", "ArmL"}, 400, 0),
+                    PanelSpec("ip", "Insert_Press_Pin", {"ArmR", "ArmL"}, 300, 150),
+                    PanelSpec("f", "Final", {"Op"}, 600, 0)]
+    spec.arrows += [("pin", "i"), ("i", "p"), ("pin", "ip"), ("p", "f"), ("ip", "f")]
+    spec.connectors.append(("p", "ip"))
+    mdp = compile_workflow(write_file("pin.drawio", drawio_file(spec)))
+    start = vectors_of(mdp, mdp.initial_state)
+    assert start == {(WAIT, WAIT, "Insert_Pin"), ("Insert_Press_Pin", "Insert_Press_Pin", WAIT)}
+    index = {mdp.action_vector(a): a for a in range(mdp.n_actions)}
+    one_step = mdp.successor[mdp.initial_state, index[("Insert_Press_Pin", "Insert_Press_Pin", WAIT)]]
+    inserted = mdp.successor[mdp.initial_state, index[(WAIT, WAIT, "Insert_Pin")]]
+    assert mdp.successor[inserted, index[("Press_Pin", "Press_Pin", WAIT)]] == one_step  # one WIP
+    assert mdp.n_states == 4

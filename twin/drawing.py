@@ -100,12 +100,30 @@ def drawio_file(spec: DrawingSpec, *, compressed: bool = False, name: str = "wor
 
 
 @dataclass(frozen=True)
+class Arm:
+    """One alternative sequence of a layer: `length` panels in a row, its first panel fed by the end
+    of the layer `back` layers before the previous one (0: the previous layer; past the first layer:
+    the branch's object), so that alternatives start at different depths."""
+
+    length: int = 1
+    back: int = 0
+
+
+Layer = int | tuple[Arm, ...]  # an int w: w alternative single panels fed by the previous layer
+
+
+def layer_arms(layer: Layer) -> tuple[Arm, ...]:
+    return (Arm(),) * layer if isinstance(layer, int) else layer
+
+
+@dataclass(frozen=True)
 class LayeredShape:
-    """A layered workflow: 1 or more independent branches, each a chain of layers (one panel, or two
-    alternative panels joined by a connector), meeting in a join panel followed by a tail."""
+    """A layered workflow: 1 or more independent branches, each a chain of layers, meeting in a join
+    panel followed by a tail. A layer is one panel, or alternative sequences (arms) whose last panels
+    are joined by connectors (one WIP); the first arm is fed by the previous layer."""
 
     sub_agents: tuple[str, ...]
-    layers: tuple[tuple[int, ...], ...]  # per branch, per layer: 1 panel or 2 alternatives
+    layers: tuple[tuple[Layer, ...], ...]  # per branch, per layer
     tail: int
     selections: tuple[frozenset[str], ...]  # one per panel, in `panel_ids()` order
 
@@ -113,39 +131,53 @@ class LayeredShape:
     def has_join(self) -> bool:
         return len(self.layers) > 1
 
+    def _arm_panels(self) -> list[tuple[int, int, int, list[str]]]:
+        """(branch, layer, arm, panel ids of the arm) for every arm, in drawing order."""
+        return [(b, l, a, [f"b{b}l{l}a{a}s{s}" for s in range(arm.length)])
+                for b, branch in enumerate(self.layers) for l, layer in enumerate(branch)
+                for a, arm in enumerate(layer_arms(layer))]
+
     def panel_ids(self) -> list[str]:
-        ids = [f"b{b}l{l}a{a}" for b, branch in enumerate(self.layers)
-               for l, width in enumerate(branch) for a in range(width)]
+        ids = [pid for *_, arm in self._arm_panels() for pid in arm]
         ids += ["join"] if self.has_join else []
         return ids + [f"tail{t}" for t in range(self.tail)]
 
     def expected_states(self) -> int:
-        """Independent branches only: the product of per-branch positions, then the join and tail."""
+        """Independent branches only: the product of per-branch positions, then the join and tail.
+        A branch's positions: its start, each layer's end WIP and each arm's inner panels."""
+        positions = [1 + sum(1 + sum(arm.length - 1 for arm in layer_arms(layer)) for layer in branch)
+                     for branch in self.layers]
         if not self.has_join:
-            return len(self.layers[0]) + self.tail + 1
-        return prod(len(branch) + 1 for branch in self.layers) + 1 + self.tail
+            return positions[0] + self.tail
+        return prod(positions) + 1 + self.tail
 
     def spec(self) -> DrawingSpec:
         spec = DrawingSpec(sub_agents=self.sub_agents)
         selection = dict(zip(self.panel_ids(), self.selections))
         dx, dy = PANEL_W + 60, PANEL_H + 50
-        last_of_branch: list[list[str]] = []
-        for b, branch in enumerate(self.layers):
-            spec.objects.append((f"piece{b}", f"Piece {b}", 20, 40 + dy * 2 * b))
-            previous = [f"piece{b}"]
-            for l, width in enumerate(branch):
-                layer = [f"b{b}l{l}a{a}" for a in range(width)]
-                for a, pid in enumerate(layer):
-                    spec.panels.append(PanelSpec(pid, f"B{b}_Step{l}_{'AB'[a]}", set(selection[pid]),
-                                                 160 + dx * l, 40 + dy * (2 * b + a)))
-                    spec.arrows.extend((src, pid) for src in previous)
-                if width == 2:
-                    spec.connectors.append((layer[0], layer[1]))
-                previous = layer
-            last_of_branch.append(previous)
-        column = 160 + dx * max(len(branch) for branch in self.layers)
+        rows = 1 + max(len(layer_arms(layer)) for branch in self.layers for layer in branch)
+        widths = [[max(arm.length for arm in layer_arms(layer)) for layer in branch]
+                  for branch in self.layers]
+        # ends[b][l]: the last panels of the arms of layer l in branch b (one WIP, connected).
+        ends: list[list[list[str]]] = [[[] for _ in branch] for branch in self.layers]
+        for b, l, a, arm_ids in self._arm_panels():
+            arm = layer_arms(self.layers[b][l])[a]
+            feeder = l - 1 - arm.back
+            previous = ends[b][feeder] if feeder >= 0 else [f"piece{b}"]
+            column = sum(widths[b][:l])
+            for s, pid in enumerate(arm_ids):
+                spec.panels.append(PanelSpec(pid, f"B{b}_Step{l}_{'ABCDE'[a]}{s}", set(selection[pid]),
+                                             160 + dx * (column + s), 40 + dy * (rows * b + a)))
+                spec.arrows.extend((src, pid) for src in previous)
+                previous = [pid]
+            if ends[b][l]:
+                spec.connectors.append((ends[b][l][-1], arm_ids[-1]))
+            ends[b][l].append(arm_ids[-1])
+        spec.objects = [(f"piece{b}", f"Piece {b}", 20, 40 + dy * rows * b)
+                        for b in range(len(self.layers))]
+        column = 160 + dx * max(sum(branch_widths) for branch_widths in widths)
         chain = [pid for pid in self.panel_ids() if pid == "join" or pid.startswith("tail")]
-        previous = last_of_branch[0] if not self.has_join else [p for ps in last_of_branch for p in ps]
+        previous = [p for branch in ends for p in branch[-1]]
         for n, pid in enumerate(chain):
             name = "Join" if pid == "join" else f"Tail_{pid[4:]}"
             spec.panels.append(PanelSpec(pid, name, set(selection[pid]), column + dx * n, 40))

@@ -221,7 +221,9 @@ def build_graph(workflow: Workflow) -> WorkflowGraph:
     next_id = len(group_panels)
     object_outputs: dict[int, list[int]] = {}
     for bid, gids in enumerate(members):
-        leaves = [g for g in gids if not inputs[g]]
+        # A gstate is a leaf when one of its panels needs no earlier gstate: alternatives joined by
+        # a connector may start at different depths, one of them from the objects.
+        leaves = [g for g in gids if not all(panel_inputs[g].values())]
         entered_by_join = [g for g in gids if is_join[g]]
         if leaves and entered_by_join:
             raise WorkflowError(path, "a branch cannot both start from objects and continue a join "
