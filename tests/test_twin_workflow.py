@@ -131,13 +131,16 @@ def bad_inputs(tmp_path):
         "entity bomb": (BOMB, r"DOCTYPE"),
         "not a zip": ('<mxfile><diagram name="p1">bm90IGRlZmxhdGU=</diagram></mxfile>',
                       r"diagram 'p1': compressed content cannot be decoded"),
+        "parent cycle": (_nested_panel_drawing(3).replace('id="g0" vertex="1" parent="1"',
+                                                          'id="g0" vertex="1" parent="g2"'),
+                         r"cell g\d: cell parents form a cycle"),
     }
     return cases, secret
 
 
 CASES = ["malformed", "truncated", "not drawio", "cycle", "arrow to nowhere", "connector from nowhere",
          "nothing selected", "object with input", "panel without object", "external entity",
-         "entity bomb", "not a zip"]
+         "entity bomb", "not a zip", "parent cycle"]
 
 
 @pytest.mark.parametrize("case", CASES)
@@ -193,3 +196,28 @@ def test_written_mdp_file_gets_the_usual_permissions(tmp_path, capsys):
     umask = os.umask(0)
     os.umask(umask)
     assert out_file.stat().st_mode & 0o777 == 0o666 & ~umask
+
+
+def _nested_panel_drawing(depth: int) -> str:
+    """A panel inside `depth` nested groups, each 1 to the right of its parent, cells listed child
+    first; its loose circle sits where the panel's absolute geometry puts it."""
+    groups = [f'<mxCell id="g{n}" vertex="1" parent="{f"g{n - 1}" if n else "1"}" style="group;">'
+              f'<mxGeometry x="1" y="0" width="0" height="0" as="geometry"/></mxCell>' for n in range(depth)]
+    cells = [
+        '<mxCell id="c" value="Op" vertex="1" parent="1" style="ellipse;fillColor=#f8cecc;">'
+        f'<mxGeometry x="{depth + 50}" y="40" width="20" height="20" as="geometry"/></mxCell>',
+        f'<mxCell id="p" value="Press" vertex="1" parent="g{depth - 1}" style="rounded=0;">'
+        '<mxGeometry x="0" y="0" width="100" height="80" as="geometry"/></mxCell>',
+        *reversed(groups),
+        '<mxCell id="o" value="Piece" vertex="1" parent="1" style="rounded=1;">'
+        '<mxGeometry x="-300" y="0" width="100" height="40" as="geometry"/></mxCell>',
+        '<mxCell id="e" edge="1" parent="1" source="o" target="p" style=""/>',
+        '<mxCell id="1" parent="0"/>', '<mxCell id="0"/>',
+    ]
+    return f'<mxfile><diagram name="p"><mxGraphModel><root>{"".join(cells)}</root></mxGraphModel></diagram></mxfile>'
+
+
+def test_deep_parent_chains_listed_child_first_resolve(write_file):
+    workflow = read_workflow(write_file("deep.drawio", _nested_panel_drawing(2000)))
+    assert [(p.name, p.selected) for p in workflow.panels] == [("Press", ("Op",))]
+    assert compile_workflow(workflow.path).n_states == 2

@@ -189,24 +189,27 @@ def _read_cells(model: etree._Element, path: str) -> list[_Cell]:
     return cells
 
 
-def _absolute_boxes(cells: dict[str, _Cell]) -> dict[str, tuple[float, float, float, float]]:
-    """Vertex geometry is relative to a vertex parent (children of panels, groups)."""
-    boxes: dict[str, tuple[float, float, float, float]] = {}
-
-    def box(cell: _Cell, depth: int = 0) -> tuple[float, float, float, float]:
-        if cell.id not in boxes:
-            x, y = cell.x, cell.y
-            parent = cells.get(cell.parent or "")
-            if parent is not None and parent.vertex and depth < len(cells):
-                px, py, _, _ = box(parent, depth + 1)
-                x, y = x + px, y + py
-            boxes[cell.id] = (x, y, cell.width, cell.height)
-        return boxes[cell.id]
-
+def _absolute_boxes(cells: dict[str, _Cell], path: str) -> dict[str, tuple[float, float, float, float]]:
+    """Vertex geometry is relative to a vertex parent (children of panels, groups). Iterative, so
+    that parent chains of any depth, listed in any order, resolve in linear time."""
+    offsets: dict[str, tuple[float, float]] = {}  # absolute (x, y) of each resolved vertex
     for cell in cells.values():
-        if cell.vertex:
-            box(cell)
-    return boxes
+        if not cell.vertex or cell.id in offsets:
+            continue
+        chain: list[_Cell] = []  # unresolved ancestors, child first
+        on_chain: set[str] = set()
+        node: _Cell | None = cell
+        while node is not None and node.vertex and node.id not in offsets:
+            if node.id in on_chain:
+                raise WorkflowError(path, "cell parents form a cycle", f"cell {node.id}")
+            chain.append(node)
+            on_chain.add(node.id)
+            node = cells.get(node.parent or "")
+        px, py = offsets[node.id] if node is not None and node.id in offsets else (0.0, 0.0)
+        for member in reversed(chain):
+            px, py = px + member.x, py + member.y
+            offsets[member.id] = (px, py)
+    return {cid: (x, y, cells[cid].width, cells[cid].height) for cid, (x, y) in offsets.items()}
 
 
 def _contains(outer: tuple[float, float, float, float], inner: tuple[float, float, float, float]) -> bool:
@@ -227,7 +230,7 @@ def read_workflow(path: str | Path) -> Workflow:
         raise WorkflowError(path, "file is empty")
     model = _graph_model(_parse_xml(data, path, "file"), path)
     cells = {cell.id: cell for cell in _read_cells(model, path)}
-    boxes = _absolute_boxes(cells)
+    boxes = _absolute_boxes(cells, path)
     vertices = [c for c in cells.values() if c.vertex and not (cells.get(c.parent or "") or c).edge]
     circles = [c for c in vertices if c.is_ellipse]
     rectangles = [c for c in vertices if not c.is_ellipse]
