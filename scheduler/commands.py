@@ -17,11 +17,12 @@ from scheduler.schedule import format_schedule, schedule_steps
 from scheduler.strategies import STRATEGIES
 from twin.durations import RewardModel, read_durations, reward_model
 from twin.errors import YumiCellError
-from twin.mdp import AssemblyMDP, compile_workflow
+from twin.commands import add_workflow_arguments, compile_from_args
+from twin.mdp import AssemblyMDP
 
 
 def _load(args: argparse.Namespace) -> tuple[AssemblyMDP, RewardModel]:
-    mdp = compile_workflow(args.workflow)
+    mdp = compile_from_args(args)
     return mdp, reward_model(mdp, read_durations(args.durations), args.human_var)
 
 
@@ -107,7 +108,7 @@ def _train(args: argparse.Namespace) -> int:
 
 
 def _add_model_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("workflow", help="the .drawio workflow")
+    add_workflow_arguments(parser)
     parser.add_argument("--durations", required=True, metavar="TOML", help="sub-action durations")
     parser.add_argument("--human-var", type=float, metavar="V",
                         help="variance (s²) of every human sub-action (thesis: low 0.25, high 1.0)")

@@ -9,8 +9,8 @@ import pytest
 from lxml import etree
 
 from conftest import SHAKER
-from twin.drawing import DrawingSpec, PanelSpec, compress, drawio_file
-from scheduler.cli import main
+from twin.drawing import DrawingSpec, PanelSpec, compress, drawio_file, model_xml
+from scheduler.cli import build_parser, main
 from twin.mdp import compile_workflow
 from twin.workflow import read_workflow
 
@@ -36,6 +36,7 @@ def small_spec(agents=("YuMiR", "YuMiL", "Human")) -> DrawingSpec:
 def mdp_json(path) -> dict:
     data = compile_workflow(path).to_json()
     data.pop("workflow")
+    data.pop("page")
     return data
 
 
@@ -131,6 +132,12 @@ def bad_inputs(tmp_path):
         "entity bomb": (BOMB, r"DOCTYPE"),
         "not a zip": ('<mxfile><diagram name="p1">bm90IGRlZmxhdGU=</diagram></mxfile>',
                       r"diagram 'p1': compressed content cannot be decoded"),
+        "connector to itself": (_edit(spec(), connectors=[("p2", "p2")]),
+                                r"connector connector-0: connector from a panel to itself"),
+        "panel named Wait": (drawio_file(_with_panel(spec(), "q1", name="Wait")),
+                             r"panel 'Wait' \(cell q1\): 'Wait' is reserved"),
+        "duplicate cell id": (drawio_file(spec()).replace('id="q1-YuMiR"', 'id="p1"'),
+                              r"duplicate cell id 'p1'"),
         "parent cycle": (_nested_panel_drawing(3).replace('id="g0" vertex="1" parent="1"',
                                                           'id="g0" vertex="1" parent="g2"'),
                          r"cell g\d: cell parents form a cycle"),
@@ -140,7 +147,8 @@ def bad_inputs(tmp_path):
 
 CASES = ["malformed", "truncated", "not drawio", "cycle", "arrow to nowhere", "connector from nowhere",
          "nothing selected", "object with input", "panel without object", "external entity",
-         "entity bomb", "not a zip", "parent cycle"]
+         "entity bomb", "not a zip", "parent cycle", "connector to itself", "panel named Wait",
+         "duplicate cell id"]
 
 
 @pytest.mark.parametrize("case", CASES)
@@ -149,6 +157,7 @@ def test_bad_workflow_is_one_line_naming_file_and_element(case, tmp_path, capsys
     text, expected = cases[case]
     path = tmp_path / "bad.drawio"
     path.write_text(text)
+    build_parser()  # the sub-commands' imports (rerun, mujoco) are not the time under test
     started = time.perf_counter()
     code = main(["compile", str(path)])
     elapsed = time.perf_counter() - started
@@ -221,3 +230,57 @@ def test_deep_parent_chains_listed_child_first_resolve(write_file):
     workflow = read_workflow(write_file("deep.drawio", _nested_panel_drawing(2000)))
     assert [(p.name, p.selected) for p in workflow.panels] == [("Press", ("Op",))]
     assert compile_workflow(workflow.path).n_states == 2
+
+
+@pytest.mark.parametrize("encoding, declared", [("utf-16", "UTF-16"), ("utf-16-le", "UTF-16LE"),
+                                               ("utf-16-be", "UTF-16BE"), ("utf-32", "UTF-32"),
+                                               ("latin-1", "ISO-8859-1")])
+@pytest.mark.parametrize("compressed", [False, True])
+def test_doctype_is_refused_in_any_encoding(encoding, declared, compressed, tmp_path, capsys):
+    """An internal entity would otherwise be expanded into a label."""
+    doctype = '<!DOCTYPE mxGraphModel [<!ENTITY n "Injected_Name">]>'
+    model = doctype + model_xml(small_spec()).replace('value="Place_Cup"', 'value="&n;"')
+    if compressed:  # the DOCTYPE is inside the compressed diagram; the file itself is plain
+        model = f'<mxfile><diagram name="p">{compress(model)}</diagram></mxfile>'
+    else:
+        model = f'<mxfile><diagram name="p">{model.replace(doctype, "")}</diagram></mxfile>'
+        model = doctype.replace("mxGraphModel", "mxfile") + model
+    path = tmp_path / "encoded.drawio"
+    path.write_bytes(f'<?xml version="1.0" encoding="{declared}"?>{model}'.encode(encoding))
+    assert main(["compile", str(path)]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and str(path) in err and "DOCTYPE" in err
+    assert "Injected" not in err
+
+
+def _pages(*names: str) -> str:
+    """A multi-page file: page n holds small_spec with its final panel renamed Screw_<n>."""
+    pages = "".join(f'<diagram id="d{n}" name="{name}">'
+                    f'{model_xml(_with_panel(small_spec(), "j", name=f"Screw_{n}"))}</diagram>'
+                    for n, name in enumerate(names, start=1))
+    return f"<mxfile>{pages}</mxfile>"
+
+
+def test_first_page_is_read_and_the_others_are_named_on_stderr(write_file, capsys):
+    path = write_file("pages.drawio", _pages("Main", "Draft", "Old"))
+    assert main(["compile", str(path), "--json"]) == 0
+    out, err = capsys.readouterr()
+    assert json.loads(out)["page"] == "Main"
+    assert err.count("\n") == 1
+    assert "read page 'Main'" in err and "'Draft', 'Old'" in err and "--page" in err
+    assert "Screw_1" in compile_workflow(path).sub_actions
+
+
+@pytest.mark.parametrize("page, final", [("Draft", "Screw_2"), ("3", "Screw_3"), ("1", "Screw_1")])
+def test_page_option_chooses_a_page_by_name_or_number(write_file, capsys, page, final):
+    path = write_file("pages.drawio", _pages("Main", "Draft", "Old"))
+    assert final in compile_workflow(path, page=page).sub_actions
+    assert main(["compile", str(path), "--page", page]) == 0
+    assert capsys.readouterr().err == ""
+
+
+def test_unknown_page_is_one_line_listing_the_pages(write_file, capsys):
+    path = write_file("pages.drawio", _pages("Main", "Draft"))
+    assert main(["compile", str(path), "--page", "Final"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "no page 'Final'; the pages are 1 'Main', 2 'Draft'" in err

@@ -2,13 +2,32 @@
 
 import argparse
 import json
+import sys
 
 from twin.atomic import write_text_atomic
-from twin.mdp import compile_workflow
+from twin.mdp import AssemblyMDP, compile_workflow
+
+
+def add_workflow_arguments(parser: argparse.ArgumentParser) -> None:
+    """The workflow argument and the options that choose how it is read (compile, plan, train)."""
+    parser.add_argument("workflow", help="the .drawio file")
+    parser.add_argument("--page", metavar="NAME_OR_INDEX",
+                        help="the page of a multi-page drawing: its name, or its number (1 is the "
+                             "first, the default)")
+
+
+def compile_from_args(args: argparse.Namespace) -> AssemblyMDP:
+    """Compile the workflow the arguments name; say on stderr which pages were left unread."""
+    mdp = compile_workflow(args.workflow, page=args.page)
+    if mdp.ignored_pages:
+        others = ", ".join(f"'{name}'" for name in mdp.ignored_pages)
+        print(f"yumi-cell {args.command}: warning: {mdp.source}: read page '{mdp.page}', ignored "
+              f"pages {others} (choose one with --page)", file=sys.stderr)
+    return mdp
 
 
 def _compile(args: argparse.Namespace) -> int:
-    mdp = compile_workflow(args.workflow)
+    mdp = compile_from_args(args)
     summary = mdp.summary()
     if args.out:
         write_text_atomic(args.out, json.dumps(mdp.to_json(), indent=1) + "\n")
@@ -17,6 +36,7 @@ def _compile(args: argparse.Namespace) -> int:
         return 0
     rows = [
         ("workflow", summary["workflow"]),
+        ("page", summary["page"]),
         ("sub-agents", ", ".join(summary["sub_agents"])),
         ("independent branches", summary["branches"]),
         ("states", f"{summary['states']} (initial and absorbing included)"),
@@ -32,7 +52,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     """Add the twin's sub-commands."""
     parser = subparsers.add_parser("compile", help="compile a draw.io workflow into its MDP",
                                    description="Compile a draw.io workflow into the assembly MDP.")
-    parser.add_argument("workflow", help="the .drawio file")
+    add_workflow_arguments(parser)
     parser.add_argument("--json", action="store_true", help="print the counts as one JSON object")
     parser.add_argument("--out", metavar="MDP_JSON", help="write the whole MDP as JSON to this file")
     parser.set_defaults(func=_compile)

@@ -87,6 +87,8 @@ def _check_edges(workflow: Workflow) -> None:
         if arrow.source == arrow.target:
             raise WorkflowError(path, "arrow from a panel to itself", f"arrow {arrow.id}")
     for connector in workflow.connectors:
+        if connector.source == connector.target:
+            raise WorkflowError(path, "connector from a panel to itself", f"connector {connector.id}")
         for end in (connector.source, connector.target):
             if end not in panel_ids:
                 raise WorkflowError(path, f"connector {connector.id} must link two panels, but "

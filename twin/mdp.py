@@ -18,9 +18,8 @@ import numpy as np
 
 from twin.errors import WorkflowError
 from twin.graph import WorkflowGraph, build_graph
-from twin.workflow import Panel, read_workflow
+from twin.workflow import WAIT, Panel, read_workflow
 
-WAIT = "Wait"
 _ARM_NAME = re.compile(r"(?P<robot>.+?)(?P<side>[RL])")
 
 Frontier = tuple[tuple[int, int], ...]  # (branch id, position gstate id), sorted by branch
@@ -64,6 +63,8 @@ class AssemblyMDP:
     state_labels: tuple[str, ...]
     branches: int
     source: str
+    page: str = "1"  # the page of the drawing it was compiled from
+    ignored_pages: tuple[str, ...] = ()  # the drawing's other pages, when none was asked for
 
     @property
     def admissible(self) -> np.ndarray:
@@ -97,6 +98,7 @@ class AssemblyMDP:
         """The counts that `yumi-cell compile` reports."""
         return {
             "workflow": self.source,
+            "page": self.page,
             "sub_agents": list(self.sub_agents),
             "branches": self.branches,
             "states": self.n_states,
@@ -235,10 +237,11 @@ def build_mdp(graph: WorkflowGraph) -> AssemblyMDP:
         sub_agents=workflow.sub_agents, sub_actions=sub_actions, action_table=action_table,
         successor=successor, initial_state=0, absorbing_state=index[final],
         state_labels=tuple(_label(graph, f) for f in order), branches=len(graph.leaf_branches),
-        source=workflow.path,
+        source=workflow.path, page=workflow.page, ignored_pages=workflow.ignored_pages,
     )
 
 
-def compile_workflow(path: str | Path) -> AssemblyMDP:
-    """The single path from a drawing to its MDP: parse, build the graph, build the MDP."""
-    return build_mdp(build_graph(read_workflow(path)))
+def compile_workflow(path: str | Path, page: str | None = None) -> AssemblyMDP:
+    """The single path from a drawing to its MDP: parse (one page: `page`, else the first), build
+    the graph, build the MDP."""
+    return build_mdp(build_graph(read_workflow(path, page)))

@@ -18,6 +18,7 @@ from twin.errors import WorkflowError
 # A draw.io page is a few hundred kB at most; refuse decompression bombs long before memory runs out.
 _MAX_DIAGRAM_BYTES = 64 * 1024 * 1024
 _WHITE_FILLS = {"", "none", "white", "#fff", "#ffffff", "default"}
+WAIT = "Wait"  # the sub-action of an idle sub-agent: reserved, no panel may be named so
 
 
 @dataclass(frozen=True)
@@ -56,6 +57,8 @@ class Workflow:
     panels: tuple[Panel, ...]
     arrows: tuple[Edge, ...]
     connectors: tuple[Edge, ...]
+    page: str  # the name of the page read
+    ignored_pages: tuple[str, ...]  # the other pages of the file, when none was asked for
 
     def element(self, cell_id: str) -> str:
         """A description of a cell for error messages: its id and label."""
@@ -86,17 +89,43 @@ class _Cell:
         return "ellipse" in self.style or self.style.get("shape") == "ellipse"
 
 
-def _secure_parser() -> etree.XMLParser:
+def _secure_parser(**options: object) -> etree.XMLParser:
     # No entity expansion, no DTD loading, no network: a drawing is data, never instructions.
     return etree.XMLParser(resolve_entities=False, load_dtd=False, no_network=True,
-                           dtd_validation=False, huge_tree=False, remove_comments=True)
+                           dtd_validation=False, huge_tree=False, remove_comments=True, **options)
+
+
+class _DoctypeSeen(Exception):
+    pass
+
+
+class _RootReached(Exception):
+    pass
+
+
+class _DoctypeProbe:
+    """A parser target that stops at the DOCTYPE, before any entity is declared or expanded, or at
+    the root element, where a DOCTYPE can no longer come. libxml2 decodes the input, so this holds
+    for every encoding (UTF-16 with or without BOM, UTF-32, ...)."""
+
+    def doctype(self, *_: object) -> None:
+        raise _DoctypeSeen
+
+    def start(self, *_: object) -> None:
+        raise _RootReached
+
+    def close(self) -> None:
+        return None
 
 
 def _parse_xml(data: bytes, path: str, what: str) -> etree._Element:
-    # Refused before parsing, so that no entity is declared, let alone expanded or fetched.
-    if b"<!DOCTYPE" in data or b"<!ENTITY" in data:
+    try:
+        etree.fromstring(data, _secure_parser(target=_DoctypeProbe()))
+    except _DoctypeSeen:
         raise WorkflowError(path, f"{what} has a DOCTYPE declaration; draw.io files have none and "
-                                  "entities are refused")
+                                  "entities are refused") from None
+    except (_RootReached, etree.XMLSyntaxError):
+        pass  # no DOCTYPE; a syntax error is reported by the real parse below
     try:
         return etree.fromstring(data, _secure_parser())
     except etree.XMLSyntaxError as error:
@@ -117,26 +146,51 @@ def _inflate_diagram(text: str, path: str, diagram_name: str) -> bytes:
     return urllib.parse.unquote(inflated.decode("latin-1")).encode("utf-8")
 
 
-def _graph_model(root: etree._Element, path: str) -> etree._Element:
+def _page_name(diagram: etree._Element, number: int) -> str:
+    return diagram.get("name") or diagram.get("id") or str(number)
+
+
+def _select_page(root: etree._Element, path: str, page: str | None
+                 ) -> tuple[etree._Element, str, tuple[str, ...]]:
+    """The <diagram> to read, its name and the pages left unread: `page` names a page or gives its
+    number (1 is the first); without it the first page is read and the others are reported."""
+    diagrams = root.findall("diagram")
+    if not diagrams:
+        raise WorkflowError(path, "draw.io file holds no <diagram>")
+    names = [_page_name(d, n) for n, d in enumerate(diagrams, start=1)]
+    if page is None:
+        return diagrams[0], names[0], tuple(names[1:])
+    if page in names:
+        index = names.index(page)
+    elif page.isdigit() and 1 <= int(page) <= len(diagrams):
+        index = int(page) - 1
+    else:
+        listed = ", ".join(f"{n + 1} '{name}'" for n, name in enumerate(names))
+        raise WorkflowError(path, f"no page '{page}'; the pages are {listed}")
+    return diagrams[index], names[index], ()
+
+
+def _graph_model(root: etree._Element, path: str, page: str | None
+                 ) -> tuple[etree._Element, str, tuple[str, ...]]:
+    """The <mxGraphModel> of the page to read, the page's name and the pages left unread."""
     if root.tag == "mxGraphModel":
-        return root
+        if page not in (None, "1"):
+            raise WorkflowError(path, f"no page '{page}'; the file holds one bare <mxGraphModel>")
+        return root, "1", ()
     if root.tag != "mxfile":
         raise WorkflowError(path, f"not a draw.io file (root element <{root.tag}>, "
                                   "expected <mxfile> or <mxGraphModel>)")
-    diagram = root.find("diagram")
-    if diagram is None:
-        raise WorkflowError(path, "draw.io file holds no <diagram>")
+    diagram, name, ignored = _select_page(root, path, page)
     model = diagram.find("mxGraphModel")
     if model is not None:
-        return model
-    name = diagram.get("name") or diagram.get("id") or "1"
+        return model, name, ignored
     if not (diagram.text or "").strip():
         raise WorkflowError(path, "diagram is empty", f"diagram '{name}'")
     inner = _parse_xml(_inflate_diagram(diagram.text, path, name), path, f"diagram '{name}'")
     if inner.tag != "mxGraphModel":
         raise WorkflowError(path, f"diagram holds <{inner.tag}>, expected <mxGraphModel>",
                             f"diagram '{name}'")
-    return inner
+    return inner, name, ignored
 
 
 def _parse_style(style: str) -> dict[str, str]:
@@ -160,6 +214,7 @@ def _read_cells(model: etree._Element, path: str) -> list[_Cell]:
     if root is None:
         raise WorkflowError(path, "<mxGraphModel> has no <root>")
     cells: list[_Cell] = []
+    seen_ids: set[str] = set()
     for node in root:
         if not isinstance(node.tag, str):
             continue
@@ -172,6 +227,9 @@ def _read_cells(model: etree._Element, path: str) -> list[_Cell]:
         cell_id = owner.get("id")
         if cell_id is None:
             raise WorkflowError(path, f"a <{owner.tag}> at line {owner.sourceline} has no id")
+        if cell_id in seen_ids:
+            raise WorkflowError(path, f"duplicate cell id '{cell_id}' (line {owner.sourceline})")
+        seen_ids.add(cell_id)
         label = owner.get("label", "") if wrapper is not None else cell.get("value", "")
         geometry = cell.find("mxGeometry")
         parsed = _Cell(
@@ -222,13 +280,14 @@ def _is_selected(circle: _Cell) -> bool:
     return circle.style.get("fillColor", "").lower() not in _WHITE_FILLS
 
 
-def read_workflow(path: str | Path) -> Workflow:
-    """Parse a `.drawio` file (plain or compressed) into a `Workflow`; bad input is a WorkflowError."""
+def read_workflow(path: str | Path, page: str | None = None) -> Workflow:
+    """Parse one page of a `.drawio` file (plain or compressed) into a `Workflow`: the page named or
+    numbered by `page`, else the first. Bad input is a WorkflowError."""
     path = str(path)
     data = Path(path).read_bytes()
     if not data.strip():
         raise WorkflowError(path, "file is empty")
-    model = _graph_model(_parse_xml(data, path, "file"), path)
+    model, page_name, ignored_pages = _graph_model(_parse_xml(data, path, "file"), path, page)
     cells = {cell.id: cell for cell in _read_cells(model, path)}
     boxes = _absolute_boxes(cells, path)
     vertices = [c for c in cells.values() if c.vertex and not (cells.get(c.parent or "") or c).edge]
@@ -286,7 +345,8 @@ def read_workflow(path: str | Path) -> Workflow:
     if not panels:
         raise WorkflowError(path, "the drawing holds no action panel (a rectangle with circles)")
     return Workflow(path=path, sub_agents=tuple(sub_agents), objects=tuple(objects),
-                    panels=tuple(panels), arrows=tuple(arrows), connectors=tuple(connectors))
+                    panels=tuple(panels), arrows=tuple(arrows), connectors=tuple(connectors),
+                    page=page_name, ignored_pages=ignored_pages)
 
 
 def _panel(cell: _Cell, circles: list[_Cell], sub_agents: list[str], path: str) -> Panel:
@@ -296,6 +356,9 @@ def _panel(cell: _Cell, circles: list[_Cell], sub_agents: list[str], path: str) 
         raise WorkflowError(path, "panel has no sub-action name", element)
     if not re.fullmatch(r"[A-Za-z_][A-Za-z0-9_\-]*", name):
         raise WorkflowError(path, "sub-action name must be one word of letters, digits, '_' or '-'",
+                            element)
+    if name == WAIT:
+        raise WorkflowError(path, f"'{WAIT}' is reserved for an idle sub-agent; rename the panel",
                             element)
     labels = [c.label for c in circles]
     if "" in labels:
