@@ -5,6 +5,7 @@ per sub-agent, arrows (precedence) and dashed connectors (two panels leading to 
 """
 
 import base64
+import math
 import re
 import urllib.parse
 import zlib
@@ -18,6 +19,7 @@ from twin.errors import WorkflowError
 # A draw.io page is a few hundred kB at most; refuse decompression bombs long before memory runs out.
 _MAX_DIAGRAM_BYTES = 64 * 1024 * 1024
 _WHITE_FILLS = {"", "none", "white", "#fff", "#ffffff", "default"}
+Box = tuple[float, float, float, float]  # x, y, width, height
 WAIT = "Wait"  # the sub-action of an idle sub-agent: reserved, no panel may be named so
 
 
@@ -215,6 +217,7 @@ def _read_cells(model: etree._Element, path: str) -> list[_Cell]:
         raise WorkflowError(path, "<mxGraphModel> has no <root>")
     cells: list[_Cell] = []
     seen_ids: set[str] = set()
+    styles: dict[str, dict[str, str]] = {}  # a drawing repeats a few styles many times
     for node in root:
         if not isinstance(node.tag, str):
             continue
@@ -231,23 +234,29 @@ def _read_cells(model: etree._Element, path: str) -> list[_Cell]:
             raise WorkflowError(path, f"duplicate cell id '{cell_id}' (line {owner.sourceline})")
         seen_ids.add(cell_id)
         label = owner.get("label", "") if wrapper is not None else cell.get("value", "")
-        geometry = cell.find("mxGeometry")
+        geometry = next((child for child in cell if child.tag == "mxGeometry"), None)
+        style = cell.get("style", "")
+        if style not in styles:
+            styles[style] = _parse_style(style)
         parsed = _Cell(
-            id=cell_id, label=plain_label(label), style=_parse_style(cell.get("style", "")),
+            id=cell_id, label=plain_label(label), style=styles[style],
             parent=cell.get("parent"), vertex=cell.get("vertex") == "1", edge=cell.get("edge") == "1",
             source=cell.get("source"), target=cell.get("target"),
         )
         if geometry is not None:
+            get = geometry.attrib.get
             try:
-                parsed.x, parsed.y, parsed.width, parsed.height = (
-                    float(geometry.get(key, "0")) for key in ("x", "y", "width", "height"))
+                box = [float(get(key, "0")) for key in ("x", "y", "width", "height")]
             except ValueError:
                 raise WorkflowError(path, "geometry is not numeric", f"cell {cell_id}") from None
+            if not all(map(math.isfinite, box)):
+                raise WorkflowError(path, "geometry is not a finite number", f"cell {cell_id}")
+            parsed.x, parsed.y, parsed.width, parsed.height = box
         cells.append(parsed)
     return cells
 
 
-def _absolute_boxes(cells: dict[str, _Cell], path: str) -> dict[str, tuple[float, float, float, float]]:
+def _absolute_boxes(cells: dict[str, _Cell], path: str) -> dict[str, Box]:
     """Vertex geometry is relative to a vertex parent (children of panels, groups). Iterative, so
     that parent chains of any depth, listed in any order, resolve in linear time."""
     offsets: dict[str, tuple[float, float]] = {}  # absolute (x, y) of each resolved vertex
@@ -255,13 +264,11 @@ def _absolute_boxes(cells: dict[str, _Cell], path: str) -> dict[str, tuple[float
         if not cell.vertex or cell.id in offsets:
             continue
         chain: list[_Cell] = []  # unresolved ancestors, child first
-        on_chain: set[str] = set()
         node: _Cell | None = cell
         while node is not None and node.vertex and node.id not in offsets:
-            if node.id in on_chain:
-                raise WorkflowError(path, "cell parents form a cycle", f"cell {node.id}")
             chain.append(node)
-            on_chain.add(node.id)
+            if len(chain) > len(cells):  # every cell visited and still climbing: a loop
+                raise WorkflowError(path, "cell parents form a cycle", f"cell {node.id}")
             node = cells.get(node.parent or "")
         px, py = offsets[node.id] if node is not None and node.id in offsets else (0.0, 0.0)
         for member in reversed(chain):
@@ -270,10 +277,40 @@ def _absolute_boxes(cells: dict[str, _Cell], path: str) -> dict[str, tuple[float
     return {cid: (x, y, cells[cid].width, cells[cid].height) for cid, (x, y) in offsets.items()}
 
 
-def _contains(outer: tuple[float, float, float, float], inner: tuple[float, float, float, float]) -> bool:
+def _contains(outer: Box, point: tuple[float, float]) -> bool:
     ox, oy, ow, oh = outer
-    cx, cy = inner[0] + inner[2] / 2, inner[1] + inner[3] / 2
-    return ox <= cx <= ox + ow and oy <= cy <= oy + oh
+    return ox <= point[0] <= ox + ow and oy <= point[1] <= oy + oh
+
+
+class _RectangleIndex:
+    """Rectangles bucketed on a grid of about their own size, so that finding those around a point
+    looks at a few candidates, not at every rectangle. The few rectangles spanning many grid cells
+    (a frame around the whole drawing) are checked for every point instead."""
+
+    _MAX_CELLS_SPANNED = 64
+
+    def __init__(self, boxes: list[Box]) -> None:
+        self.boxes = boxes
+        sizes = sorted(max(w, h) for _, _, w, h in boxes)
+        self.cell = max(sizes[len(sizes) // 2], 1.0) if sizes else 1.0
+        self.grid: dict[tuple[int, int], list[int]] = {}
+        self.spanning: list[int] = []
+        for index, (x, y, w, h) in enumerate(boxes):
+            (x0, y0), (x1, y1) = self._key(x, y), self._key(x + w, y + h)
+            if (x1 - x0 + 1) * (y1 - y0 + 1) > self._MAX_CELLS_SPANNED:
+                self.spanning.append(index)
+                continue
+            for gx in range(x0, x1 + 1):
+                for gy in range(y0, y1 + 1):
+                    self.grid.setdefault((gx, gy), []).append(index)
+
+    def _key(self, x: float, y: float) -> tuple[int, int]:
+        return math.floor(x / self.cell), math.floor(y / self.cell)
+
+    def around(self, point: tuple[float, float]) -> list[int]:
+        """Indices of the rectangles that contain `point`, in increasing order."""
+        candidates = sorted({*self.grid.get(self._key(*point), ()), *self.spanning})
+        return [i for i in candidates if _contains(self.boxes[i], point)]
 
 
 def _is_selected(circle: _Cell) -> bool:
@@ -294,16 +331,20 @@ def read_workflow(path: str | Path, page: str | None = None) -> Workflow:
     circles = [c for c in vertices if c.is_ellipse]
     rectangles = [c for c in vertices if not c.is_ellipse]
 
-    # A circle belongs to the panel it is a child of, else to the smallest rectangle around it.
+    # A circle belongs to the panel it is a child of, else to the smallest rectangle around its
+    # centre (the first drawn, of equal ones).
     owner_of: dict[str, str] = {}
+    index = _RectangleIndex([boxes[r.id] for r in rectangles])
     for circle in circles:
         parent = cells.get(circle.parent or "")
         if parent is not None and parent.vertex and not parent.is_ellipse:
             owner_of[circle.id] = parent.id
             continue
-        around = [r for r in rectangles if _contains(boxes[r.id], boxes[circle.id])]
+        x, y, w, h = boxes[circle.id]
+        around = index.around((x + w / 2, y + h / 2))
         if around:
-            owner_of[circle.id] = min(around, key=lambda r: boxes[r.id][2] * boxes[r.id][3]).id
+            smallest = min(around, key=lambda i: index.boxes[i][2] * index.boxes[i][3])
+            owner_of[circle.id] = rectangles[smallest].id
 
     sub_agents: list[str] = []
     circles_of: dict[str, list[_Cell]] = {}
