@@ -18,7 +18,7 @@ Scenario 326 is the full MDP; scenarios 6 and 55 hit their n exactly.
 """
 
 from collections import deque
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -87,7 +87,7 @@ def restrict(mdp: AssemblyMDP, optimum: Optimum, free_pairs: int) -> AssemblyMDP
                                                           kind="stable")]
         allowed[state, ranked[:take]] = True
         total += take
-    restricted = replace(mdp, successor=np.where(allowed, mdp.successor, -1))
+    restricted = mdp.restricted(allowed)
     if free_pair_count(restricted) != free_pairs:
         raise YumiCellError(f"{mdp.source}: no restriction with exactly {free_pairs} free "
                             f"state-action pairs (the full MDP has {free_pair_count(mdp)})")

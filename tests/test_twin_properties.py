@@ -9,7 +9,9 @@ from hypothesis import HealthCheck, given, settings
 
 from strategies import layered_shapes
 from twin.drawing import DrawingSpec, LayeredShape, drawio_file
+from twin.graph import build_graph, count_wips
 from twin.mdp import WAIT, compile_workflow, robot_arms
+from twin.workflow import read_workflow
 
 RICH = dict(max_arms=3, max_arm_length=2, start_deeper=True)  # alternatives of every kind
 SETTINGS = settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
@@ -50,6 +52,7 @@ def test_every_state_is_reachable_and_reaches_the_finished_product(shape, tmp_pa
 def test_states_are_the_product_of_branch_positions_plus_the_states_after_the_join(shape, tmp_path):
     mdp = _compile(shape, tmp_path)
     assert mdp.n_states == shape.expected_states()
+    assert count_wips(build_graph(read_workflow(tmp_path / "generated.drawio"))) == mdp.n_states
     assert mdp.branches == len(shape.layers)
 
 

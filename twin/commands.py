@@ -5,7 +5,7 @@ import json
 import sys
 
 from twin.atomic import write_text_atomic
-from twin.mdp import AssemblyMDP, compile_workflow
+from twin.mdp import DEFAULT_MAX_STATES, AssemblyMDP, compile_workflow
 
 
 def add_workflow_arguments(parser: argparse.ArgumentParser) -> None:
@@ -14,11 +14,14 @@ def add_workflow_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--page", metavar="NAME_OR_INDEX",
                         help="the page of a multi-page drawing: its name, or its number (1 is the "
                              "first, the default)")
+    parser.add_argument("--max-states", type=int, default=DEFAULT_MAX_STATES, metavar="N",
+                        help=f"refuse a workflow of more than N WIPs before compiling it "
+                             f"(default {DEFAULT_MAX_STATES:,})")
 
 
 def compile_from_args(args: argparse.Namespace) -> AssemblyMDP:
     """Compile the workflow the arguments name; say on stderr which pages were left unread."""
-    mdp = compile_workflow(args.workflow, page=args.page)
+    mdp = compile_workflow(args.workflow, page=args.page, max_states=args.max_states)
     if mdp.ignored_pages:
         others = ", ".join(f"'{name}'" for name in mdp.ignored_pages)
         print(f"yumi-cell {args.command}: warning: {mdp.source}: read page '{mdp.page}', ignored "

@@ -8,6 +8,7 @@ several gstates *joins independent* branches, which must share no panel.
 
 from collections.abc import Hashable, Iterable
 from dataclasses import dataclass, field
+from math import prod
 
 from twin.errors import WorkflowError
 from twin.workflow import Panel, Workflow
@@ -124,7 +125,8 @@ def _check_acyclic(workflow: Workflow, successors: dict[str, list[str]]) -> None
 
 def _check_fed_by_objects(workflow: Workflow, successors: dict[str, list[str]]) -> None:
     reached: set[str] = set()
-    frontier = [a.target for a in workflow.arrows if a.source in {o.id for o in workflow.objects}]
+    object_ids = {o.id for o in workflow.objects}
+    frontier = [a.target for a in workflow.arrows if a.source in object_ids]
     while frontier:
         pid = frontier.pop()
         if pid not in reached:
@@ -141,10 +143,13 @@ def build_graph(workflow: Workflow) -> WorkflowGraph:
     path = workflow.path
     _check_edges(workflow)
     panel_ids = [p.id for p in workflow.panels]
-    panel_arrows = [a for a in workflow.arrows if a.source in set(panel_ids)]
+    panel_id_set = set(panel_ids)
+    panel_arrows = [a for a in workflow.arrows if a.source in panel_id_set]
     successors: dict[str, list[str]] = {pid: [] for pid in panel_ids}
+    predecessors: dict[str, list[str]] = {pid: [] for pid in panel_ids}
     for arrow in panel_arrows:
         successors[arrow.source].append(arrow.target)
+        predecessors[arrow.target].append(arrow.source)
     _check_acyclic(workflow, successors)
     _check_fed_by_objects(workflow, successors)
 
@@ -165,7 +170,7 @@ def build_graph(workflow: Workflow) -> WorkflowGraph:
     for gid, panels in enumerate(group_panels):
         entry = {}
         for panel in panels:
-            sources = sorted({gstate_of[a.source] for a in panel_arrows if a.target == panel.id})
+            sources = sorted({gstate_of[source] for source in predecessors[panel.id]})
             if gid in sources:
                 raise WorkflowError(path, "arrow between two panels that a connector joins into one "
                                           "WIP", workflow.element(panel.id))
@@ -212,7 +217,7 @@ def build_graph(workflow: Workflow) -> WorkflowGraph:
                         workflow.element(group_panels[gid][0].id))
                 seen[key] = src
 
-    keys = sorted(set(branch_key), key=branch_key.index)
+    keys = list(dict.fromkeys(branch_key))  # in the order of their first gstate
     branch_index = {key: index for index, key in enumerate(keys)}
     members: list[list[int]] = [[] for _ in keys]
     for gid in range(len(group_panels)):
@@ -255,3 +260,26 @@ def build_graph(workflow: Workflow) -> WorkflowGraph:
                                   branch=branch.id))
     return WorkflowGraph(workflow=workflow, gstates=tuple(gstates), branches=tuple(branches),
                          root=roots[0])
+
+
+def count_wips(graph: WorkflowGraph) -> int:
+    """The number of WIPs (MDP states) of a graph, without enumerating them: a leaf branch has its
+    start and each of its gstates; a branch entered by a join has the product of the WIPs of the
+    branches it joins (before the join) and then each of its own gstates."""
+    joined: dict[int, list[int]] = {}
+    for branch in graph.branches:
+        if branch.joins_into is not None:
+            joined.setdefault(branch.joins_into, []).append(branch.id)
+    wips: dict[int, int] = {}
+    pending = [graph.gstates[graph.root].branch]
+    while pending:  # children before their branch, without recursion (joins may nest deeply)
+        bid = pending[-1]
+        waiting = [c for c in joined.get(bid, []) if c not in wips]
+        if waiting:
+            pending.extend(waiting)
+            continue
+        pending.pop()
+        branch = graph.branches[bid]
+        before = 1 if branch.start is not None else prod(wips[c] for c in joined.get(bid, []))
+        wips[bid] = before + len(branch.gstates)
+    return wips[graph.gstates[graph.root].branch]

@@ -7,19 +7,22 @@ sub-action together, and a panel that joins branches is never combined with anot
 Transitions are deterministic; the null WIP is the initial state and the finished product absorbs.
 """
 
-import itertools
 import re
 from collections import deque
-from dataclasses import dataclass
+from collections.abc import Iterator
+from dataclasses import dataclass, replace
+from functools import cached_property
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from twin.errors import WorkflowError
-from twin.graph import WorkflowGraph, build_graph
+from twin.graph import WorkflowGraph, build_graph, count_wips
 from twin.workflow import WAIT, Panel, read_workflow
 
+# Beyond a few hundred thousand WIPs the tables of the learners no longer fit a laptop's memory.
+DEFAULT_MAX_STATES = 200_000
 _ARM_NAME = re.compile(r"(?P<robot>.+?)(?P<side>[RL])")
 
 Frontier = tuple[tuple[int, int], ...]  # (branch id, position gstate id), sorted by branch
@@ -50,14 +53,16 @@ def executor_groups(panel: Panel, arms: dict[str, str]) -> list[tuple[str, ...]]
 class AssemblyMDP:
     """The compiled MDP as plain arrays for the scheduler.
 
-    `action_table[a, k]` indexes `sub_actions` for sub-agent k (0 is `Wait`); `successor[s, a]` is the
-    next state, or -1 where action a is not admissible in state s.
+    `action_table[a, k]` indexes `sub_actions` for sub-agent k (0 is `Wait`). `transitions` holds one
+    row (state, action, next state) per admissible pair, sorted by state then action: a dense
+    [states, actions] table would be quadratic in a long chain of panels. `successor[s, a]`, the
+    dense view (-1 where action a is not admissible in state s), is built on first use.
     """
 
     sub_agents: tuple[str, ...]
     sub_actions: tuple[str, ...]
     action_table: np.ndarray
-    successor: np.ndarray
+    transitions: np.ndarray
     initial_state: int
     absorbing_state: int
     state_labels: tuple[str, ...]
@@ -66,6 +71,18 @@ class AssemblyMDP:
     page: str = "1"  # the page of the drawing it was compiled from
     ignored_pages: tuple[str, ...] = ()  # the drawing's other pages, when none was asked for
 
+    @cached_property
+    def successor(self) -> np.ndarray:
+        """Dense [states, actions]: the next state, or -1 where the action is not admissible."""
+        dense = np.full((self.n_states, self.n_actions), -1, dtype=np.int32)
+        state, action, nxt = self.transitions.T
+        dense[state, action] = nxt
+        return dense
+
+    @cached_property
+    def _row_starts(self) -> np.ndarray:
+        return np.searchsorted(self.transitions[:, 0], np.arange(self.n_states + 1))
+
     @property
     def admissible(self) -> np.ndarray:
         """Boolean mask [states, actions] of the admissible actions."""
@@ -73,19 +90,24 @@ class AssemblyMDP:
 
     @property
     def n_states(self) -> int:
-        return int(self.successor.shape[0])
+        return len(self.state_labels)
 
     @property
     def n_actions(self) -> int:
-        return int(self.successor.shape[1])
+        return len(self.action_table)
 
     @property
     def n_state_action_pairs(self) -> int:
-        return int(np.count_nonzero(self.successor >= 0))
+        return len(self.transitions)
 
     def admissible_actions(self, state: int) -> np.ndarray:
-        """Indices of the actions admissible in `state`."""
-        return np.flatnonzero(self.successor[state] >= 0)
+        """Indices of the actions admissible in `state`, in increasing order."""
+        return self.transitions[self._row_starts[state]:self._row_starts[state + 1], 1].copy()
+
+    def restricted(self, allowed: np.ndarray) -> "AssemblyMDP":
+        """The same states and actions with only the pairs where `allowed[state, action]` is set."""
+        keep = allowed[self.transitions[:, 0], self.transitions[:, 1]]
+        return replace(self, transitions=self.transitions[keep])
 
     def action_vector(self, action: int) -> tuple[str, ...]:
         """The sub-action of each sub-agent for an action index."""
@@ -108,7 +130,6 @@ class AssemblyMDP:
 
     def to_json(self) -> dict[str, Any]:
         """The whole MDP: counts, the action vectors, the WIP of each state and every transition."""
-        rows, cols = np.nonzero(self.successor >= 0)
         return {
             **self.summary(),
             "sub_actions": list(self.sub_actions),
@@ -116,7 +137,7 @@ class AssemblyMDP:
             "absorbing_state": self.absorbing_state,
             "state_labels": list(self.state_labels),
             "action_vectors": [list(self.action_vector(a)) for a in range(self.n_actions)],
-            "transitions": [[int(s), int(a), int(self.successor[s, a])] for s, a in zip(rows, cols)],
+            "transitions": self.transitions.tolist(),
         }
 
 
@@ -159,16 +180,26 @@ def _step_options(graph: WorkflowGraph, frontier: dict[int, int], arms: dict[str
     return per_branch, joins
 
 
+def _combinations(options: list[list[_Option]], used: frozenset[str] = frozenset()
+                  ) -> Iterator[tuple[_Option, ...]]:
+    """Every choice of at most one option per branch whose executors are disjoint. Pruned as it
+    goes, so that the work follows the (few) valid choices, not the product over branches."""
+    if not options:
+        yield ()
+        return
+    first, rest = options[0], options[1:]
+    yield from _combinations(rest, used)
+    for option in first:
+        if used.isdisjoint(option.group):
+            for tail in _combinations(rest, used | set(option.group)):
+                yield (option, *tail)
+
+
 def _actions_from(graph: WorkflowGraph, frontier: dict[int, int], arms: dict[str, str],
                   agent_index: dict[str, int]) -> list[tuple[tuple[str, ...], dict[int, int]]]:
     per_branch, joins = _step_options(graph, frontier, arms)
     combos: list[tuple[_Option, ...]] = [(join,) for join in joins]
-    choices = [[None, *options] for options in per_branch.values()]
-    for pick in itertools.product(*choices):
-        chosen = tuple(option for option in pick if option is not None)
-        agents = [agent for option in chosen for agent in option.group]
-        if chosen and len(agents) == len(set(agents)):
-            combos.append(chosen)
+    combos += [chosen for chosen in _combinations([o for o in per_branch.values() if o]) if chosen]
     results = []
     for chosen in combos:
         vector = [WAIT] * len(agent_index)
@@ -189,9 +220,16 @@ def _label(graph: WorkflowGraph, frontier: Frontier) -> str:
     return "(" + ", ".join(graph.gstates[g].name for _, g in frontier) + ")"
 
 
-def build_mdp(graph: WorkflowGraph) -> AssemblyMDP:
-    """Enumerate every WIP reachable from the null WIP, and the actions linking them."""
+def build_mdp(graph: WorkflowGraph, max_states: int = DEFAULT_MAX_STATES) -> AssemblyMDP:
+    """Enumerate every WIP reachable from the null WIP, and the actions linking them; refused
+    before any work when the WIPs would be more than `max_states`."""
     workflow = graph.workflow
+    states = count_wips(graph)
+    if states > max_states:
+        raise WorkflowError(workflow.path, f"the MDP would have {states:,} states (WIPs: the product "
+                                           f"of the positions of {len(graph.leaf_branches)} "
+                                           f"independent branches), more than the limit of "
+                                           f"{max_states:,}; raise it with --max-states N")
     arms = robot_arms(workflow.sub_agents)
     agent_index = {agent: k for k, agent in enumerate(workflow.sub_agents)}
     initial: Frontier = tuple(sorted((b.id, b.start) for b in graph.leaf_branches))
@@ -229,19 +267,18 @@ def build_mdp(graph: WorkflowGraph) -> AssemblyMDP:
     action_of = {v: a for a, v in enumerate(vectors)}
     action_table = np.array([[sub_index[n] for n in v] for v in vectors], dtype=np.int16)
     action_table = action_table.reshape(len(vectors), len(workflow.sub_agents))
-    successor = np.full((len(order), len(vectors)), -1, dtype=np.int32)
-    for state, moves in enumerate(edges):
-        for vector, nxt in moves.items():
-            successor[state, action_of[vector]] = nxt
+    transitions = np.array(sorted((state, action_of[vector], nxt) for state, moves in enumerate(edges)
+                                  for vector, nxt in moves.items()), dtype=np.int32).reshape(-1, 3)
     return AssemblyMDP(
         sub_agents=workflow.sub_agents, sub_actions=sub_actions, action_table=action_table,
-        successor=successor, initial_state=0, absorbing_state=index[final],
+        transitions=transitions, initial_state=0, absorbing_state=index[final],
         state_labels=tuple(_label(graph, f) for f in order), branches=len(graph.leaf_branches),
         source=workflow.path, page=workflow.page, ignored_pages=workflow.ignored_pages,
     )
 
 
-def compile_workflow(path: str | Path, page: str | None = None) -> AssemblyMDP:
+def compile_workflow(path: str | Path, page: str | None = None,
+                     max_states: int = DEFAULT_MAX_STATES) -> AssemblyMDP:
     """The single path from a drawing to its MDP: parse (one page: `page`, else the first), build
-    the graph, build the MDP."""
-    return build_mdp(build_graph(read_workflow(path, page)))
+    the graph, build the MDP (at most `max_states` WIPs)."""
+    return build_mdp(build_graph(read_workflow(path, page)), max_states)
