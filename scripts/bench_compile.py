@@ -2,8 +2,9 @@
 big drawings of issue 7 (a long chain, loose circles, many independent branches).
 
 Targets of issue 2: the shaker under 20 ms, three independent branches of eight panels under 2 s.
-Issue 7: a 25 000-panel chain and 20 000 loose circles in a few seconds; 14 independent branches
-refused (over the state limit) at once, naming the size.
+Issue 7: a 25 000-panel chain and 20 000 loose circles in a few seconds; 11 independent branches
+(2 049 WIPs, many concurrent sub-actions) in a few seconds; 14 independent branches refused (over
+the state limit) at once, naming the size.
     python scripts/bench_compile.py [--repeats N]
 """
 
@@ -53,6 +54,7 @@ def main() -> None:
         ("3 branches x 8 panels", branches_of_chains(3, 8), {}, args.repeats, 2.0),
         ("chain of 25 000 panels", branches_of_chains(1, 25_000), {}, 1, 5.0),
         ("20 001 loose circles", branches_of_chains(1, 6_666), {"circles_as_children": False}, 1, 5.0),
+        ("11 branches x 1 panel", branches_of_chains(11, 1), {}, 1, 5.0),
         ("14 branches x 2 (refused)", branches_of_chains(14, 2), {}, 3, 1.0),
     ]
     rows = []
