@@ -98,7 +98,7 @@ def _train(*options):
 ])
 def test_train_refuses_runs_too_large_for_memory_before_any_work(capsys, monkeypatch, option,
                                                                  message):
-    monkeypatch.setattr("scheduler.commands.compile_workflow", None)  # no work may start
+    monkeypatch.setattr("scheduler.commands.compile_from_args", None)  # no work may start
     assert _train(*option) == 2
     err = capsys.readouterr().err
     assert re.search(message, err) and err.count("\n") == 1

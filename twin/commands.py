@@ -1,16 +1,38 @@
 """`yumi-cell compile`: a draw.io workflow to its MDP, with the counts a user checks first."""
 
 import argparse
+import sys
 
 from twin.atomic import validate_output, write_text_atomic
 from twin.json_output import json_text
-from twin.mdp import compile_workflow
+from twin.mdp import DEFAULT_MAX_STATES, AssemblyMDP, compile_workflow
+
+
+def add_workflow_arguments(parser: argparse.ArgumentParser) -> None:
+    """The workflow argument and the options that choose how it is read (compile, plan, train)."""
+    parser.add_argument("workflow", help="the .drawio file")
+    parser.add_argument("--page", metavar="NAME_OR_INDEX",
+                        help="the page of a multi-page drawing: its name, or its number (1 is the "
+                             "first, the default)")
+    parser.add_argument("--max-states", type=int, default=DEFAULT_MAX_STATES, metavar="N",
+                        help=f"refuse a workflow of more than N WIPs before compiling it "
+                             f"(default {DEFAULT_MAX_STATES:,})")
+
+
+def compile_from_args(args: argparse.Namespace) -> AssemblyMDP:
+    """Compile the workflow the arguments name; say on stderr which pages were left unread."""
+    mdp = compile_workflow(args.workflow, page=args.page, max_states=args.max_states)
+    if mdp.ignored_pages:
+        others = ", ".join(f"'{name}'" for name in mdp.ignored_pages)
+        print(f"yumi-cell {args.command}: warning: {mdp.source}: read page '{mdp.page}', ignored "
+              f"pages {others} (choose one with --page)", file=sys.stderr)
+    return mdp
 
 
 def _compile(args: argparse.Namespace) -> int:
     if args.out is not None:
         validate_output(args.out, [args.workflow], "--out")
-    mdp = compile_workflow(args.workflow)
+    mdp = compile_from_args(args)
     summary = mdp.summary()
     if args.out is not None:
         write_text_atomic(args.out, json_text(mdp.to_json(), indent=1) + "\n", [args.workflow])
@@ -19,6 +41,7 @@ def _compile(args: argparse.Namespace) -> int:
         return 0
     rows = [
         ("workflow", summary["workflow"]),
+        ("page", summary["page"]),
         ("sub-agents", ", ".join(summary["sub_agents"])),
         ("independent branches", summary["branches"]),
         ("states", f"{summary['states']} (initial and absorbing included)"),
@@ -34,7 +57,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     """Add the twin's sub-commands."""
     parser = subparsers.add_parser("compile", help="compile a draw.io workflow into its MDP",
                                    description="Compile a draw.io workflow into the assembly MDP.")
-    parser.add_argument("workflow", help="the .drawio file")
+    add_workflow_arguments(parser)
     parser.add_argument("--json", action="store_true", help="print the counts as one JSON object")
     parser.add_argument("--out", metavar="MDP_JSON", help="write the whole MDP as JSON to this file")
     parser.set_defaults(func=_compile)
