@@ -147,6 +147,12 @@ class Assembly:
         pairs = [(c, p) for _, c, p, _ in self._snaps] + [(s, l) for _, s, l in self._leashes]
         self._watched_keys = np.array(sorted({min(a, b) * model.nbody + max(a, b) for a, b in pairs}))
         self._links: list[tuple[int, int]] = []
+        self._snaps_by_pair: dict[tuple[int, int], list[tuple[int, int, int, float]]] = {}
+        for snap in self._snaps:
+            self._snaps_by_pair.setdefault((min(snap[1], snap[2]), max(snap[1], snap[2])), []).append(snap)
+        self._thread_list = list(self.threads.values())
+        self._thread_children = np.array([t.child for t in self._thread_list], dtype=int)
+        self._thread_carriers = np.array([t.carrier for t in self._thread_list], dtype=int)
 
     def reset(self, data: mujoco.MjData) -> None:
         """Forget every attachment (for a simulation reset to its keyframe)."""
@@ -211,13 +217,15 @@ class Assembly:
         """Switch on whatever the current state warrants; returns the new events."""
         forces = self._contact_forces(data)
         new = []
-        for eq, child, parent, threshold in self._snaps:
-            if (not data.eq_active[eq] and forces.get((min(child, parent), max(child, parent)), 0.0) > threshold
-                    and _aligned(data, child, parent, np.zeros(3), 1.0, None)):
-                new.append(self._weld(data, eq, child, parent, "snap"))
-        for thread in self.threads.values():
+        for pair in forces:
+            for eq, child, parent, threshold in self._snaps_by_pair.get(pair, ()):
+                if (not data.eq_active[eq] and forces[pair] > threshold
+                        and _aligned(data, child, parent, np.zeros(3), 1.0, None)):
+                    new.append(self._weld(data, eq, child, parent, "snap"))
+        near = np.linalg.norm(data.xpos[self._thread_children] - data.xpos[self._thread_carriers], axis=1)
+        for index in np.flatnonzero(near < THREAD_NEAR_M):
+            thread = self._thread_list[index]
             if (not data.eq_active[thread.eq]
-                    and np.linalg.norm(data.xpos[thread.child] - data.xpos[thread.carrier]) < THREAD_NEAR_M
                     and self._turning_in(data, thread.child, thread.carrier)
                     and _aligned(data, thread.child, thread.carrier, thread.mating_point, thread.axis_sign,
                                  THREAD_START_TOLERANCE_M)):

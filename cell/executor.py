@@ -140,11 +140,13 @@ def execute_step(cell: CellSim, book: SkillBook, assignment: dict[str, str], pro
 def _watch(cell: CellSim, runs: dict, watched: dict, active: dict, deadline: float) -> None:
     """Per physics step: unwanted contacts of the working arms, joint limits, stability, time."""
     data = cell.data
-    unstable = not (np.all(np.isfinite(data.qpos)) and np.max(np.abs(data.qvel)) < MAX_SPEED)
+    fast = np.flatnonzero(~(np.abs(data.qvel) < MAX_SPEED))
     for agent in list(active):
         execution = runs[agent][0]
-        if unstable:
-            execution.fail("instability", "the simulation diverged", data.time)
+        if len(fast):
+            joint = cell.model.joint(int(cell.model.dof_jntid[fast[0]])).name
+            execution.fail("instability", f"the simulation diverged ({joint} at "
+                                          f"{abs(data.qvel[fast[0]]):.0f} per s)", data.time)
         elif data.time > deadline:
             execution.fail("timeout", f"still running after {deadline - execution.start:.0f} s", data.time)
         elif agent in watched:

@@ -7,7 +7,7 @@ import numpy as np
 
 from cell.skills import Skill
 from cell.agents import HUMAN
-from cell.poses import upright_on
+from cell.poses import slerp, upright_on
 from cell.subactions import SubAction
 from cell.assembly import weld_now
 from cell.scene import HUMAN_GRIP_WELD, HUMAN_HAND_BODY
@@ -54,7 +54,6 @@ class HumanHand:
         high = max(start[2], goal[2]) + CARRY_HEIGHT
         waypoints = [start, np.array([*start[:2], high]), np.array([*goal[:2], high]), goal]
         t0 = data.time
-        quaternion = np.zeros(4)
         for phase, fraction in enumerate(PHASES):
             duration = max(fraction * seconds, model.opt.timestep)
             phase_start = data.time
@@ -63,8 +62,7 @@ class HumanHand:
                 data.mocap_pos[self.mocap] = waypoints[phase] + (waypoints[phase + 1] - waypoints[phase]) * blend
                 # The piece turns while it travels (phase 1), e.g. the upper part overturned onto the glass.
                 turned = blend if phase == 1 else float(phase > 1)
-                mujoco.mju_slerp(quaternion, start_quat, goal_quat, turned)
-                data.mocap_quat[self.mocap] = quaternion
+                data.mocap_quat[self.mocap] = slerp(start_quat, goal_quat, turned)
                 yield
         model.geom_contype[carried], model.geom_conaffinity[carried] = collision_bits
         if set_down:

@@ -24,3 +24,15 @@ def upright_on(frame: np.ndarray, piece: np.ndarray, yaw_deg: float | None) -> n
     axis to `yaw_deg` from world x, or keeping the piece's yaw when None."""
     yaw = np.radians(yaw_deg) if yaw_deg is not None else yaw_of(piece)
     return frame @ turn_about_z(yaw - yaw_of(frame))
+
+
+def slerp(q0: np.ndarray, q1: np.ndarray, fraction: float) -> np.ndarray:
+    """Spherical interpolation of unit quaternions (w, x, y, z), the short way round."""
+    dot = float(np.dot(q0, q1))
+    if dot < 0.0:
+        q1, dot = -q1, -dot
+    if dot > 0.9995:  # nearly equal: linear is exact enough and avoids dividing by sin(0)
+        q = q0 + fraction * (q1 - q0)
+        return q / np.linalg.norm(q)
+    angle = np.arccos(dot)
+    return (np.sin((1 - fraction) * angle) * q0 + np.sin(fraction * angle) * q1) / np.sin(angle)

@@ -120,19 +120,23 @@ class CellSim:
 
     # ---- contacts ------------------------------------------------------------------------------
 
+    def _solver_contacts(self) -> np.ndarray:
+        return np.flatnonzero(self.data.contact.exclude[:self.data.ncon] == 0)
+
     def _contact_bodies(self) -> np.ndarray:
-        """Bodies of both geoms of every active contact, shape (ncon, 2)."""
-        geoms = self.data.contact.geom[:self.data.ncon]
+        """Bodies of both geoms of every contact the solver uses, shape (ncon, 2); contacts kept
+        only within a geom's gap (the suction cup's reach for adhesion) touch nothing yet."""
+        geoms = self.data.contact.geom[self._solver_contacts()]
         return self.model.geom_bodyid[geoms] if len(geoms) else np.zeros((0, 2), dtype=int)
 
     def contact_force(self, bodies: frozenset[int] | set[int], others: set[int] | None = None) -> float:
         """Total normal force (N) on `bodies` from contacts with `others` (with anything when None)."""
-        pairs = self._contact_bodies()
+        pairs, indices = self._contact_bodies(), self._solver_contacts()
         if not len(pairs):
             return 0.0
         mine = np.isin(pairs, list(bodies))
         other = ~mine if others is None else np.isin(pairs, list(others))
-        hits = np.flatnonzero((mine[:, 0] & other[:, 1]) | (mine[:, 1] & other[:, 0]))
+        hits = indices[(mine[:, 0] & other[:, 1]) | (mine[:, 1] & other[:, 0])]
         wrench = np.zeros(6)
         total = 0.0
         for index in hits:
@@ -142,7 +146,7 @@ class CellSim:
 
     def touching(self, geoms: set[int], body: int) -> bool:
         """Whether every one of `geoms` touches `body` (both fingers on a piece)."""
-        contacts = self.data.contact.geom[:self.data.ncon]
+        contacts = self.data.contact.geom[self._solver_contacts()]
         touched = set()
         for g1, g2 in contacts:
             if g1 in geoms and self.model.geom_bodyid[g2] == body:

@@ -27,8 +27,10 @@ Skill = Generator[None, None, None]
 CAUSES = ("ik", "missing piece", "grasp missed", "dropped", "collision", "force never reached",
           "not attached", "thread not engaged", "timeout", "joint limit", "instability", "misplaced")
 
-# Heights of the approach and retreat lines above a grasp, a seat or a press point (m).
+# Heights of the approach and retreat lines above a grasp, a seat or a press point (m), and of
+# the lift with a piece in the hand: over the neighbouring pieces, whatever swings below the hand.
 CLEARANCE = 0.06
+LIFT = 0.12
 # Fingers: stroke speed of the Smart Gripper (25 mm/s, facts SG) and the squeeze once in contact.
 FINGER_SPEED = 0.025
 FINGER_OPEN = 0.025
@@ -184,8 +186,8 @@ class ArmSkills:
     def _lift_and_check(self, body: int, site: int) -> Skill:
         before = self.data.xpos[body, 2]
         position, _ = self.arm.site_pose(self.data, site)
-        yield from self.line_to(position + [0.0, 0.0, CLEARANCE], site=site)
-        if self.data.xpos[body, 2] - before < LIFT_FOLLOW_FRACTION * CLEARANCE:
+        yield from self.line_to(position + [0.0, 0.0, LIFT], site=site)
+        if self.data.xpos[body, 2] - before < LIFT_FOLLOW_FRACTION * LIFT:
             raise SkillFailure("grasp missed", f"{self.model.body(body).name} did not follow the lift")
 
 
@@ -235,22 +237,18 @@ class ArmSkills:
 
         The piece `by` (the held one by default; another of the held, attached group otherwise) ends
         with its origin `height` over the frame, upright along the frame's z and turned to `yaw`
-        (degrees from world x; as it is held when not given).
+        (degrees from world x; as it is held when not given). Over the frame the arm waits for the
+        piece to settle in the hand (a suction cup is compliant) and aims the last line from there.
         """
         body = self.piece(piece)
         if self.held is None or self.held.body != body:
             raise SkillFailure("dropped", f"{self.model.body(body).name} is not in the hand")
         placed = self.piece(by) if by else body
-        frame_p, frame_r = self.cell.frame(at, self.product, self.agent)
-        placed_p, placed_r = self.piece_pose(placed)
         site = self.arm.tcp_site if self.held.mode == "fingers" else self.arm.vacuum_site
-        tool_p, tool_r = self.arm.site_pose(self.data, site)
-        # Where the tool is in the placed piece's frame now; the same relation at the target.
-        tool_in_piece_p, tool_in_piece_r = placed_r.T @ (tool_p - placed_p), placed_r.T @ tool_r
-        target_r = upright_on(frame_r, placed_r, yaw)
-        target_p = frame_p + frame_r[:, 2] * (height + release_height)
-        release, release_r = target_p + target_r @ tool_in_piece_p, target_r @ tool_in_piece_r
-        yield from self.move_to(release + [0.0, 0.0, CLEARANCE], release_r, site=site)
+        release, release_r = self._release_pose(placed, site, at, yaw, height + release_height)
+        yield from self.move_to(release + [0.0, 0.0, LIFT], release_r, site=site)
+        yield from self._settle_in_hand(placed)
+        release, _ = self._release_pose(placed, site, at, yaw, height + release_height)
         yield from self.line_to(release, site=site)
         if self.held.mode == "fingers":
             yield from self._fingers_to(FINGER_OPEN)
@@ -261,6 +259,23 @@ class ArmSkills:
         yield from self.line_to(release + [0.0, 0.0, CLEARANCE], site=site)
         if site == self.arm.vacuum_site:
             yield from self._stroke(extended=False)
+
+    def _release_pose(self, placed: int, site: int, at: str, yaw: float | None,
+                      height: float) -> tuple[np.ndarray, np.ndarray]:
+        """The tool pose that puts `placed` `height` over frame `at`, from how it sits in the hand now."""
+        frame_p, frame_r = self.cell.frame(at, self.product, self.agent)
+        placed_p, placed_r = self.piece_pose(placed)
+        tool_p, tool_r = self.arm.site_pose(self.data, site)
+        tool_in_piece_p, tool_in_piece_r = placed_r.T @ (tool_p - placed_p), placed_r.T @ tool_r
+        target_r = upright_on(frame_r, placed_r, yaw)
+        target_p = frame_p + frame_r[:, 2] * height
+        return target_p + target_r @ tool_in_piece_p, target_r @ tool_in_piece_r
+
+    def _settle_in_hand(self, body: int, timeout: float = 0.5) -> Skill:
+        end = self.data.time + timeout
+        while not self.cell.at_rest(body) and self.data.time < end:
+            self.arm.hold(self.data)
+            yield
 
     # ---- contact work --------------------------------------------------------------------------
 
