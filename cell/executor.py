@@ -112,6 +112,7 @@ def execute_step(cell: CellSim, book: SkillBook, assignment: dict[str, str], pro
             arm = cell.arms[AGENT_ARMS[agent]]
             skill = ArmSkills(cell, arm, product, agent).run(sub_action.arms[agent])
             watched[agent] = (arm.bodies, _allowed_bodies(cell, sub_action, product, agent))
+            cell.allowed[arm.side] = watched[agent][1]
         elif agent == HUMAN:
             duration = (human_durations or {}).get(agent)
             if duration is None:

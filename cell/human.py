@@ -15,8 +15,11 @@ from cell.scene import HUMAN_GRIP_WELD, HUMAN_HAND_BODY
 # The hand lifts a piece this high over everything on the way, and sets it down this far above its place.
 CARRY_HEIGHT = 0.12
 SET_DOWN_HEIGHT = 0.002
-# Fraction of each carry spent lifting, travelling and lowering.
-PHASES = (0.25, 0.5, 0.25)
+# Fraction of each carry spent lifting, travelling and lowering (the rest: letting the piece arrive).
+PHASES = (0.25, 0.45, 0.2)
+# The carried piece comes within this of its goal before the hand lets go (waiting at most so long).
+ARRIVAL_TOLERANCE = 0.001
+MAX_ARRIVAL_WAIT = 0.3
 # Fraction of a screwing sub-action spent turning the thread home.
 SCREW_SHARE = 0.4
 
@@ -64,6 +67,9 @@ class HumanHand:
                 turned = blend if phase == 1 else float(phase > 1)
                 data.mocap_quat[self.mocap] = slerp(start_quat, goal_quat, turned)
                 yield
+        # The weld is a soft constraint: the piece trails a moving hand; let it arrive before letting go.
+        while np.linalg.norm(data.xpos[body] - goal) > ARRIVAL_TOLERANCE and data.time - t0 < seconds + MAX_ARRIVAL_WAIT:
+            yield
         model.geom_contype[carried], model.geom_conaffinity[carried] = collision_bits
         if set_down:
             data.eq_active[self.weld] = 0

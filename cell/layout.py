@@ -2,7 +2,7 @@
 
 import math
 import tomllib
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -80,6 +80,7 @@ class PieceKind:
     geoms: tuple[PieceGeom, ...]
     sites: dict[str, np.ndarray]
     thread: Thread | None = None
+    site_normals: dict[str, np.ndarray] = field(default_factory=dict)
 
     def half_extents(self, geom: PieceGeom) -> np.ndarray:
         """Axis-aligned half extents of one primitive."""
@@ -151,12 +152,14 @@ class CapsSupport:
 
 @dataclass(frozen=True)
 class HandPress:
-    """A bench arbor press: base plate, column at the back (+x), lever reaching towards the robot (-x)."""
+    """A bench arbor press: base plate, column at the back (+x), lever reaching out at `lever_yaw`
+    (degrees from world x) from the press axis."""
 
     center: np.ndarray
     base_size: np.ndarray
     column_height: float
     lever_length: float
+    lever_yaw: float
     knob_radius: float
     ram_travel: float
     pinion_radius: float
@@ -164,7 +167,8 @@ class HandPress:
 
     def knob_center(self, table_top: float) -> np.ndarray:
         """Centre of the lever's knob, where the arm pushes."""
-        return np.array([self.center[0] - self.lever_length, self.center[1],
+        yaw = np.radians(self.lever_yaw)
+        return np.array([*(self.center + self.lever_length * np.array([np.cos(yaw), np.sin(yaw)])),
                          table_top + self.base_size[2] + self.column_height])
 
 
@@ -381,7 +385,15 @@ def _piece(section: _Section, name: str) -> PieceKind:
                                geom.vector("pos", 3), geom.number("mass", positive=True)))
     if not geoms:
         raise LayoutError(section.path, f"{section.name}.geoms", "a piece needs at least one geom")
-    sites = {site.text("name"): site.vector("pos", 3) for site in section.tables("sites", required=False)}
+    sites, site_normals = {}, {}
+    for site in section.tables("sites", required=False):
+        site_name = site.text("name")
+        sites[site_name] = site.vector("pos", 3)
+        # The site's z axis in the piece frame: out of the face it marks (up unless given).
+        normal = site.vector("normal", 3) if "normal" in site.values else np.array([0.0, 0.0, 1.0])
+        if np.linalg.norm(normal) < 1e-9:
+            raise LayoutError(section.path, f"{site.name}.normal", "must not be zero")
+        site_normals[site_name] = normal / np.linalg.norm(normal)
     thread = None
     if "thread" in section.values:
         t = section.section("thread")
@@ -390,7 +402,7 @@ def _piece(section: _Section, name: str) -> PieceKind:
             raise LayoutError(section.path, f"{t.name}.inward", "must be 1 or -1")
         thread = Thread(t.text("name"), t.vector("pos", 3), int(inward), t.number("pitch", positive=True),
                         t.number("turns", positive=True))
-    return PieceKind(name, tuple(section.vector("rgba", 4)), tuple(geoms), sites, thread)
+    return PieceKind(name, tuple(section.vector("rgba", 4)), tuple(geoms), sites, thread, site_normals)
 
 
 def _warehouse(section: _Section, name: str, pieces: dict[str, PieceKind]) -> Warehouse:
@@ -446,7 +458,7 @@ def load_layout(path: str | Path = DEFAULT_LAYOUT) -> Layout:
                                  support.targets()),
         hand_press=HandPress(press.vector("center", 2), press.vector("base_size", 3, positive=True),
                              press.number("column_height", positive=True),
-                             press.number("lever_length", positive=True),
+                             press.number("lever_length", positive=True), press.number("lever_yaw"),
                              press.number("knob_radius", positive=True),
                              press.number("ram_travel", positive=True),
                              press.number("pinion_radius", positive=True), press.targets()),

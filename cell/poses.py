@@ -36,3 +36,13 @@ def slerp(q0: np.ndarray, q1: np.ndarray, fraction: float) -> np.ndarray:
         return q / np.linalg.norm(q)
     angle = np.arccos(dot)
     return (np.sin((1 - fraction) * angle) * q0 + np.sin(fraction * angle) * q1) / np.sin(angle)
+
+
+def tool_facing(normal: np.ndarray, roll_up: bool) -> np.ndarray:
+    """Tool z into a face whose outward normal is `normal` (not vertical), the tool's x (the
+    fingers' opening) along world z, up or down."""
+    z = -np.asarray(normal, dtype=float) / np.linalg.norm(normal)
+    x = np.array([0.0, 0.0, 1.0 if roll_up else -1.0])
+    x = x - (x @ z) * z
+    x /= np.linalg.norm(x)
+    return np.column_stack([x, np.cross(z, x), z])

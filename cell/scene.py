@@ -183,10 +183,13 @@ def _add_hand_press(spec: mujoco.MjSpec, layout: Layout, movable: bool) -> None:
     head_z = bz + press.column_height - 0.03
     _static_geom(body, "hand_press_head", "box", [column_x / 2, 0, head_z], [column_x / 2 + column, 0.025, 0.03],
                  "metal")
-    knob = press.knob_center(top) - np.array([*press.center, top])
+    knob_z = press.knob_center(top)[2] - top
+    # In the lever's own frame the knob is at -x; the frame is turned so that it reaches out at lever_yaw.
+    knob = np.array([-press.lever_length, 0.0, 0.0])
     lever_angle = press.ram_travel / press.pinion_radius
-    # The lever turns about -y so that a positive angle takes the knob (at -x) down.
-    lever = body.add_body(name="hand_press_lever", pos=[0, 0, knob[2]])
+    # The lever turns about its -y so that a positive angle takes the knob down.
+    lever = body.add_body(name="hand_press_lever", pos=[0, 0, knob_z],
+                          quat=_yaw_quat(np.radians(press.lever_yaw) - np.pi))
     if movable:
         lever.add_joint(name="hand_press_lever_hinge", type=mujoco.mjtJoint.mjJNT_HINGE, axis=[0, -1, 0],
                         range=[0, lever_angle], stiffness=LEVER_SPRING_NM_PER_RAD,
@@ -236,6 +239,13 @@ def _add_box(spec: mujoco.MjSpec, layout: Layout) -> None:
         _static_geom(body, name, "box", pos, size, "cardboard")
 
 
+def _z_onto(axis: np.ndarray) -> list[float]:
+    """The quaternion that turns z onto the unit vector `axis` (about x when they are opposite)."""
+    quaternion = np.zeros(4)
+    mujoco.mju_quatZ2Vec(quaternion, np.asarray(axis, dtype=float))
+    return quaternion.tolist()
+
+
 def _yaw_quat(yaw: float) -> list[float]:
     return [float(np.cos(yaw / 2)), 0.0, 0.0, float(np.sin(yaw / 2))]
 
@@ -274,7 +284,8 @@ def _add_pieces(spec: mujoco.MjSpec, layout: Layout, free_pieces: bool) -> np.nd
                 solref=STIFF_SOLREF, solimp=STIFF_SOLIMP,
             )
         for site, pos in placement.kind.sites.items():
-            body.add_site(name=f"{placement.body}_{site}", pos=pos.tolist())
+            normal = placement.kind.site_normals.get(site, np.array([0.0, 0.0, 1.0]))
+            body.add_site(name=f"{placement.body}_{site}", pos=pos.tolist(), quat=_z_onto(normal))
         thread = placement.kind.thread
         if free_pieces and thread is not None:
             qpos.extend(_add_thread_carrier(body, f"{placement.body}_{thread.name}", thread))
@@ -324,7 +335,7 @@ def _add_human_hand(spec: mujoco.MjSpec) -> None:
     hand.add_geom(name="human_hand_marker", type=mujoco.mjtGeom.mjGEOM_SPHERE, size=[0.025, 0, 0],
                   rgba=[0.95, 0.75, 0.6, 0.6], contype=0, conaffinity=0, group=1)
     spec.add_equality(name=HUMAN_GRIP_WELD, type=mujoco.mjtEq.mjEQ_WELD, name1=HUMAN_HAND_BODY, name2="table",
-                      objtype=mujoco.mjtObj.mjOBJ_BODY, active=False, solref=[0.01, 1.0],
+                      objtype=mujoco.mjtObj.mjOBJ_BODY, active=False, solref=[0.005, 1.0],
                       data=[0.0] * 6 + [1.0, 0.0, 0.0, 0.0, 1.0, 0.0])
 
 

@@ -31,6 +31,15 @@ class CellSim:
         self.recorder: PoseRecorder | None = None
         self._home = self.model.key("home").id
         self.robot_bodies = frozenset(subtree_bodies(self.model, self.model.body("yumi_body").id))
+        # Obstacles of a planned arm motion: everything fixed to the world (the cell, the robot's
+        # body), the hand press's moving parts, and the robot's arms.
+        self._obstacle = (self.model.body_weldid == 0)
+        for body in self.robot_bodies | subtree_bodies(self.model, self.model.body("hand_press").id):
+            self._obstacle[body] = True
+        self._scratch = mujoco.MjData(self.model)
+        self._pieces = {self.model.body(p.body).id for p in self.layout.piece_placements()}
+        # Per arm, the pieces its current sub-action may touch (the executor sets it).
+        self.allowed: dict[str, set[int]] = {}
         self.reset()
 
     def reset(self) -> None:
@@ -39,6 +48,32 @@ class CellSim:
         mujoco.mj_forward(self.model, self.data)
         for arm in self.arms.values():
             arm.q_ref = arm.q(self.data)
+
+    def path_collision(self, side: str, configurations: list[np.ndarray]) -> str | None:
+        """The first contact (as `geom - geom`) of the arm, at any of the given joint positions, with
+        the fixed cell, the robot (the other arm where it is now) or a piece it may not touch (see
+        `allowed`, set by the executor per sub-action); None when every one is clear."""
+        arm, model, scratch = self.arms[side], self.model, self._scratch
+        obstacle = self._obstacle.copy()
+        obstacle[list(self._pieces - self.allowed.get(side, set()))] = True
+        scratch.qpos[:] = self.data.qpos
+        scratch.mocap_pos[:], scratch.mocap_quat[:] = self.data.mocap_pos, self.data.mocap_quat
+        for q in configurations:
+            scratch.qpos[arm.qpos_adr] = q
+            mujoco.mj_kinematics(model, scratch)
+            mujoco.mj_collision(model, scratch)
+            geoms = scratch.contact.geom[:scratch.ncon]
+            if not len(geoms):
+                continue
+            bodies = model.geom_bodyid[geoms]
+            mine = np.isin(bodies, list(arm.bodies))
+            fixed = obstacle[bodies] & ~mine
+            hits = np.flatnonzero((mine[:, 0] & fixed[:, 1]) | (mine[:, 1] & fixed[:, 0]))
+            if len(hits):
+                g1, g2 = geoms[hits[0]]
+                return f"{model.geom(g1).name or model.body(model.geom_bodyid[g1]).name} - " \
+                       f"{model.geom(g2).name or model.body(model.geom_bodyid[g2]).name}"
+        return None
 
     def thread_name(self, thread: str, product: int) -> str:
         """The carrier body of a thread named `piece.thread` (e.g. `large_cap.spout`) of a product."""

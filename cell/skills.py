@@ -18,7 +18,7 @@ import numpy as np
 
 from cell.arm import Arm
 from cell.motion import MotionError, plan_joint_move, plan_tcp_line
-from cell.poses import tool_down, upright_on, yaw_of
+from cell.poses import tool_down, tool_facing, upright_on, yaw_of
 from cell.reach import VACUUM_EXTENDED, VACUUM_RETRACTED
 from cell.subactions import Step
 
@@ -31,6 +31,8 @@ CAUSES = ("ik", "missing piece", "grasp missed", "dropped", "collision", "force 
 # the lift with a piece in the hand: over the neighbouring pieces, whatever swings below the hand.
 CLEARANCE = 0.06
 LIFT = 0.12
+# A move that would hit something goes by way of the pose this much above its goal.
+VIA_HEIGHT = 0.15
 # Fingers: stroke speed of the Smart Gripper (25 mm/s, facts SG) and the squeeze once in contact.
 FINGER_SPEED = 0.025
 FINGER_OPEN = 0.025
@@ -41,12 +43,17 @@ DEFAULT_GRASP_HEIGHT = 0.008
 LIFT_FOLLOW_FRACTION = 0.8
 VACUUM_SETTLE = 0.1
 STROKE_TOLERANCE = 0.0005
-# The admittance of the press loop (physics.md: 2e-4 (m/s)/N held 20 N within 10 %), its speed
-# bound, and how long the force must hold within 10 % before the press counts.
-PRESS_ADMITTANCE = 2e-4
-PRESS_MAX_SPEED = 0.02
+# A frame whose z is within 25° of world up is a top face (picked with the tool pointing down).
+FACING_UP = np.cos(np.radians(25.0))
+# A piece drawn out sideways is first raised this much off what it stands on.
+PULL_RAISE = 0.004
+# The press: a guarded move at its speed bound until the force passes half its target, then an
+# admittance law (physics.md: 2e-4 (m/s)/N held 20 N within 10 %; 1e-3 settles faster here without
+# overshoot); how long the force must hold within 10 % before the press counts.
+PRESS_ADMITTANCE = 1e-3
+PRESS_MAX_SPEED = 0.03
 PRESS_HOLD = 0.25
-PRESS_TIMEOUT = 3.0
+PRESS_TIMEOUT = 5.0
 # Screwing by wrist strokes (§4.1: the YuMi screws by turning its wrist and regrasping).
 SCREW_STROKE = np.radians(150.0)
 SCREW_SPEED = 3.0  # rad/s of the wrist during a stroke
@@ -61,6 +68,12 @@ class SkillFailure(Exception):
         assert cause in CAUSES, cause
         super().__init__(f"{cause}: {detail}")
         self.cause, self.detail = cause, detail
+
+
+def _samples(trajectory: "object", period: float = 0.04) -> list[np.ndarray]:
+    """Joint positions along a trajectory every `period` s (and its end), for a collision check."""
+    times = np.append(np.arange(0.0, trajectory.duration, period), trajectory.duration)
+    return [trajectory.sample(t)[0] for t in times]
 
 
 @dataclass
@@ -91,22 +104,77 @@ class ArmSkills:
         self.arm.command(self.data, q)
         yield
 
-    def move_to(self, position: np.ndarray, rotation: np.ndarray, site: int | None = None) -> Skill:
-        """Point-to-point joint move to a tool pose (IK for the goal, ruckig for the timing)."""
+    def move_to(self, position: np.ndarray, rotation: np.ndarray, site: int | None = None,
+                away: np.ndarray | None = None) -> Skill:
+        """Point-to-point joint move to a tool pose (IK for the goal, ruckig for the timing).
+
+        Where the direct move would hit the cell or the other arm, the move goes by way of a pose
+        VIA_HEIGHT away from the goal (above it, or along `away`: coming onto the goal from there),
+        of `home` (the arm's known clear pose), or both.
+        """
+        name = self._site_name(site)
         try:
-            goal = self.cell.ik.solve_pose(self.data.qpos, self.arm.side, position, rotation,
-                                           site=self._site_name(site))
-            trajectory = plan_joint_move(self.arm.q_ref, goal, self.cell.limits[self.arm.side])
+            goal = self.cell.ik.solve_pose(self.data.qpos, self.arm.side, position, rotation, site=name)
         except MotionError as error:
             raise SkillFailure("ik", str(error)) from None
-        yield from self._follow(trajectory)
+        home = self.cell.home_q(self.arm.side)
+        directions = [np.array([0.0, 0.0, 1.0])] + ([away] if away is not None else [])
+        vias = [q for q in (self._solve_or_none(position + VIA_HEIGHT * d, rotation, name) for d in directions)
+                if q is not None]
+        # Up from where the arm is first: away from what it has just worked on.
+        here_p, here_r = self.arm.site_pose(self.data, site if site is not None else self.arm.tcp_site)
+        up = self._solve_or_none(here_p + [0.0, 0.0, VIA_HEIGHT], here_r, name)
+        # Half way, high over both ends: a joint move between far apart poses may sag between them.
+        middle_p = (here_p + position) / 2
+        middle_p[2] = max(here_p[2], position[2]) + VIA_HEIGHT
+        middle = self._solve_or_none(middle_p, rotation, name)
+        vias = ([middle] if middle is not None else []) + vias
+        firsts = [[]] + ([[up]] if up is not None else [])
+        routes = [first + middle + [goal] for first in firsts
+                  for middle in [[]] + [[via] for via in vias] + [[home]] + [[home, via] for via in vias]]
+        try:
+            yield from self._move_by_first_clear(routes)
+        except SkillFailure as failure:
+            if failure.cause != "collision":
+                raise
+            # Every joint move would hit: a straight line over to the goal, at the higher of the two
+            # heights (MoveL), then straight down onto it.
+            high = np.array([position[0], position[1], max(here_p[2], position[2])])
+            try:
+                over = plan_tcp_line(self.cell.ik, self._reference_qpos(), self.arm.side, high, rotation, site=name)
+            except MotionError:
+                raise failure from None
+            if self.cell.path_collision(self.arm.side, _samples(over)) is not None:
+                raise failure from None
+            yield from self._follow(over)
+            if high[2] - position[2] > 1e-3:
+                yield from self.line_to(position, site=site)
+
+    def _solve_or_none(self, position: np.ndarray, rotation: np.ndarray, site: str | None) -> np.ndarray | None:
+        try:
+            return self.cell.ik.solve_pose(self.data.qpos, self.arm.side, position, rotation, site=site)
+        except MotionError:
+            return None
 
     def move_joints(self, goal: np.ndarray) -> Skill:
-        try:
-            trajectory = plan_joint_move(self.arm.q_ref, goal, self.cell.limits[self.arm.side])
-        except MotionError as error:
-            raise SkillFailure("ik", str(error)) from None
-        yield from self._follow(trajectory)
+        """Point-to-point joint move, directly or by way of `home` where the direct one would hit."""
+        yield from self._move_by_first_clear([[goal], [self.cell.home_q(self.arm.side), goal]])
+
+    def _move_by_first_clear(self, routes: list[list[np.ndarray]]) -> Skill:
+        """Follow the first route (joint positions to pass through, rest to rest) whose moves are all
+        clear of the cell and the other arm."""
+        limits, hit = self.cell.limits[self.arm.side], None
+        for route in routes:
+            try:
+                plan = [plan_joint_move(a, b, limits) for a, b in zip([self.arm.q_ref, *route[:-1]], route)]
+            except MotionError as error:
+                raise SkillFailure("ik", str(error)) from None
+            hit = next(filter(None, (self.cell.path_collision(self.arm.side, _samples(t)) for t in plan)), None)
+            if hit is None:
+                for trajectory in plan:
+                    yield from self._follow(trajectory)
+                return
+        raise SkillFailure("collision", f"no clear move to the goal ({hit})")
 
     def line_to(self, position: np.ndarray, site: int | None = None) -> Skill:
         """Straight line of a tool site to `position`, orientation kept (approach and retreat)."""
@@ -192,12 +260,13 @@ class ArmSkills:
 
 
     def finger_pick(self, piece: str, grasp_height: float = DEFAULT_GRASP_HEIGHT,
-                    yaw: float | None = None) -> Skill:
-        """Fingers straddle the piece's axis, tips `grasp_height` above its bottom; close, lift."""
+                    yaw: float | None = None, offset: float = 0.0) -> Skill:
+        """Fingers straddle the piece's axis (or, `offset` from it along the fingers' opening, a
+        wall: the rim of a glass), tips `grasp_height` above its bottom; close, lift."""
         body = self.piece(piece)
         position, rotation = self.piece_pose(body)
-        grasp = position + rotation[:, 2] * grasp_height
         tool = tool_down(np.radians(yaw) if yaw is not None else self.cell.pick_yaw(self.arm.side, piece))
+        grasp = position + rotation[:, 2] * grasp_height + tool[:, 0] * offset
         yield from self._fingers_to(FINGER_OPEN)
         yield from self.move_to(grasp + [0.0, 0.0, CLEARANCE], tool)
         yield from self.line_to(grasp)
@@ -213,23 +282,58 @@ class ArmSkills:
             self.arm.hold(self.data)
             yield
 
-    def vacuum_pick(self, piece: str, at: str | None = None, offset: tuple[float, float] = (0.0, 0.0)) -> Skill:
+    def vacuum_pick(self, piece: str, at: str | None = None, offset: tuple[float, float] = (0.0, 0.0),
+                    pull: float = 0.0, lift: bool = True) -> Skill:
         """The pad on a face of the piece (the frame `at`, or its top), at `offset` from the
-        frame's origin in the piece's plane; vacuum on; lift."""
+        frame's origin in the piece's plane; vacuum on; lift. With `pull`, the piece is first raised
+        a few millimetres and drawn that far out along the face's normal (out from under a press);
+        without `lift` it stays there, held."""
         body = self.piece(piece)
         position, rotation = self.cell.frame(at, self.product, self.agent) if at else self.piece_pose(body)
         height = 0.0 if at else self.cell.piece_height(piece)
-        top = position + rotation @ np.array([*offset, height])
-        tool = tool_down(self.cell.pick_yaw(self.arm.side, piece))
+        face = position + rotation @ np.array([*offset, height])
+        normal = rotation[:, 2]
         site = self.arm.vacuum_site
         yield from self._stroke(extended=True)
-        yield from self.move_to(top + [0.0, 0.0, CLEARANCE], tool, site=site)
+        if normal[2] > FACING_UP:
+            tools = [tool_down(self.cell.pick_yaw(self.arm.side, piece))]
+        else:  # a side face: approached along its normal, the fingers up or down, whichever reaches
+            tools = [tool_facing(normal, roll_up=True), tool_facing(normal, roll_up=False)]
+        name = self.model.site(site).name
+        reachable = [t for t in tools if self._solve_or_none(face + normal * CLEARANCE, t, name) is not None]
+        if not reachable:
+            raise SkillFailure("ik", f"{self.arm.side} arm: no IK solution for the pad facing "
+                                     f"{self.model.body(body).name} at {np.round(face, 4).tolist()}")
+        yield from self.move_to(face + normal * CLEARANCE, reachable[0], site=site, away=normal)
         # A millimetre into the face: the pad seals against it.
-        yield from self.line_to(top - [0.0, 0.0, 0.001], site=site)
+        yield from self.line_to(face - normal * 0.001, site=site)
         self.data.ctrl[self.arm.vacuum_actuator] = 1.0
         yield from self.wait(VACUUM_SETTLE)
         self.held = Held(body, "vacuum")
-        yield from self._lift_and_check(body, site)
+        if pull:
+            position, _ = self.arm.site_pose(self.data, site)
+            yield from self.line_to(position + [0.0, 0.0, PULL_RAISE], site=site)
+            yield from self.line_to(position + [0.0, 0.0, PULL_RAISE] + normal * pull, site=site)
+        if lift:
+            yield from self._lift_and_check(body, site)
+
+    def release(self) -> Skill:
+        """Set the held piece down where it is (as far as a pull raised it) and let go; back off
+        along the tool's axis."""
+        if self.held is None:
+            raise SkillFailure("dropped", "nothing in the hand to release")
+        site = self.arm.tcp_site if self.held.mode == "fingers" else self.arm.vacuum_site
+        position, rotation = self.arm.site_pose(self.data, site)
+        yield from self.line_to(position - [0.0, 0.0, PULL_RAISE], site=site)
+        if self.held.mode == "fingers":
+            yield from self._fingers_to(FINGER_OPEN)
+        else:
+            self.data.ctrl[self.arm.vacuum_actuator] = 0.0
+            yield from self.wait(VACUUM_SETTLE)
+        self.held = None
+        yield from self.line_to(position - [0.0, 0.0, PULL_RAISE] - rotation[:, 2] * CLEARANCE, site=site)
+        if site == self.arm.vacuum_site:
+            yield from self._stroke(extended=False)
 
     def place(self, piece: str, at: str, yaw: float | None = None, release_height: float = 0.002,
               by: str | None = None, height: float = 0.0) -> Skill:
@@ -291,10 +395,14 @@ class ArmSkills:
         yield from self.move_to(point + [0.0, 0.0, CLEARANCE], tool_down(yaw_of(current_r)), site=site)
         yield from self.line_to(point + [0.0, 0.0, 0.01], site=site)
         child, parent = (self.piece(name) for name in attaches)
-        start, held_since = self.data.time, None
+        start, held_since, touched = self.data.time, None, False
         while True:
             measured = self.cell.contact_force(self.arm.bodies, None)
-            speed = float(np.clip(PRESS_ADMITTANCE * (force - measured), -PRESS_MAX_SPEED, PRESS_MAX_SPEED))
+            # A guarded move until the force builds (a lever first travels against its spring),
+            # then the admittance law on the contact force.
+            touched = touched or measured > 0.5 * force
+            speed = (float(np.clip(PRESS_ADMITTANCE * (force - measured), -PRESS_MAX_SPEED, PRESS_MAX_SPEED))
+                     if touched else PRESS_MAX_SPEED)
             self.twist(site, np.array([0.0, 0.0, -speed]), np.zeros(3))
             yield
             within = abs(measured - force) <= 0.1 * force

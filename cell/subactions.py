@@ -18,8 +18,9 @@ DEFAULT_SKILLS = Path(__file__).resolve().parents[1] / "assets" / "skills" / "sh
 
 # Each primitive with its required and optional keys (beyond `do`).
 PRIMITIVES: dict[str, tuple[frozenset[str], frozenset[str]]] = {
-    "finger_pick": (frozenset({"piece"}), frozenset({"grasp_height", "yaw"})),
-    "vacuum_pick": (frozenset({"piece"}), frozenset({"at", "offset"})),
+    "finger_pick": (frozenset({"piece"}), frozenset({"grasp_height", "yaw", "offset"})),
+    "vacuum_pick": (frozenset({"piece"}), frozenset({"at", "offset", "pull", "lift"})),
+    "release": (frozenset(), frozenset()),
     "place": (frozenset({"piece", "at"}), frozenset({"yaw", "release_height", "by", "height"})),
     "press": (frozenset({"at", "force", "attaches"}), frozenset({"tool", "offset"})),
     "screw": (frozenset({"piece", "thread"}), frozenset()),
@@ -117,7 +118,9 @@ def _step(path: Path, element: str, raw: object) -> Step:
     _check_keys(path, f"{element} {primitive}", args, required, optional)
     if primitive == "wait_for" and len(args) != 1:
         raise SkillsError(path, "wait_for takes one of attached, screwed, facing_up", f"{element} {primitive}")
-    for key in ("force", "grasp_height", "yaw", "release_height", "height"):
+    for key in ("force", "grasp_height", "yaw", "release_height", "height", "offset", "pull"):
+        if key == "offset" and primitive != "finger_pick":
+            continue
         if key in args:
             args[key] = _number(path, f"{element} {primitive}", key, args[key])
     if "force" in args and args["force"] <= 0:
