@@ -62,7 +62,8 @@ def check_results(cell: CellSim, book: SkillBook, sub_action: SubAction, product
         handled |= cell.assembly.group(body)
         if result.at is not None:
             distance, tilt = _pose_error(cell, body, result.at, result.height, product, agent)
-            if distance > book.position_tolerance_mm or tilt > book.tilt_tolerance_deg:
+            if (distance > (result.position_mm or book.position_tolerance_mm)
+                    or tilt > (result.tilt_deg or book.tilt_tolerance_deg)):
                 return "misplaced", f"{name} {distance:.1f} mm from {result.at}, tilted {tilt:.1f}°"
         if result.attached_to is not None:
             parent = cell.piece_body(result.attached_to, product, agent)
@@ -112,7 +113,6 @@ def execute_step(cell: CellSim, book: SkillBook, assignment: dict[str, str], pro
             arm = cell.arms[AGENT_ARMS[agent]]
             skill = ArmSkills(cell, arm, product, agent).run(sub_action.arms[agent])
             watched[agent] = (arm.bodies, _allowed_bodies(cell, sub_action, product, agent))
-            cell.allowed[arm.side] = watched[agent][1]
         elif agent == HUMAN:
             duration = (human_durations or {}).get(agent)
             if duration is None:

@@ -124,7 +124,7 @@ def arm_joint_names(arm: str) -> list[str]:
 
 
 # The suction cup's stroke (assets/yumi/yumi.xml): extended for vacuum work, else retracted.
-VACUUM_EXTENDED, VACUUM_RETRACTED = 0.0, -0.028
+VACUUM_EXTENDED, VACUUM_RETRACTED = 0.0, -0.05
 
 
 def vacuum_stroke_joint(arm: str) -> str:

@@ -38,8 +38,6 @@ class CellSim:
             self._obstacle[body] = True
         self._scratch = mujoco.MjData(self.model)
         self._pieces = {self.model.body(p.body).id for p in self.layout.piece_placements()}
-        # Per arm, the pieces its current sub-action may touch (the executor sets it).
-        self.allowed: dict[str, set[int]] = {}
         self.reset()
 
     def reset(self) -> None:
@@ -49,13 +47,14 @@ class CellSim:
         for arm in self.arms.values():
             arm.q_ref = arm.q(self.data)
 
-    def path_collision(self, side: str, configurations: list[np.ndarray]) -> str | None:
+    def path_collision(self, side: str, configurations: list[np.ndarray],
+                       carried: set[int] = frozenset()) -> str | None:
         """The first contact (as `geom - geom`) of the arm, at any of the given joint positions, with
-        the fixed cell, the robot (the other arm where it is now) or a piece it may not touch (see
-        `allowed`, set by the executor per sub-action); None when every one is clear."""
+        the fixed cell, the robot (the other arm where it is now) or a piece other than the
+        `carried` ones; None when every one is clear."""
         arm, model, scratch = self.arms[side], self.model, self._scratch
         obstacle = self._obstacle.copy()
-        obstacle[list(self._pieces - self.allowed.get(side, set()))] = True
+        obstacle[list(self._pieces - set(carried))] = True
         scratch.qpos[:] = self.data.qpos
         scratch.mocap_pos[:], scratch.mocap_quat[:] = self.data.mocap_pos, self.data.mocap_quat
         for q in configurations:
@@ -180,13 +179,15 @@ class CellSim:
         return total
 
     def touching(self, geoms: set[int], body: int) -> bool:
-        """Whether every one of `geoms` touches `body` (both fingers on a piece)."""
+        """Whether every one of `geoms` touches `body` or a piece attached to it (both fingers on a
+        piece, or on the label stuck to it)."""
         contacts = self.data.contact.geom[self._solver_contacts()]
+        group = self.assembly.group(body)
         touched = set()
         for g1, g2 in contacts:
-            if g1 in geoms and self.model.geom_bodyid[g2] == body:
+            if g1 in geoms and self.model.geom_bodyid[g2] in group:
                 touched.add(int(g1))
-            elif g2 in geoms and self.model.geom_bodyid[g1] == body:
+            elif g2 in geoms and self.model.geom_bodyid[g1] in group:
                 touched.add(int(g2))
         # A finger has one collision box; "every finger" is every geom given.
         return touched == set(geoms)

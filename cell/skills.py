@@ -37,6 +37,8 @@ VIA_HEIGHT = 0.15
 FINGER_SPEED = 0.025
 FINGER_OPEN = 0.025
 FINGER_HOME = 0.0125
+# Fingers letting go open this much (per finger) beyond the piece.
+RELEASE_CLEARANCE = 0.003
 # Fingertips this far above the bottom of a piece stay clear of the 6 mm pocket walls (physics.md).
 DEFAULT_GRASP_HEIGHT = 0.008
 # A grasp or a vacuum hold counts when the piece has followed a lift within this fraction.
@@ -144,11 +146,15 @@ class ArmSkills:
                 over = plan_tcp_line(self.cell.ik, self._reference_qpos(), self.arm.side, high, rotation, site=name)
             except MotionError:
                 raise failure from None
-            if self.cell.path_collision(self.arm.side, _samples(over)) is not None:
+            if self.cell.path_collision(self.arm.side, _samples(over), self._carried()) is not None:
                 raise failure from None
             yield from self._follow(over)
             if high[2] - position[2] > 1e-3:
                 yield from self.line_to(position, site=site)
+
+    def _carried(self) -> set[int]:
+        """The pieces in the hand (and attached to it): what the arm may touch on the way."""
+        return self.cell.assembly.group(self.held.body) if self.held is not None else set()
 
     def _solve_or_none(self, position: np.ndarray, rotation: np.ndarray, site: str | None) -> np.ndarray | None:
         try:
@@ -157,8 +163,12 @@ class ArmSkills:
             return None
 
     def move_joints(self, goal: np.ndarray) -> Skill:
-        """Point-to-point joint move, directly or by way of `home` where the direct one would hit."""
-        yield from self._move_by_first_clear([[goal], [self.cell.home_q(self.arm.side), goal]])
+        """Point-to-point joint move, directly or, where that would hit, first straight up from
+        here, or by way of `home`."""
+        here_p, here_r = self.arm.site_pose(self.data, self.arm.tcp_site)
+        up = self._solve_or_none(here_p + [0.0, 0.0, VIA_HEIGHT], here_r, None)
+        routes = [[goal]] + ([[up, goal]] if up is not None else []) + [[self.cell.home_q(self.arm.side), goal]]
+        yield from self._move_by_first_clear(routes)
 
     def _move_by_first_clear(self, routes: list[list[np.ndarray]]) -> Skill:
         """Follow the first route (joint positions to pass through, rest to rest) whose moves are all
@@ -169,7 +179,8 @@ class ArmSkills:
                 plan = [plan_joint_move(a, b, limits) for a, b in zip([self.arm.q_ref, *route[:-1]], route)]
             except MotionError as error:
                 raise SkillFailure("ik", str(error)) from None
-            hit = next(filter(None, (self.cell.path_collision(self.arm.side, _samples(t)) for t in plan)), None)
+            hit = next(filter(None, (self.cell.path_collision(self.arm.side, _samples(t), self._carried())
+                                     for t in plan)), None)
             if hit is None:
                 for trajectory in plan:
                     yield from self._follow(trajectory)
@@ -234,6 +245,12 @@ class ArmSkills:
             self.arm.hold(self.data)
             yield
         yield from self.wait(0.05)
+
+    def _let_go(self) -> Skill:
+        """Open the fingers just clear of the piece they hold (wide open, they could wedge against
+        what surrounds it: the wall of a glass)."""
+        opening = float(self.data.qpos[self.arm.finger_qpos_adr]) + RELEASE_CLEARANCE
+        yield from self._fingers_to(min(opening, FINGER_OPEN))
 
     def _close_on(self, body: int) -> Skill:
         """Close at stroke speed until both fingers touch `body`, then squeeze with the full force."""
@@ -305,8 +322,8 @@ class ArmSkills:
             raise SkillFailure("ik", f"{self.arm.side} arm: no IK solution for the pad facing "
                                      f"{self.model.body(body).name} at {np.round(face, 4).tolist()}")
         yield from self.move_to(face + normal * CLEARANCE, reachable[0], site=site, away=normal)
-        # A millimetre into the face: the pad seals against it.
-        yield from self.line_to(face - normal * 0.001, site=site)
+        # Onto the face: the cup's compliance and its reach (the pad's contact margin) seal it.
+        yield from self.line_to(face, site=site)
         self.data.ctrl[self.arm.vacuum_actuator] = 1.0
         yield from self.wait(VACUUM_SETTLE)
         self.held = Held(body, "vacuum")
@@ -326,7 +343,7 @@ class ArmSkills:
         position, rotation = self.arm.site_pose(self.data, site)
         yield from self.line_to(position - [0.0, 0.0, PULL_RAISE], site=site)
         if self.held.mode == "fingers":
-            yield from self._fingers_to(FINGER_OPEN)
+            yield from self._let_go()
         else:
             self.data.ctrl[self.arm.vacuum_actuator] = 0.0
             yield from self.wait(VACUUM_SETTLE)
@@ -355,7 +372,7 @@ class ArmSkills:
         release, _ = self._release_pose(placed, site, at, yaw, height + release_height)
         yield from self.line_to(release, site=site)
         if self.held.mode == "fingers":
-            yield from self._fingers_to(FINGER_OPEN)
+            yield from self._let_go()
         else:
             self.data.ctrl[self.arm.vacuum_actuator] = 0.0
             yield from self.wait(VACUUM_SETTLE)

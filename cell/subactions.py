@@ -28,7 +28,7 @@ PRIMITIVES: dict[str, tuple[frozenset[str], frozenset[str]]] = {
     # turned a frame to face up.
     "wait_for": (frozenset(), frozenset({"attached", "screwed", "facing_up"})),
 }
-RESULT_KEYS = frozenset({"piece", "at", "height", "attached_to", "screwed_on", "yaw"})
+RESULT_KEYS = frozenset({"piece", "at", "height", "attached_to", "screwed_on", "yaw", "position_mm", "tilt_deg"})
 DEFAULT_POSITION_TOLERANCE_MM = 3.0
 DEFAULT_TILT_TOLERANCE_DEG = 5.0
 
@@ -55,6 +55,9 @@ class PieceResult:
     yaw_deg: float | None = None
     attached_to: str | None = None
     screwed_on: str | None = None
+    # Tolerances of this result where they differ from the file's [checks] (None: those).
+    position_mm: float | None = None
+    tilt_deg: float | None = None
 
 
 @dataclass(frozen=True)
@@ -136,8 +139,10 @@ def _result(path: Path, element: str, raw: object) -> PieceResult:
         raise SkillsError(path, "a result needs `at`, `attached_to` or `screwed_on`", element)
     yaw = _number(path, element, "yaw", raw["yaw"]) if "yaw" in raw else None
     height = _number(path, element, "height", raw.get("height", 0.0))
+    position, tilt = (_number(path, element, key, raw[key]) if key in raw else None
+                      for key in ("position_mm", "tilt_deg"))
     return PieceResult(str(raw["piece"]), raw.get("at"), height, yaw, raw.get("attached_to"),
-                       raw.get("screwed_on"))
+                       raw.get("screwed_on"), position, tilt)
 
 
 def load_skills(path: str | Path = DEFAULT_SKILLS, arms: tuple[str, ...] = ("YuMiR", "YuMiL")) -> SkillBook:

@@ -172,8 +172,8 @@ def test_vacuum_pad_beside_the_fingers(model: mujoco.MjModel, side: str) -> None
     data = mujoco.MjData(model)
     mujoco.mj_resetDataKeyframe(model, data, model.key("home").id)
     stroke = model.actuator(f"vacuum_{side}_stroke").id
-    # Home keeps the cup retracted, 20 mm behind the fingertips; its stroke extends it 8 mm past them.
-    for position, depth in ((data.ctrl[stroke], -0.0203), (0.0, 0.0077)):
+    # Home keeps the cup retracted, 42 mm behind the fingertips; its stroke extends it 8 mm past them.
+    for position, depth in ((data.ctrl[stroke], -0.0423), (0.0, 0.0077)):
         data.qpos[model.jnt_qposadr[model.joint(f"gripper_{side}_vacuum_stroke").id]] = position
         mujoco.mj_forward(model, data)
         tcp, pad = data.site(f"tcp_{side}"), data.site(f"vacuum_{side}")

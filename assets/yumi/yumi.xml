@@ -31,12 +31,12 @@
         <position kp="1000" kv="20" forcerange="-20 20" inheritrange="1"/>
       </default>
       <!-- The suction cup's pneumatic stroke: 0 extended (8 mm past the fingertips, for vacuum
-           work), -0.028 retracted (20 mm behind them, clear of finger work). No joint range: the
+           work), -0.05 retracted (42 mm behind them, clear of finger work). No joint range: the
            cylinder's end stops are its actuator's control range (an IK limit on a frozen joint
            would only get in the way). -->
       <default class="vacuum_stroke">
         <joint type="slide" axis="0 0 1" limited="false" armature="0.005" damping="1"/>
-        <position kp="400" kv="8" ctrlrange="-0.028 0" forcerange="-20 20"/>
+        <position kp="400" kv="8" ctrlrange="-0.05 0" forcerange="-20 20"/>
       </default>
       <default class="visual">
         <geom contype="0" conaffinity="0" group="2" density="0"/>
@@ -127,13 +127,13 @@
                       <geom class="collision_r" type="box" pos="0 0 0.042" size="0.04 0.03 0.042" mass="0.3"/>
                       <site name="tcp_r" pos="0 0 0.136"/>
                       <!-- Vacuum module beside the fingers: stem on the housing, pad on a pneumatic stroke: 8 mm past
-                           the fingertips to pick, 20 mm behind them otherwise. -->
-                      <geom class="visual_gripper" type="cylinder" pos="0 0.036 0.09" size="0.006 0.02"/>
-                      <geom class="collision_r" type="cylinder" pos="0 0.036 0.09" size="0.006 0.02" mass="0.02"/>
+                           the fingertips to pick, 42 mm behind them otherwise. -->
+                      <geom class="visual_gripper" type="cylinder" pos="0 0.036 0.0775" size="0.006 0.0075"/>
+                      <geom class="collision_r" type="cylinder" pos="0 0.036 0.0775" size="0.006 0.0075" mass="0.02"/>
                       <body name="gripper_r_vacuum" pos="0 0.04 0.1407" gravcomp="1">
                         <joint name="gripper_r_vacuum_stroke" class="vacuum_stroke"/>
                         <!-- the cylinder's rod, inside the stem when retracted -->
-                        <geom class="visual_gripper" type="cylinder" pos="0 -0.004 -0.018" size="0.003 0.015"/>
+                        <geom class="visual_gripper" type="cylinder" pos="0 -0.004 -0.03" size="0.003 0.027"/>
                         <geom class="visual_gripper" type="cylinder" size="0.01 0.003" rgba="0.1 0.1 0.1 1"/>
                         <geom class="pad_r" name="gripper_r_vacuum_pad" type="cylinder" size="0.01 0.003" mass="0.005"/>
                         <site name="vacuum_r" pos="0 0 0.003"/>
@@ -196,13 +196,13 @@
                       <geom class="collision_l" type="box" pos="0 0 0.042" size="0.04 0.03 0.042" mass="0.3"/>
                       <site name="tcp_l" pos="0 0 0.136"/>
                       <!-- Vacuum module beside the fingers: stem on the housing, pad on a pneumatic stroke: 8 mm past
-                           the fingertips to pick, 20 mm behind them otherwise. -->
-                      <geom class="visual_gripper" type="cylinder" pos="0 0.036 0.09" size="0.006 0.02"/>
-                      <geom class="collision_l" type="cylinder" pos="0 0.036 0.09" size="0.006 0.02" mass="0.02"/>
+                           the fingertips to pick, 42 mm behind them otherwise. -->
+                      <geom class="visual_gripper" type="cylinder" pos="0 0.036 0.0775" size="0.006 0.0075"/>
+                      <geom class="collision_l" type="cylinder" pos="0 0.036 0.0775" size="0.006 0.0075" mass="0.02"/>
                       <body name="gripper_l_vacuum" pos="0 0.04 0.1407" gravcomp="1">
                         <joint name="gripper_l_vacuum_stroke" class="vacuum_stroke"/>
                         <!-- the cylinder's rod, inside the stem when retracted -->
-                        <geom class="visual_gripper" type="cylinder" pos="0 -0.004 -0.018" size="0.003 0.015"/>
+                        <geom class="visual_gripper" type="cylinder" pos="0 -0.004 -0.03" size="0.003 0.027"/>
                         <geom class="visual_gripper" type="cylinder" size="0.01 0.003" rgba="0.1 0.1 0.1 1"/>
                         <geom class="pad_l" name="gripper_l_vacuum_pad" type="cylinder" size="0.01 0.003" mass="0.005"/>
                         <site name="vacuum_l" pos="0 0 0.003"/>
@@ -325,14 +325,14 @@
   <!-- qpos order: right joints 1 2 7 3 4 5 6, right fingers, left joints 1 2 7 3 4 5 6, left fingers. -->
   <keyframe>
     <key name="calc"
-         qpos="0 -2.2689 -2.3562 0.5236 0 0.6981 0  -0.028  0 0
-               0 -2.2689 2.3562 0.5236 0 0.6981 0  -0.028  0 0"
+         qpos="0 -2.2689 -2.3562 0.5236 0 0.6981 0  -0.05  0 0
+               0 -2.2689 2.3562 0.5236 0 0.6981 0  -0.05  0 0"
          ctrl="0 -2.2689 -2.3562 0.5236 0 0.6981 0  0
-               0 -2.2689 2.3562 0.5236 0 0.6981 0  0  0 0  -0.028 -0.028"/>
+               0 -2.2689 2.3562 0.5236 0 0.6981 0  0  0 0  -0.05 -0.05"/>
     <key name="home"
-         qpos="0.7 -1.7 -0.8 1.0 -2.2 1.0 0.0  -0.028  0.0125 0.0125
-               -0.7 -1.7 0.8 1.0 2.2 1.0 0.0  -0.028  0.0125 0.0125"
+         qpos="0.7 -1.7 -0.8 1.0 -2.2 1.0 0.0  -0.05  0.0125 0.0125
+               -0.7 -1.7 0.8 1.0 2.2 1.0 0.0  -0.05  0.0125 0.0125"
          ctrl="0.7 -1.7 -0.8 1.0 -2.2 1.0 0.0  0.0125
-               -0.7 -1.7 0.8 1.0 2.2 1.0 0.0  0.0125  0 0  -0.028 -0.028"/>
+               -0.7 -1.7 0.8 1.0 2.2 1.0 0.0  0.0125  0 0  -0.05 -0.05"/>
   </keyframe>
 </mujoco>
