@@ -37,6 +37,10 @@ THREAD_CATCH_SPEED_RAD_S = 0.5
 THREAD_NEAR_M = 0.05
 # A leash is pressed on when the contact force between it and the small cap exceeds this.
 LEASH_FORCE_N = SNAP_FORCE_N
+# How much further the tethered small cap may go. The leash is a flexible strap; its shape is not
+# modelled, so the tether only keeps the caps together (the cell's motions never pull it taut:
+# the large cap is turned over 0.4 m above the support in Screw_C1 with the small cap on its seat).
+LEASH_SLACK_M = 0.6
 # Where the screwed piece's mating face is, in its frame, and whether its z runs along the
 # carrier's z (into the thread) or against it: the small cap's bottom face meets the spout with
 # its z against the carrier's; the large cap's rim (top of its 6 mm ring wall on its 3 mm floor,
@@ -107,7 +111,12 @@ class Thread:
     turn_qpos: int
     advance_qpos: int
     travel: float
-    turns: float
+    turns: float  # the hinge's range (rad)
+
+    @property
+    def pitch(self) -> float:
+        """Advance per turn (m)."""
+        return self.travel * 2 * np.pi / self.turns
 
 
 class Assembly:
@@ -186,11 +195,11 @@ class Assembly:
         return bool(data.eq_active[self.threads[carrier].eq])
 
     def thread_start_pose(self, carrier: str, data: mujoco.MjData) -> tuple[np.ndarray, np.ndarray]:
-        """Where the screwed piece's origin and rotation must be for its mating face to sit at the
-        thread's start, coaxial (its z along or against the carrier's, as the piece mates)."""
+        """Where the screwed piece's origin and rotation must be for its mating face to sit where the
+        thread catches, coaxial (its z along or against the carrier's, as the piece mates)."""
         thread = self.threads[carrier]
-        start = data.xpos[thread.carrier] - data.xmat[thread.carrier].reshape(3, 3)[:, 2] * \
-            (thread.travel - data.qpos[thread.advance_qpos])
+        # The piece catches where the carrier is now (it engages there, as `update` checks).
+        start = data.xpos[thread.carrier]
         axes = data.xmat[thread.carrier].reshape(3, 3)
         rotation = axes if thread.axis_sign > 0 else axes @ np.diag([1.0, -1.0, -1.0])
         return start - rotation @ thread.mating_point, rotation
@@ -268,7 +277,9 @@ class Assembly:
         return Event(float(data.time), kind, self.model.equality(eq).name)
 
     def _tether(self, data: mujoco.MjData, tendon: int, small: int, large: int) -> Event:
-        self.model.tendon_range[tendon, 1] = max(float(data.ten_length[tendon]), 1e-3)
+        # The leash's end is now fixed on the small cap; the strap folds, so the cap may move away
+        # from where it was pressed (onto the spout, for Screw_C1).
+        self.model.tendon_range[tendon, 1] = float(data.ten_length[tendon]) + LEASH_SLACK_M
         self._links.append((small, large))
         return Event(float(data.time), "leash", self.model.tendon(tendon).name)
 

@@ -17,7 +17,8 @@ from cell.subactions import SkillBook, SubAction
 STEP_TIMEOUT = 60.0
 # Joints may sit this far (rad) past a limit inside MuJoCo's soft limit before it counts as a violation.
 JOINT_LIMIT_TOLERANCE = 0.01
-MAX_SPEED = 50.0  # rad/s or m/s: beyond this the simulation has gone unstable
+MAX_SPEED = 200.0  # rad/s or m/s: beyond this the simulation has gone unstable (a light piece yanked
+# by its leash spins at tens of rad/s)
 
 
 @dataclass
@@ -43,12 +44,12 @@ class Execution:
 
 
 def _pose_error(cell: CellSim, body: int, frame: str, height: float, product: int,
-                agent: str) -> tuple[float, float]:
+                agent: str, flipped: bool) -> tuple[float, float]:
     """Distance (mm) of a piece's origin from `height` over a frame, and the angle (deg) between the
-    piece's z axis and the frame's."""
+    piece's z axis and the frame's (or its opposite, for a piece turned over)."""
     position, rotation = cell.frame(frame, product, agent)
     distance = float(np.linalg.norm(cell.data.xpos[body] - position - height * rotation[:, 2])) * 1e3
-    alignment = float(cell.data.xmat[body].reshape(3, 3)[:, 2] @ rotation[:, 2])
+    alignment = float(cell.data.xmat[body].reshape(3, 3)[:, 2] @ rotation[:, 2]) * (-1.0 if flipped else 1.0)
     return distance, float(np.degrees(np.arccos(np.clip(alignment, -1.0, 1.0))))
 
 
@@ -61,7 +62,7 @@ def check_results(cell: CellSim, book: SkillBook, sub_action: SubAction, product
         name = cell.model.body(body).name
         handled |= cell.assembly.group(body)
         if result.at is not None:
-            distance, tilt = _pose_error(cell, body, result.at, result.height, product, agent)
+            distance, tilt = _pose_error(cell, body, result.at, result.height, product, agent, result.flipped)
             if (distance > (result.position_mm or book.position_tolerance_mm)
                     or tilt > (result.tilt_deg or book.tilt_tolerance_deg)):
                 return "misplaced", f"{name} {distance:.1f} mm from {result.at}, tilted {tilt:.1f}°"
@@ -111,7 +112,8 @@ def execute_step(cell: CellSim, book: SkillBook, assignment: dict[str, str], pro
             if agent not in sub_action.arms:
                 raise KeyError(f"{name} has no steps for {agent} in {book.source}")
             arm = cell.arms[AGENT_ARMS[agent]]
-            skill = ArmSkills(cell, arm, product, agent).run(sub_action.arms[agent])
+            handled = tuple(cell.piece_body(r.piece, product, agent) for r in sub_action.results)
+            skill = ArmSkills(cell, arm, product, agent, handled).run(sub_action.arms[agent])
             watched[agent] = (arm.bodies, _allowed_bodies(cell, sub_action, product, agent))
         elif agent == HUMAN:
             duration = (human_durations or {}).get(agent)
@@ -134,8 +136,21 @@ def execute_step(cell: CellSim, book: SkillBook, assignment: dict[str, str], pro
                 del active[agent]
         cell.step()
         _watch(cell, runs, watched, active, start + timeout)
+        _stop_partners_of_failed(cell, runs, active)
     _check_all(cell, book, runs, product, before)
     return [execution for execution, _ in runs.values()]
+
+
+def _stop_partners_of_failed(cell: CellSim, runs: dict, active: dict) -> None:
+    """A bimanual sub-action fails as one: the other arm stops where it is (it would wait forever
+    for a hand-off that cannot come)."""
+    failed = {e.sub_action: e for e, _ in runs.values() if e.cause is not None}
+    for agent in list(active):
+        execution = runs[agent][0]
+        partner = failed.get(execution.sub_action)
+        if partner is not None:
+            execution.fail(partner.cause, f"{partner.agent}: {partner.detail}", cell.data.time)
+            del active[agent]
 
 
 def _watch(cell: CellSim, runs: dict, watched: dict, active: dict, deadline: float) -> None:

@@ -99,7 +99,7 @@ class HumanHand:
                 position, rotation = self.cell.frame(result.at, product, HUMAN)
                 goal = position + rotation[:, 2] * (result.height + SET_DOWN_HEIGHT)
                 yield from self._carry(body, goal, upright_on(rotation, self.data.xmat[body].reshape(3, 3),
-                                                              result.yaw_deg), share)
+                                                              result.yaw_deg, result.flipped), share)
             if result.attached_to is not None:
                 assembly.attach(self.data, body, self.cell.piece_body(result.attached_to, product, HUMAN))
             if result.screwed_on is not None:

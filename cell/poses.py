@@ -19,11 +19,16 @@ def tool_down(yaw: float) -> np.ndarray:
     return np.array([[c, s, 0.0], [s, -c, 0.0], [0.0, 0.0, -1.0]])
 
 
-def upright_on(frame: np.ndarray, piece: np.ndarray, yaw_deg: float | None) -> np.ndarray:
-    """The rotation that stands a piece on a frame (its z along the frame's z), turned about that
-    axis to `yaw_deg` from world x, or keeping the piece's yaw when None."""
+# A half turn about x: a piece turned over.
+FLIP = np.diag([1.0, -1.0, -1.0])
+
+
+def upright_on(frame: np.ndarray, piece: np.ndarray, yaw_deg: float | None, flipped: bool = False) -> np.ndarray:
+    """The rotation that stands a piece on a frame (its z along the frame's z; against it when
+    `flipped`: turned over), turned about that axis to `yaw_deg` from world x, or keeping the
+    piece's yaw when None."""
     yaw = np.radians(yaw_deg) if yaw_deg is not None else yaw_of(piece)
-    return frame @ turn_about_z(yaw - yaw_of(frame))
+    return frame @ turn_about_z(yaw - yaw_of(frame)) @ (FLIP if flipped else np.eye(3))
 
 
 def slerp(q0: np.ndarray, q1: np.ndarray, fraction: float) -> np.ndarray:

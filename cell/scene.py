@@ -23,6 +23,8 @@ ROBOT_XML = Path(__file__).resolve().parents[1] / "assets" / "yumi" / "yumi.xml"
 CELL_CONTYPE, CELL_CONAFFINITY = 1, 7
 # Polypropylene on 3D-printed PLA and on the gripper: a dry plastic contact.
 PIECE_FRICTION = (0.6, 0.01, 0.0005)
+# Rubber on polypropylene (sliding, torsional, rolling).
+SEAT_FRICTION = (1.5, 0.05, 0.001)
 # Stiff contacts on pieces and on every cell surface a piece rests on or is pressed on: a 4 ms
 # critically damped spring reaching 0.99-0.999 impedance within 1 mm. With MuJoCo's defaults a 4 g
 # piece sank 2-3 mm under 10 N of finger force; with these, 0.5 mm (shared/facts/physics.md).
@@ -38,6 +40,9 @@ COUPLING_SOLIMP = (0.99, 0.999, 0.001, 0.5, 2.0)
 # stably at 2 ms (physics.md); hinge damping stands for the thread's friction (assumed).
 THREAD_SLIDE_ARMATURE = 0.05
 THREAD_TURN_DAMPING = 0.002
+# A thread holds where it was left (it is self-locking): a little dry friction on its turn (N m).
+THREAD_TURN_FRICTION = 0.01
+THREAD_SLIDE_FRICTION = 0.5  # N, along the thread
 THREAD_CARRIER_MASS = 0.001
 # Which piece presses into / onto which, per product (thesis table 4.1): (child, parent) warehouses.
 SNAP_FITS = (
@@ -51,6 +56,8 @@ SNAP_FITS = (
 THREADED = (("small_caps", "large_caps"), ("large_caps", "glasses"))
 # Hand press: lever and ram masses (steel, assumed), return spring of the lever.
 LEVER_MASS, KNOB_MASS, RAM_MASS = 0.15, 0.03, 0.2
+# Height of the hand-off point over the caps support: room to turn the large cap over.
+HANDOVER_HEIGHT = 0.4
 LEVER_SPRING_NM_PER_RAD = 0.5
 LEVER_SPRING_PRELOAD_RAD = 1.0  # springref this far above the rest stop: 0.5 N m holds it up
 GEOM_TYPES = {
@@ -165,7 +172,12 @@ def _add_caps_support(spec: mujoco.MjSpec, layout: Layout) -> None:
                                ("small_cap_seat", support.small_cap_seat, 0.8 * small_r)):
         _static_geom(body, f"caps_support_{name}", "cylinder", [*seat, support.size[2] + 0.002],
                      [radius, 0.002], "support")
+        # Rubber-lined (a printed support would carry a rubber pad): the caps stay put while they
+        # are pressed and screwed; dry plastic (0.6) let the screwing torque turn the large cap.
+        body.geoms[-1].friction = SEAT_FRICTION
         body.add_site(name=f"caps_support_{name}", pos=[*seat, support.size[2] + 0.004])
+    # Where an arm holds the large cap out, turned over, for the other to take it (Screw_C1).
+    body.add_site(name="caps_support_handover", pos=[*support.large_cap_seat, support.size[2] + HANDOVER_HEIGHT])
 
 
 def _add_hand_press(spec: mujoco.MjSpec, layout: Layout, movable: bool) -> None:
@@ -261,9 +273,9 @@ def _add_thread_carrier(piece: mujoco.MjsBody, name: str, thread: Thread) -> lis
                      mass=THREAD_CARRIER_MASS, contype=0, conaffinity=0, group=4)
     turns = 2 * np.pi * thread.turns
     carrier.add_joint(name=f"{name}_turn", type=mujoco.mjtJoint.mjJNT_HINGE, axis=[0, 0, 1], range=[0, turns],
-                      damping=THREAD_TURN_DAMPING, armature=1e-6)
+                      damping=THREAD_TURN_DAMPING, armature=1e-6, frictionloss=THREAD_TURN_FRICTION)
     carrier.add_joint(name=f"{name}_advance", type=mujoco.mjtJoint.mjJNT_SLIDE, axis=[0, 0, 1],
-                      range=[0, thread.travel], armature=THREAD_SLIDE_ARMATURE)
+                      range=[0, thread.travel], armature=THREAD_SLIDE_ARMATURE, frictionloss=THREAD_SLIDE_FRICTION)
     return [0.0, 0.0]
 
 

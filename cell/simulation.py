@@ -1,6 +1,7 @@
 """The simulated cell at work: the MuJoCo model and data, its arms, the attachments, and queries on
 the simulated state (pieces of a product, named frames, contact forces) that skills and checks use."""
 
+import copy
 from functools import cached_property
 
 import mujoco
@@ -11,8 +12,12 @@ from cell.arm import Arm, subtree_bodies
 from cell.assembly import Assembly
 from cell.layout import Layout, PiecePlacement
 from cell.motion import ArmIK, arm_limits
+from cell.reach import SIDE
 from cell.recorder import PoseRecorder
 from cell.scene import build_scene_spec
+
+# Room a planned arm move keeps to everything it must not touch (m).
+PLANNING_CLEARANCE = 0.005
 
 
 
@@ -36,12 +41,20 @@ class CellSim:
         self._obstacle = (self.model.body_weldid == 0)
         for body in self.robot_bodies | subtree_bodies(self.model, self.model.body("hand_press").id):
             self._obstacle[body] = True
-        self._scratch = mujoco.MjData(self.model)
+        # Planned moves are checked on a copy of the model whose robot geoms reach CLEARANCE_MARGIN
+        # further: a path is clear with room to spare for tracking errors.
+        self._check_model = copy.deepcopy(self.model)
+        robot_geoms = np.isin(self.model.geom_bodyid, list(self.robot_bodies))
+        self._check_model.geom_margin[robot_geoms] = PLANNING_CLEARANCE
+        self._scratch = mujoco.MjData(self._check_model)
         self._pieces = {self.model.body(p.body).id for p in self.layout.piece_placements()}
+        # The piece in each hand (set by the arms' skills), for the hand-offs of bimanual sub-actions.
+        self.holding: dict[str, int | None] = {}
         self.reset()
 
     def reset(self) -> None:
         self.assembly.reset(self.data)
+        self.holding.clear()
         mujoco.mj_resetDataKeyframe(self.model, self.data, self._home)
         mujoco.mj_forward(self.model, self.data)
         for arm in self.arms.values():
@@ -52,7 +65,7 @@ class CellSim:
         """The first contact (as `geom - geom`) of the arm, at any of the given joint positions, with
         the fixed cell, the robot (the other arm where it is now) or a piece other than the
         `carried` ones; None when every one is clear."""
-        arm, model, scratch = self.arms[side], self.model, self._scratch
+        arm, model, scratch = self.arms[side], self._check_model, self._scratch
         obstacle = self._obstacle.copy()
         obstacle[list(self._pieces - set(carried))] = True
         scratch.qpos[:] = self.data.qpos
@@ -61,7 +74,7 @@ class CellSim:
             scratch.qpos[arm.qpos_adr] = q
             mujoco.mj_kinematics(model, scratch)
             mujoco.mj_collision(model, scratch)
-            geoms = scratch.contact.geom[:scratch.ncon]
+            geoms = scratch.contact.geom[:scratch.ncon][scratch.contact.dist[:scratch.ncon] < PLANNING_CLEARANCE]
             if not len(geoms):
                 continue
             bodies = model.geom_bodyid[geoms]
@@ -73,6 +86,15 @@ class CellSim:
                 return f"{model.geom(g1).name or model.body(model.geom_bodyid[g1]).name} - " \
                        f"{model.geom(g2).name or model.body(model.geom_bodyid[g2]).name}"
         return None
+
+    def lowest_link(self, side: str, q: np.ndarray) -> float:
+        """Height (m) of the arm's lowest link origin, the hand's excepted, at joint positions q."""
+        arm, scratch = self.arms[side], self._scratch
+        scratch.qpos[:] = self.data.qpos
+        scratch.qpos[arm.qpos_adr] = q
+        mujoco.mj_kinematics(self._check_model, scratch)
+        links = [self.model.body(f"yumi_link_{k}_{SIDE[side]}").id for k in range(2, 7)]
+        return float(scratch.xpos[links, 2].min())
 
     def thread_name(self, thread: str, product: int) -> str:
         """The carrier body of a thread named `piece.thread` (e.g. `large_cap.spout`) of a product."""

@@ -16,6 +16,7 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
+from cell.agents import AGENT_ARMS
 from cell.arm import Arm
 from cell.motion import MotionError, plan_joint_move, plan_tcp_line
 from cell.poses import tool_down, tool_facing, upright_on, yaw_of
@@ -59,7 +60,7 @@ PRESS_TIMEOUT = 5.0
 # Screwing by wrist strokes (§4.1: the YuMi screws by turning its wrist and regrasping).
 SCREW_STROKE = np.radians(150.0)
 SCREW_SPEED = 3.0  # rad/s of the wrist during a stroke
-SCREW_MAX_STROKES = 8
+SCREW_MAX_STROKES = 10
 DAMPING = 1e-4
 
 
@@ -72,7 +73,13 @@ class SkillFailure(Exception):
         self.cause, self.detail = cause, detail
 
 
-def _samples(trajectory: "object", period: float = 0.04) -> list[np.ndarray]:
+def _about(axis: np.ndarray, angle: float) -> np.ndarray:
+    """Rotation by `angle` about the unit vector `axis` (Rodrigues)."""
+    k = np.array([[0.0, -axis[2], axis[1]], [axis[2], 0.0, -axis[0]], [-axis[1], axis[0], 0.0]])
+    return np.eye(3) + np.sin(angle) * k + (1 - np.cos(angle)) * k @ k
+
+
+def _samples(trajectory: "object", period: float = 0.02) -> list[np.ndarray]:
     """Joint positions along a trajectory every `period` s (and its end), for a collision check."""
     times = np.append(np.arange(0.0, trajectory.duration, period), trajectory.duration)
     return [trajectory.sample(t)[0] for t in times]
@@ -89,10 +96,23 @@ class Held:
 class ArmSkills:
     """The primitives of one arm working on one product of the cell."""
 
-    def __init__(self, cell: "object", arm: Arm, product: int, agent: str) -> None:
+    def __init__(self, cell: "object", arm: Arm, product: int, agent: str,
+                 handled: tuple[int, ...] = ()) -> None:
         self.cell, self.arm, self.product, self.agent = cell, arm, product, agent
+        # The pieces the sub-action moves: not obstacles to its planned moves (a leashed cap dangles).
+        self.handled = handled
         self.model, self.data = cell.model, cell.data
-        self.held: Held | None = None
+        self.held = None
+
+    @property
+    def held(self) -> Held | None:
+        return self._held
+
+    @held.setter
+    def held(self, held: Held | None) -> None:
+        # The cell knows what each hand holds: the other arm waits on it in a hand-off.
+        self._held = held
+        self.cell.holding[self.arm.side] = None if held is None else held.body
 
     # ---- motion ------------------------------------------------------------------------------
 
@@ -115,10 +135,7 @@ class ArmSkills:
         of `home` (the arm's known clear pose), or both.
         """
         name = self._site_name(site)
-        try:
-            goal = self.cell.ik.solve_pose(self.data.qpos, self.arm.side, position, rotation, site=name)
-        except MotionError as error:
-            raise SkillFailure("ik", str(error)) from None
+        goals = self._goal_solutions(position, rotation, name)
         home = self.cell.home_q(self.arm.side)
         directions = [np.array([0.0, 0.0, 1.0])] + ([away] if away is not None else [])
         vias = [q for q in (self._solve_or_none(position + VIA_HEIGHT * d, rotation, name) for d in directions)
@@ -132,7 +149,7 @@ class ArmSkills:
         middle = self._solve_or_none(middle_p, rotation, name)
         vias = ([middle] if middle is not None else []) + vias
         firsts = [[]] + ([[up]] if up is not None else [])
-        routes = [first + middle + [goal] for first in firsts
+        routes = [first + middle + [goal] for goal in goals for first in firsts
                   for middle in [[]] + [[via] for via in vias] + [[home]] + [[home, via] for via in vias]]
         try:
             yield from self._move_by_first_clear(routes)
@@ -153,8 +170,31 @@ class ArmSkills:
                 yield from self.line_to(position, site=site)
 
     def _carried(self) -> set[int]:
-        """The pieces in the hand (and attached to it): what the arm may touch on the way."""
-        return self.cell.assembly.group(self.held.body) if self.held is not None else set()
+        """What the arm may touch on the way: the piece in the hand and the ones the sub-action
+        moves, with whatever is attached to them."""
+        carried: set[int] = set()
+        for body in (*self.handled, *([self.held.body] if self.held is not None else [])):
+            carried |= self.cell.assembly.group(body)
+        return carried
+
+    def _goal_solutions(self, position: np.ndarray, rotation: np.ndarray, site: str | None) -> list[np.ndarray]:
+        """The arm's joint positions for a tool pose, solved from where it is and from `home` (two
+        seeds find the elbow-up and elbow-down solutions a cluttered cell needs to choose from);
+        the ones that are themselves clear of the cell first."""
+        seeds = [self.data.qpos.copy(), self.data.qpos.copy()]
+        seeds[1][self.arm.qpos_adr] = self.cell.home_q(self.arm.side)
+        solutions, error = [], None
+        for seed in seeds:
+            try:
+                q = self.cell.ik.solve_pose(seed, self.arm.side, position, rotation, site=site)
+            except MotionError as failure:
+                error = failure
+                continue
+            if not any(np.allclose(q, other, atol=1e-2) for other in solutions):
+                solutions.append(q)
+        if not solutions:
+            raise SkillFailure("ik", str(error))
+        return sorted(solutions, key=lambda q: self.cell.path_collision(self.arm.side, [q], self._carried()) is not None)
 
     def _solve_or_none(self, position: np.ndarray, rotation: np.ndarray, site: str | None) -> np.ndarray | None:
         try:
@@ -347,13 +387,14 @@ class ArmSkills:
         else:
             self.data.ctrl[self.arm.vacuum_actuator] = 0.0
             yield from self.wait(VACUUM_SETTLE)
-        self.held = None
         yield from self.line_to(position - [0.0, 0.0, PULL_RAISE] - rotation[:, 2] * CLEARANCE, site=site)
+        # Only now, backed off, is the piece free for the other arm (a hand-off waits on it).
+        self.held = None
         if site == self.arm.vacuum_site:
             yield from self._stroke(extended=False)
 
     def place(self, piece: str, at: str, yaw: float | None = None, release_height: float = 0.002,
-              by: str | None = None, height: float = 0.0) -> Skill:
+              by: str | None = None, height: float = 0.0, flipped: bool = False) -> Skill:
         """Carry the held piece over a frame and let go `release_height` above it.
 
         The piece `by` (the held one by default; another of the held, attached group otherwise) ends
@@ -366,10 +407,10 @@ class ArmSkills:
             raise SkillFailure("dropped", f"{self.model.body(body).name} is not in the hand")
         placed = self.piece(by) if by else body
         site = self.arm.tcp_site if self.held.mode == "fingers" else self.arm.vacuum_site
-        release, release_r = self._release_pose(placed, site, at, yaw, height + release_height)
+        release, release_r = self._release_pose(placed, site, at, yaw, height + release_height, flipped)
         yield from self.move_to(release + [0.0, 0.0, LIFT], release_r, site=site)
         yield from self._settle_in_hand(placed)
-        release, _ = self._release_pose(placed, site, at, yaw, height + release_height)
+        release, _ = self._release_pose(placed, site, at, yaw, height + release_height, flipped)
         yield from self.line_to(release, site=site)
         if self.held.mode == "fingers":
             yield from self._let_go()
@@ -382,13 +423,13 @@ class ArmSkills:
             yield from self._stroke(extended=False)
 
     def _release_pose(self, placed: int, site: int, at: str, yaw: float | None,
-                      height: float) -> tuple[np.ndarray, np.ndarray]:
+                      height: float, flipped: bool = False) -> tuple[np.ndarray, np.ndarray]:
         """The tool pose that puts `placed` `height` over frame `at`, from how it sits in the hand now."""
         frame_p, frame_r = self.cell.frame(at, self.product, self.agent)
         placed_p, placed_r = self.piece_pose(placed)
         tool_p, tool_r = self.arm.site_pose(self.data, site)
         tool_in_piece_p, tool_in_piece_r = placed_r.T @ (tool_p - placed_p), placed_r.T @ tool_r
-        target_r = upright_on(frame_r, placed_r, yaw)
+        target_r = upright_on(frame_r, placed_r, yaw, flipped)
         target_p = frame_p + frame_r[:, 2] * height
         return target_p + target_r @ tool_in_piece_p, target_r @ tool_in_piece_r
 
@@ -437,33 +478,44 @@ class ArmSkills:
             yield from self._fingers_to(FINGER_HOME)
 
     def screw(self, piece: str, thread: str) -> Skill:
-        """Wrist strokes about the thread's axis, regrasping, until the thread reaches its end."""
+        """Set the held piece on the thread's start, coaxial, and turn it home by wrist strokes
+        (clockwise seen along the thread: a right-hand thread), following the pitch down and
+        regrasping after each stroke, until the thread reaches its end."""
         body = self.piece(piece)
-        thread_name = self.cell.thread_name(thread, self.product)
-        pitch = self.cell.assembly.thread_pitch(thread_name)
+        carrier = self.cell.thread_name(thread, self.product)
+        spec = self.cell.assembly.threads[carrier]
         if self.held is None or self.held.body != body:
-            yield from self.finger_pick(piece)
+            raise SkillFailure("dropped", f"{self.model.body(body).name} is not in the hand")
+        goal, goal_r = self._thread_start_tool_pose(body, carrier)
+        yield from self.move_to(goal + [0.0, 0.0, CLEARANCE], goal_r)
+        # Aimed again once the piece has settled in the fingers, as a place is.
+        yield from self._settle_in_hand(body)
+        goal, _ = self._thread_start_tool_pose(body, carrier)
+        yield from self.line_to(goal)
         for _ in range(SCREW_MAX_STROKES):
-            # Turn clockwise seen from above (a right-hand thread), following the thread down.
+            stroke_start = self.arm.q_ref.copy()
             turned = 0.0
-            while turned < SCREW_STROKE:
-                omega = SCREW_SPEED
-                self.twist(self.arm.tcp_site, np.array([0.0, 0.0, -pitch * omega / (2 * np.pi)]),
-                           np.array([0.0, 0.0, -omega]))
-                turned += omega * self.model.opt.timestep
+            while turned < SCREW_STROKE and self.cell.assembly.thread_progress(carrier, self.data) < 1.0:
+                # Screwing turns the piece about the carrier's z, and it advances along that axis
+                # (into the threaded piece) by the pitch per turn.
+                axis = self.data.xmat[spec.carrier].reshape(3, 3)[:, 2]
+                spin = axis * SCREW_SPEED
+                # About the thread's axis, not the TCP's: a grasp a little off-centre must not drag
+                # the threaded piece round in a circle.
+                lever = self.data.site_xpos[self.arm.tcp_site] - self.data.xpos[spec.carrier]
+                self.twist(self.arm.tcp_site, axis * spec.pitch * SCREW_SPEED / (2 * np.pi) + np.cross(spin, lever),
+                           spin)
+                turned += SCREW_SPEED * self.model.opt.timestep
                 yield
-                if self.cell.assembly.thread_progress(thread_name, self.data) >= 1.0:
-                    break
-            if not self.cell.assembly.is_engaged(thread_name, self.data):
-                raise SkillFailure("thread not engaged", f"{self.model.body(body).name} is not on {thread}")
+            if not self.cell.assembly.is_engaged(carrier, self.data):
+                raise SkillFailure("thread not engaged", f"{self.model.body(body).name} did not catch on {thread}")
+            # Wide open: the fingers turn back round the piece without dragging it.
             yield from self._fingers_to(FINGER_OPEN)
             self.held = None
-            if self.cell.assembly.thread_progress(thread_name, self.data) >= 1.0:
+            if self.cell.assembly.thread_progress(carrier, self.data) >= 1.0:
                 break
-            # Back over the released cap and regrasp it.
-            q_back = self.arm.q_ref.copy()
-            q_back[-1] += SCREW_STROKE
-            yield from self.move_joints(q_back)
+            # The wrist turns back over the released piece and takes it again.
+            yield from self.move_joints(stroke_start)
             yield from self._close_on(body)
             self.held = Held(body, "fingers")
         else:
@@ -471,11 +523,44 @@ class ArmSkills:
         position, _ = self.arm.site_pose(self.data, self.arm.tcp_site)
         yield from self.line_to(position + [0.0, 0.0, CLEARANCE])
 
+    def _thread_start_tool_pose(self, body: int, carrier: str) -> tuple[np.ndarray, np.ndarray]:
+        """The TCP pose that sets the held piece on the thread's start, from how it sits in the hand."""
+        start_p, start_r = self.cell.assembly.thread_start_pose(carrier, self.data)
+        piece_p, piece_r = self.piece_pose(body)
+        tool_p, tool_r = self.arm.site_pose(self.data, self.arm.tcp_site)
+        return start_p + start_r @ (piece_r.T @ (tool_p - piece_p)), start_r @ (piece_r.T @ tool_r)
+
+    def present(self, piece: str, at: str, flipped: bool = False) -> Skill:
+        """Hold the piece out at a frame (its origin there, upright or turned over): a hand-off."""
+        body = self.piece(piece)
+        if self.held is None or self.held.body != body:
+            raise SkillFailure("dropped", f"{self.model.body(body).name} is not in the hand")
+        site = self.arm.tcp_site if self.held.mode == "fingers" else self.arm.vacuum_site
+        position, rotation = self._release_pose(body, site, at, None, 0.0, flipped)
+        # Any turn about the frame's axis will do: the one whose arm stays highest over the cell.
+        frame_z = self.cell.frame(at, self.product, self.agent)[1][:, 2]
+        candidates = []
+        for turn in np.radians(np.arange(0.0, 360.0, 45.0)):
+            turned = _about(frame_z, turn) @ rotation
+            q = self._solve_or_none(position, turned, self.model.site(site).name)
+            if q is not None and self.cell.path_collision(self.arm.side, [q], self._carried()) is None:
+                candidates.append((self.cell.lowest_link(self.arm.side, q), turned))
+        if not candidates:
+            raise SkillFailure("ik", f"{self.arm.side} arm cannot hold {self.model.body(body).name} out at {at}")
+        yield from self.move_to(position, max(candidates, key=lambda c: c[0])[1], site=site)
+        yield from self._settle_in_hand(body)
+
     def wait_for(self, attached: list[str] | None = None, screwed: str | None = None,
-                 facing_up: str | None = None, timeout: float = 30.0) -> Skill:
-        """Hold still until the other arm has attached a pair, finished a thread, or presented a
-        frame facing up (the hand-offs of a bimanual sub-action)."""
+                 facing_up: str | None = None, held_by: str | None = None, released_by: str | None = None,
+                 timeout: float = 30.0) -> Skill:
+        """Hold still until the other arm has attached a pair, finished a thread, presented a frame
+        facing up, taken what this arm holds, or let go of it (the hand-offs of a bimanual sub-action)."""
         def done() -> bool:
+            if held_by is not None:
+                return self.held is not None and self.cell.holding.get(AGENT_ARMS[held_by]) in \
+                    self.cell.assembly.group(self.held.body)
+            if released_by is not None:
+                return self.cell.holding.get(AGENT_ARMS[released_by]) is None
             if attached is not None:
                 child, parent = (self.piece(name) for name in attached)
                 return self.cell.assembly.is_attached(child, parent)
@@ -488,7 +573,8 @@ class ArmSkills:
         start = self.data.time
         while not done():
             if self.data.time - start > timeout:
-                raise SkillFailure("timeout", f"waited {timeout:.0f} s for {attached or screwed or facing_up}")
+                raise SkillFailure("timeout", f"waited {timeout:.0f} s for "
+                                              f"{attached or screwed or facing_up or held_by or released_by}")
             self.arm.hold(self.data)
             yield
 

@@ -21,14 +21,16 @@ PRIMITIVES: dict[str, tuple[frozenset[str], frozenset[str]]] = {
     "finger_pick": (frozenset({"piece"}), frozenset({"grasp_height", "yaw", "offset"})),
     "vacuum_pick": (frozenset({"piece"}), frozenset({"at", "offset", "pull", "lift"})),
     "release": (frozenset(), frozenset()),
-    "place": (frozenset({"piece", "at"}), frozenset({"yaw", "release_height", "by", "height"})),
+    "place": (frozenset({"piece", "at"}), frozenset({"yaw", "release_height", "by", "height", "flipped"})),
     "press": (frozenset({"at", "force", "attaches"}), frozenset({"tool", "offset"})),
     "screw": (frozenset({"piece", "thread"}), frozenset()),
-    # Bimanual hand-offs: hold still until the other arm has attached a pair, finished a thread, or
-    # turned a frame to face up.
-    "wait_for": (frozenset(), frozenset({"attached", "screwed", "facing_up"})),
+    "present": (frozenset({"piece", "at"}), frozenset({"flipped"})),
+    # Bimanual hand-offs: hold still until the other arm has attached a pair, finished a thread,
+    # turned a frame to face up, taken the piece in this hand, or let go of it.
+    "wait_for": (frozenset(), frozenset({"attached", "screwed", "facing_up", "held_by", "released_by"})),
 }
-RESULT_KEYS = frozenset({"piece", "at", "height", "attached_to", "screwed_on", "yaw", "position_mm", "tilt_deg"})
+RESULT_KEYS = frozenset({"piece", "at", "height", "attached_to", "screwed_on", "yaw", "flipped", "position_mm",
+                         "tilt_deg"})
 DEFAULT_POSITION_TOLERANCE_MM = 3.0
 DEFAULT_TILT_TOLERANCE_DEG = 5.0
 
@@ -58,6 +60,7 @@ class PieceResult:
     # Tolerances of this result where they differ from the file's [checks] (None: those).
     position_mm: float | None = None
     tilt_deg: float | None = None
+    flipped: bool = False
 
 
 @dataclass(frozen=True)
@@ -120,7 +123,8 @@ def _step(path: Path, element: str, raw: object) -> Step:
     required, optional = PRIMITIVES[primitive]
     _check_keys(path, f"{element} {primitive}", args, required, optional)
     if primitive == "wait_for" and len(args) != 1:
-        raise SkillsError(path, "wait_for takes one of attached, screwed, facing_up", f"{element} {primitive}")
+        raise SkillsError(path, "wait_for takes one of attached, screwed, facing_up, held_by, released_by",
+                          f"{element} {primitive}")
     for key in ("force", "grasp_height", "yaw", "release_height", "height", "offset", "pull"):
         if key == "offset" and primitive != "finger_pick":
             continue
@@ -141,8 +145,11 @@ def _result(path: Path, element: str, raw: object) -> PieceResult:
     height = _number(path, element, "height", raw.get("height", 0.0))
     position, tilt = (_number(path, element, key, raw[key]) if key in raw else None
                       for key in ("position_mm", "tilt_deg"))
+    flipped = raw.get("flipped", False)
+    if not isinstance(flipped, bool):
+        raise SkillsError(path, f"'flipped' must be true or false, got {flipped!r}", element)
     return PieceResult(str(raw["piece"]), raw.get("at"), height, yaw, raw.get("attached_to"),
-                       raw.get("screwed_on"), position, tilt)
+                       raw.get("screwed_on"), position, tilt, flipped)
 
 
 def load_skills(path: str | Path = DEFAULT_SKILLS, arms: tuple[str, ...] = ("YuMiR", "YuMiL")) -> SkillBook:
