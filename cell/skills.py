@@ -46,6 +46,7 @@ DEFAULT_GRASP_HEIGHT = 0.008
 LIFT_FOLLOW_FRACTION = 0.8
 VACUUM_SETTLE = 0.1
 STROKE_TOLERANCE = 0.0005
+STROKE_TIMEOUT = 1.0
 # A frame whose z is within 25° of world up is a top face (picked with the tool pointing down).
 FACING_UP = np.cos(np.radians(25.0))
 # A piece drawn out sideways is first raised this much off what it stands on.
@@ -335,7 +336,10 @@ class ArmSkills:
         """Extend the suction cup for vacuum work, or retract it behind the fingertips."""
         goal = VACUUM_EXTENDED if extended else VACUUM_RETRACTED
         self.data.ctrl[self.arm.stroke_actuator] = goal
+        end = self.data.time + STROKE_TIMEOUT
         while abs(self.data.qpos[self.arm.stroke_qpos_adr] - goal) > STROKE_TOLERANCE:
+            if self.data.time > end:
+                raise SkillFailure("timeout", f"the {self.arm.side} suction cup did not reach its stroke's end")
             self.arm.hold(self.data)
             yield
 
@@ -450,6 +454,8 @@ class ArmSkills:
         _, current_r = self.arm.site_pose(self.data, site)
         if tool == "fingers":
             yield from self._fingers_to(0.0)
+        else:
+            yield from self._stroke(extended=True)
         yield from self.move_to(point + [0.0, 0.0, CLEARANCE], tool_down(yaw_of(current_r)), site=site)
         yield from self.line_to(point + [0.0, 0.0, 0.01], site=site)
         child, parent = (self.piece(name) for name in attaches)
@@ -476,6 +482,8 @@ class ArmSkills:
         yield from self.line_to(position + [0.0, 0.0, CLEARANCE], site=site)
         if tool == "fingers":
             yield from self._fingers_to(FINGER_HOME)
+        else:
+            yield from self._stroke(extended=False)
 
     def screw(self, piece: str, thread: str) -> Skill:
         """Set the held piece on the thread's start, coaxial, and turn it home by wrist strokes
@@ -552,10 +560,13 @@ class ArmSkills:
 
     def wait_for(self, attached: list[str] | None = None, screwed: str | None = None,
                  facing_up: str | None = None, held_by: str | None = None, released_by: str | None = None,
-                 timeout: float = 30.0) -> Skill:
+                 idle: str | None = None, timeout: float = 30.0) -> Skill:
         """Hold still until the other arm has attached a pair, finished a thread, presented a frame
-        facing up, taken what this arm holds, or let go of it (the hand-offs of a bimanual sub-action)."""
+        facing up, taken what this arm holds, let go of it, or finished its steps and gone home (the
+        hand-offs of a bimanual sub-action)."""
         def done() -> bool:
+            if idle is not None:
+                return not self.cell.busy.get(idle, False)
             if held_by is not None:
                 return self.held is not None and self.cell.holding.get(AGENT_ARMS[held_by]) in \
                     self.cell.assembly.group(self.held.body)
@@ -574,7 +585,7 @@ class ArmSkills:
         while not done():
             if self.data.time - start > timeout:
                 raise SkillFailure("timeout", f"waited {timeout:.0f} s for "
-                                              f"{attached or screwed or facing_up or held_by or released_by}")
+                                              f"{attached or screwed or facing_up or held_by or released_by or idle}")
             self.arm.hold(self.data)
             yield
 
@@ -586,6 +597,10 @@ class ArmSkills:
 
     def run(self, steps: tuple[Step, ...]) -> Skill:
         """Interpret a sub-action's steps, then return home (every sub-action ends at home)."""
-        for step in steps:
-            yield from getattr(self, step.primitive)(**step.args)
-        yield from self.home()
+        self.cell.busy[self.agent] = True
+        try:
+            for step in steps:
+                yield from getattr(self, step.primitive)(**step.args)
+            yield from self.home()
+        finally:
+            self.cell.busy[self.agent] = False

@@ -27,7 +27,7 @@ PRIMITIVES: dict[str, tuple[frozenset[str], frozenset[str]]] = {
     "present": (frozenset({"piece", "at"}), frozenset({"flipped"})),
     # Bimanual hand-offs: hold still until the other arm has attached a pair, finished a thread,
     # turned a frame to face up, taken the piece in this hand, or let go of it.
-    "wait_for": (frozenset(), frozenset({"attached", "screwed", "facing_up", "held_by", "released_by"})),
+    "wait_for": (frozenset(), frozenset({"attached", "screwed", "facing_up", "held_by", "released_by", "idle"})),
 }
 RESULT_KEYS = frozenset({"piece", "at", "height", "attached_to", "screwed_on", "yaw", "flipped", "position_mm",
                          "tilt_deg"})
@@ -123,7 +123,7 @@ def _step(path: Path, element: str, raw: object) -> Step:
     required, optional = PRIMITIVES[primitive]
     _check_keys(path, f"{element} {primitive}", args, required, optional)
     if primitive == "wait_for" and len(args) != 1:
-        raise SkillsError(path, "wait_for takes one of attached, screwed, facing_up, held_by, released_by",
+        raise SkillsError(path, "wait_for takes one of attached, screwed, facing_up, held_by, released_by, idle",
                           f"{element} {primitive}")
     for key in ("force", "grasp_height", "yaw", "release_height", "height", "offset", "pull"):
         if key == "offset" and primitive != "finger_pick":

@@ -33,10 +33,11 @@
       <!-- The suction cup's pneumatic stroke: 0 extended (8 mm past the fingertips, for vacuum
            work), -0.05 retracted (42 mm behind them, clear of finger work). No joint range: the
            cylinder's end stops are its actuator's control range (an IK limit on a frozen joint
-           would only get in the way). -->
+           would only get in the way). A small pneumatic cylinder (about 100 N at 6 bar) holds the
+           cup out against a press. -->
       <default class="vacuum_stroke">
-        <joint type="slide" axis="0 0 1" limited="false" armature="0.005" damping="1"/>
-        <position kp="400" kv="8" ctrlrange="-0.05 0" forcerange="-20 20"/>
+        <joint type="slide" axis="0 0 1" limited="false" armature="0.2" damping="1"/>
+        <position kp="20000" kv="130" ctrlrange="-0.05 0" forcerange="-100 100"/>
       </default>
       <default class="visual">
         <geom contype="0" conaffinity="0" group="2" density="0"/>
