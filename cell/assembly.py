@@ -174,12 +174,14 @@ class Assembly:
         """Is body `child` snapped onto, screwed on the thread of, or leashed to body `parent`?"""
         return (child, parent) in self._links
 
-    def group(self, body: int) -> set[int]:
-        """The body and every piece attached to it, directly or through others."""
+    def group(self, body: int, leashed: bool = True) -> set[int]:
+        """The body and every piece attached to it, directly or through others; without `leashed`,
+        only the rigid attachments (press fits and threads), not the leash's tether."""
+        links = self._links if leashed else [link for link in self._links if link not in self._leash_links]
         group, frontier = {body}, [body]
         while frontier:
             current = frontier.pop()
-            for a, b in self._links:
+            for a, b in links:
                 for here, there in ((a, b), (b, a)):
                     if here == current and there not in group:
                         group.add(there)
@@ -275,6 +277,10 @@ class Assembly:
         # A thread's weld holds the piece to the carrier, a child body of the threaded piece.
         self._links.append((child, int(self.model.body_parentid[parent]) if kind == "screw" else parent))
         return Event(float(data.time), kind, self.model.equality(eq).name)
+
+    @property
+    def _leash_links(self) -> set[tuple[int, int]]:
+        return {(small, large) for _, small, large in self._leashes}
 
     def _tether(self, data: mujoco.MjData, tendon: int, small: int, large: int) -> Event:
         # The leash's end is now fixed on the small cap; the strap folds, so the cap may move away

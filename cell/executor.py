@@ -74,9 +74,13 @@ def check_results(cell: CellSim, book: SkillBook, sub_action: SubAction, product
             progress = cell.assembly.thread_progress(cell.thread_name(result.screwed_on, product), cell.data)
             if progress < 0.98:
                 return "thread not engaged", f"{name} screwed {100 * progress:.0f} % of the thread"
+    # A loose piece in or on a handled one (the manual in a glass) goes where that one goes.
+    resting_on_handled = set()
+    for _, other in cell.contacts_with(frozenset(handled)):
+        resting_on_handled |= cell.assembly.group(other)
     for body, position in before.items():
         moved = float(np.linalg.norm(cell.data.xpos[body] - position)) * 1e3
-        if body not in handled and moved > book.position_tolerance_mm:
+        if body not in handled | resting_on_handled and moved > book.position_tolerance_mm:
             return "dropped", f"{cell.model.body(body).name} moved {moved:.1f} mm without being handled"
     return None
 

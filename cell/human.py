@@ -51,7 +51,9 @@ class HumanHand:
         data.mocap_pos[self.mocap], data.mocap_quat[self.mocap] = start, start_quat
         mujoco.mj_kinematics(model, data)
         weld_now(model, data, self.weld, body)
-        carried = [g for g in range(model.ngeom) if model.geom_bodyid[g] in self.cell.assembly.group(body)]
+        # What the hand carries: the piece and what is rigidly attached to it (a leashed cap dangles).
+        group = self.cell.assembly.group(body, leashed=False)
+        carried = [g for g in range(model.ngeom) if model.geom_bodyid[g] in group]
         collision_bits = model.geom_contype[carried].copy(), model.geom_conaffinity[carried].copy()
         model.geom_contype[carried] = model.geom_conaffinity[carried] = 0
         high = max(start[2], goal[2]) + CARRY_HEIGHT
@@ -77,15 +79,24 @@ class HumanHand:
             yield
 
     def _turn_home(self, carrier: str, seconds: float) -> Skill:
-        """Turn an engaged thread to its end (the carrier's coupled hinge and slide together)."""
+        """Turn an engaged thread to its end: the hand turns the piece about the thread's axis and
+        follows it along by the pitch (the piece, welded to the thread's carrier, drives it)."""
         thread = self.cell.assembly.threads[carrier]
-        start = self.data.time
-        while (t := self.data.time - start) < seconds:
-            fraction = _smooth(t / seconds)
-            self.data.qpos[thread.turn_qpos] = fraction * thread.turns
-            self.data.qpos[thread.advance_qpos] = fraction * thread.travel
+        model, data = self.model, self.data
+        axis = data.xmat[thread.carrier].reshape(3, 3)[:, 2].copy()
+        pivot = data.xpos[thread.carrier].copy()
+        hand_p, hand_q = data.mocap_pos[self.mocap].copy(), data.mocap_quat[self.mocap].copy()
+        remaining = thread.turns * (1.0 - self.cell.assembly.thread_progress(carrier, data))
+        start = data.time
+        while (t := data.time - start) < seconds:
+            angle = remaining * _smooth(t / seconds)
+            turn = np.zeros(4)
+            mujoco.mju_axisAngle2Quat(turn, axis, angle)
+            rotated = np.zeros(3)
+            mujoco.mju_rotVecQuat(rotated, hand_p - pivot, turn)
+            data.mocap_pos[self.mocap] = pivot + rotated + axis * thread.pitch * angle / (2 * np.pi)
+            mujoco.mju_mulQuat(data.mocap_quat[self.mocap], turn, hand_q)
             yield
-        self.data.qpos[thread.turn_qpos], self.data.qpos[thread.advance_qpos] = thread.turns, thread.travel
 
     def perform(self, sub_action: SubAction, product: int, duration: float) -> Skill:
         """Carry every piece the sub-action moves to its place, then make its attachments."""

@@ -398,13 +398,15 @@ class ArmSkills:
             yield from self._stroke(extended=False)
 
     def place(self, piece: str, at: str, yaw: float | None = None, release_height: float = 0.002,
-              by: str | None = None, height: float = 0.0, flipped: bool = False) -> Skill:
+              by: str | None = None, height: float = 0.0, flipped: bool = False,
+              approach: float = LIFT) -> Skill:
         """Carry the held piece over a frame and let go `release_height` above it.
 
         The piece `by` (the held one by default; another of the held, attached group otherwise) ends
         with its origin `height` over the frame, upright along the frame's z and turned to `yaw`
-        (degrees from world x; as it is held when not given). Over the frame the arm waits for the
-        piece to settle in the hand (a suction cup is compliant) and aims the last line from there.
+        (degrees from world x; as it is held when not given). The arm comes `approach` above the
+        release, waits for the piece to settle in the hand (a suction cup is compliant) and aims the
+        last, straight line down from there.
         """
         body = self.piece(piece)
         if self.held is None or self.held.body != body:
@@ -412,7 +414,7 @@ class ArmSkills:
         placed = self.piece(by) if by else body
         site = self.arm.tcp_site if self.held.mode == "fingers" else self.arm.vacuum_site
         release, release_r = self._release_pose(placed, site, at, yaw, height + release_height, flipped)
-        yield from self.move_to(release + [0.0, 0.0, LIFT], release_r, site=site)
+        yield from self.move_to(release + [0.0, 0.0, approach], release_r, site=site)
         yield from self._settle_in_hand(placed)
         release, _ = self._release_pose(placed, site, at, yaw, height + release_height, flipped)
         yield from self.line_to(release, site=site)

@@ -21,7 +21,8 @@ PRIMITIVES: dict[str, tuple[frozenset[str], frozenset[str]]] = {
     "finger_pick": (frozenset({"piece"}), frozenset({"grasp_height", "yaw", "offset"})),
     "vacuum_pick": (frozenset({"piece"}), frozenset({"at", "offset", "pull", "lift"})),
     "release": (frozenset(), frozenset()),
-    "place": (frozenset({"piece", "at"}), frozenset({"yaw", "release_height", "by", "height", "flipped"})),
+    "place": (frozenset({"piece", "at"}), frozenset({"yaw", "release_height", "by", "height", "flipped",
+                                                     "approach"})),
     "press": (frozenset({"at", "force", "attaches"}), frozenset({"tool", "offset"})),
     "screw": (frozenset({"piece", "thread"}), frozenset()),
     "present": (frozenset({"piece", "at"}), frozenset({"flipped"})),
@@ -125,7 +126,7 @@ def _step(path: Path, element: str, raw: object) -> Step:
     if primitive == "wait_for" and len(args) != 1:
         raise SkillsError(path, "wait_for takes one of attached, screwed, facing_up, held_by, released_by, idle",
                           f"{element} {primitive}")
-    for key in ("force", "grasp_height", "yaw", "release_height", "height", "offset", "pull"):
+    for key in ("force", "grasp_height", "yaw", "release_height", "height", "offset", "pull", "approach"):
         if key == "offset" and primitive != "finger_pick":
             continue
         if key in args:
