@@ -33,6 +33,9 @@ TILT_TOLERANCE_RAD = np.radians(5.0)
 # axis) and it turns faster than this in the screwing sense.
 THREAD_START_TOLERANCE_M = 1.5e-3
 THREAD_CATCH_SPEED_RAD_S = 0.5
+# A thread is home within 10 % of its travel of the end (0.3-0.5 mm): the last fraction of a
+# millimetre is taken by the stiff contact of the screwed piece on its seat face.
+THREAD_HOME = 0.9
 # Threads are only looked at when the piece is this near the carrier.
 THREAD_NEAR_M = 0.05
 # A leash is pressed on when the contact force between it and the small cap exceeds this.
@@ -192,6 +195,9 @@ class Assembly:
         """How far a thread is screwed (0 at its start, 1 home), by its carrier body's name."""
         thread = self.threads[carrier]
         return float(data.qpos[thread.advance_qpos] / thread.travel)
+
+    def is_home(self, carrier: str, data: mujoco.MjData) -> bool:
+        return self.thread_progress(carrier, data) >= THREAD_HOME
 
     def is_engaged(self, carrier: str, data: mujoco.MjData) -> bool:
         return bool(data.eq_active[self.threads[carrier].eq])

@@ -30,7 +30,7 @@ DEFAULT_WORKFLOW = ASSETS / "workflows" / "shaker.drawio"
 DEFAULT_HUMAN = ASSETS / "durations" / "human.toml"
 THESIS_DURATIONS = ASSETS / "durations" / "thesis.toml"
 # Each piece the setup carries takes this long: fast, since the setup is not timed.
-SETUP_SECONDS_PER_SUB_ACTION = 0.8
+SETUP_SECONDS_PER_SUB_ACTION = 1.5
 SETTLE_SECONDS = 0.3
 
 
@@ -137,7 +137,13 @@ def run_task(cell: CellSim, book: SkillBook, task: RunTask) -> RunResult:
     _settle(cell, SETTLE_SECONDS)
     for step in task.setup:
         for name in step:
-            execute_step(cell, book, {HUMAN: name}, task.cell, {HUMAN: SETUP_SECONDS_PER_SUB_ACTION})
+            done = execute_step(cell, book, {HUMAN: name}, task.cell, {HUMAN: SETUP_SECONDS_PER_SUB_ACTION})[0]
+            if not done.ok:  # the WIP could not be built: the run says so instead of timing anything
+                failed = [Execution(agent, task.sub_action, task.cell, cell.data.time) for agent in task.agents]
+                for execution in failed:
+                    execution.fail("setup", f"the human's {name} before it: {done.cause}: {done.detail}",
+                                   cell.data.time)
+                return RunResult(task, failed, 0.0)
     _settle(cell, SETTLE_SECONDS)
     start = cell.data.time
     executions = execute_step(cell, book, {agent: task.sub_action for agent in task.agents}, task.cell)

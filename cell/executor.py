@@ -71,8 +71,9 @@ def check_results(cell: CellSim, book: SkillBook, sub_action: SubAction, product
             if not cell.assembly.is_attached(body, parent):
                 return "not attached", f"{name} is not attached to {cell.model.body(parent).name}"
         if result.screwed_on is not None:
-            progress = cell.assembly.thread_progress(cell.thread_name(result.screwed_on, product), cell.data)
-            if progress < 0.98:
+            carrier = cell.thread_name(result.screwed_on, product)
+            progress = cell.assembly.thread_progress(carrier, cell.data)
+            if not cell.assembly.is_home(carrier, cell.data):
                 return "thread not engaged", f"{name} screwed {100 * progress:.0f} % of the thread"
     # A loose piece in or on a handled one (the manual in a glass) goes where that one goes.
     resting_on_handled = set()

@@ -79,24 +79,24 @@ class HumanHand:
             yield
 
     def _turn_home(self, carrier: str, seconds: float) -> Skill:
-        """Turn an engaged thread to its end: the hand turns the piece about the thread's axis and
-        follows it along by the pitch (the piece, welded to the thread's carrier, drives it)."""
+        """Turn an engaged thread to its end, kinematically like every human motion: its carrier's
+        coupled turn and advance are driven to their ends, and the piece, welded to the carrier,
+        goes with them."""
         thread = self.cell.assembly.threads[carrier]
-        model, data = self.model, self.data
-        axis = data.xmat[thread.carrier].reshape(3, 3)[:, 2].copy()
-        pivot = data.xpos[thread.carrier].copy()
-        hand_p, hand_q = data.mocap_pos[self.mocap].copy(), data.mocap_quat[self.mocap].copy()
-        remaining = thread.turns * (1.0 - self.cell.assembly.thread_progress(carrier, data))
-        start = data.time
-        while (t := data.time - start) < seconds:
-            angle = remaining * _smooth(t / seconds)
-            turn = np.zeros(4)
-            mujoco.mju_axisAngle2Quat(turn, axis, angle)
-            rotated = np.zeros(3)
-            mujoco.mju_rotVecQuat(rotated, hand_p - pivot, turn)
-            data.mocap_pos[self.mocap] = pivot + rotated + axis * thread.pitch * angle / (2 * np.pi)
-            mujoco.mju_mulQuat(data.mocap_quat[self.mocap], turn, hand_q)
+        data, dt = self.data, self.model.opt.timestep
+        turn_dof = self.model.jnt_dofadr[self.model.joint(f"{carrier}_turn").id]
+        advance_dof = self.model.jnt_dofadr[self.model.joint(f"{carrier}_advance").id]
+        start_turn, start_advance = data.qpos[thread.turn_qpos], data.qpos[thread.advance_qpos]
+        t0 = data.time
+        while (t := data.time - t0) < seconds:
+            fraction = _smooth(t / seconds)
+            turn = start_turn + (thread.turns - start_turn) * fraction
+            advance = start_advance + (thread.travel - start_advance) * fraction
+            data.qvel[turn_dof] = (turn - data.qpos[thread.turn_qpos]) / dt
+            data.qvel[advance_dof] = (advance - data.qpos[thread.advance_qpos]) / dt
+            data.qpos[thread.turn_qpos], data.qpos[thread.advance_qpos] = turn, advance
             yield
+        data.qvel[turn_dof] = data.qvel[advance_dof] = 0.0
 
     def perform(self, sub_action: SubAction, product: int, duration: float) -> Skill:
         """Carry every piece the sub-action moves to its place, then make its attachments."""
@@ -118,7 +118,7 @@ class HumanHand:
                 position, rotation = assembly.thread_start_pose(carrier, self.data)
                 yield from self._carry(body, position, rotation, share * (1 - SCREW_SHARE), set_down=False)
                 assembly.engage(self.data, carrier)
-                yield from self._turn_home(carrier, share * SCREW_SHARE)
                 self.data.eq_active[self.weld] = 0
+                yield from self._turn_home(carrier, share * SCREW_SHARE)
         while self.data.time - start < duration:
             yield

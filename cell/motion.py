@@ -281,10 +281,15 @@ def _path_limits(path: JointPath, limits: JointLimits) -> tuple[float, float, fl
 
 def plan_tcp_line(ik: ArmIK, q_start_full: np.ndarray, arm: str, goal_position: np.ndarray,
                   goal_rotation: np.ndarray | None = None, step: float = LINE_STEP_M,
-                  site: str | None = None) -> JointTrajectory:
-    """Straight line (MoveL) of the TCP (or `site`) from where it is at q_start_full to goal_position."""
+                  site: str | None = None, limits: JointLimits | None = None) -> JointTrajectory:
+    """Straight line (MoveL) of the TCP (or `site`) from where it is at q_start_full to goal_position,
+    within the model's joint limits (or `limits`, e.g. lowered accelerations)."""
     path = ik.solve_line(q_start_full, arm, goal_position, goal_rotation, step, site)
-    velocity, acceleration, jerk = _path_limits(path, arm_limits(ik.model, arm))
+    limits = limits or arm_limits(ik.model, arm)
+    scale = min(1.0, float(np.min(limits.acceleration / arm_limits(ik.model, arm).acceleration)))
+    velocity, acceleration, jerk = _path_limits(path, limits)
+    # The TCP's own limits are lowered as the joints' are (as RAPID's AccSet lowers both).
+    acceleration, jerk = min(acceleration, TCP_MAX_ACCELERATION * scale), min(jerk, TCP_MAX_JERK * scale)
     profile = _rest_to_rest_profile(np.array([0.0]), np.array([path.s[-1]]), np.array([velocity]),
                                     np.array([acceleration]), np.array([jerk]), f"{arm} arm line")
     return JointTrajectory(profile, path)

@@ -42,6 +42,8 @@ THREAD_SLIDE_ARMATURE = 0.05
 THREAD_TURN_DAMPING = 0.002
 # A thread holds where it was left (it is self-locking): a little dry friction on its turn (N m).
 THREAD_TURN_FRICTION = 0.01
+# Rotor inertia of the turn (kg m²): a 1 g carrier alone spins up numerically when carried fast.
+THREAD_TURN_ARMATURE = 2e-5
 THREAD_SLIDE_FRICTION = 0.5  # N, along the thread
 THREAD_CARRIER_MASS = 0.001
 # Which piece presses into / onto which, per product (thesis table 4.1): (child, parent) warehouses.
@@ -273,7 +275,7 @@ def _add_thread_carrier(piece: mujoco.MjsBody, name: str, thread: Thread) -> lis
                      mass=THREAD_CARRIER_MASS, contype=0, conaffinity=0, group=4)
     turns = 2 * np.pi * thread.turns
     carrier.add_joint(name=f"{name}_turn", type=mujoco.mjtJoint.mjJNT_HINGE, axis=[0, 0, 1], range=[0, turns],
-                      damping=THREAD_TURN_DAMPING, armature=1e-6, frictionloss=THREAD_TURN_FRICTION)
+                      damping=THREAD_TURN_DAMPING, armature=THREAD_TURN_ARMATURE, frictionloss=THREAD_TURN_FRICTION)
     carrier.add_joint(name=f"{name}_advance", type=mujoco.mjtJoint.mjJNT_SLIDE, axis=[0, 0, 1],
                       range=[0, thread.travel], armature=THREAD_SLIDE_ARMATURE, frictionloss=THREAD_SLIDE_FRICTION)
     return [0.0, 0.0]

@@ -18,7 +18,7 @@ import numpy as np
 
 from cell.agents import AGENT_ARMS
 from cell.arm import Arm
-from cell.motion import MotionError, plan_joint_move, plan_tcp_line
+from cell.motion import JointLimits, MotionError, plan_joint_move, plan_tcp_line
 from cell.poses import tool_down, tool_facing, upright_on, yaw_of
 from cell.reach import VACUUM_EXTENDED, VACUUM_RETRACTED
 from cell.subactions import Step
@@ -26,7 +26,8 @@ from cell.subactions import Step
 Skill = Generator[None, None, None]
 
 CAUSES = ("ik", "missing piece", "grasp missed", "dropped", "collision", "force never reached",
-          "not attached", "thread not engaged", "timeout", "joint limit", "instability", "misplaced")
+          "not attached", "thread not engaged", "timeout", "joint limit", "instability", "misplaced",
+          "setup")
 
 # Heights of the approach and retreat lines above a grasp, a seat or a press point (m), and of
 # the lift with a piece in the hand: over the neighbouring pieces, whatever swings below the hand.
@@ -102,6 +103,9 @@ class ArmSkills:
         self.cell, self.arm, self.product, self.agent = cell, arm, product, agent
         # The pieces the sub-action moves: not obstacles to its planned moves (a leashed cap dangles).
         self.handled = handled
+        # Acceleration and jerk as a fraction of the arm's limits (RAPID's AccSet), for the moves
+        # that follow in this sub-action.
+        self.acceleration_fraction = 1.0
         self.model, self.data = cell.model, cell.data
         self.held = None
 
@@ -116,6 +120,20 @@ class ArmSkills:
         self.cell.holding[self.arm.side] = None if held is None else held.body
 
     # ---- motion ------------------------------------------------------------------------------
+
+    @property
+    def limits(self) -> JointLimits:
+        limits = self.cell.limits[self.arm.side]
+        f = self.acceleration_fraction
+        return JointLimits(limits.velocity, limits.acceleration * f, limits.jerk * f)
+
+    def acc_set(self, fraction: float) -> Skill:
+        """Lower the arm's accelerations and jerks to `fraction` of its limits for the rest of the
+        sub-action (as RAPID's AccSet does): a tall, top-held shaker must not swing."""
+        if not 0.0 < fraction <= 1.0:
+            raise SkillFailure("ik", f"acc_set fraction {fraction} is not in (0, 1]")
+        self.acceleration_fraction = fraction
+        yield
 
     def _follow(self, trajectory: "object") -> Skill:
         start = self.data.time
@@ -161,7 +179,8 @@ class ArmSkills:
             # heights (MoveL), then straight down onto it.
             high = np.array([position[0], position[1], max(here_p[2], position[2])])
             try:
-                over = plan_tcp_line(self.cell.ik, self._reference_qpos(), self.arm.side, high, rotation, site=name)
+                over = plan_tcp_line(self.cell.ik, self._reference_qpos(), self.arm.side, high, rotation, site=name,
+                                     limits=self.limits)
             except MotionError:
                 raise failure from None
             if self.cell.path_collision(self.arm.side, _samples(over), self._carried()) is not None:
@@ -214,7 +233,7 @@ class ArmSkills:
     def _move_by_first_clear(self, routes: list[list[np.ndarray]]) -> Skill:
         """Follow the first route (joint positions to pass through, rest to rest) whose moves are all
         clear of the cell and the other arm."""
-        limits, hit = self.cell.limits[self.arm.side], None
+        limits, hit = self.limits, None
         for route in routes:
             try:
                 plan = [plan_joint_move(a, b, limits) for a, b in zip([self.arm.q_ref, *route[:-1]], route)]
@@ -232,7 +251,7 @@ class ArmSkills:
         """Straight line of a tool site to `position`, orientation kept (approach and retreat)."""
         try:
             trajectory = plan_tcp_line(self.cell.ik, self._reference_qpos(), self.arm.side, position,
-                                       site=self._site_name(site))
+                                       site=self._site_name(site), limits=self.limits)
         except MotionError as error:
             raise SkillFailure("ik", str(error)) from None
         yield from self._follow(trajectory)
@@ -309,18 +328,19 @@ class ArmSkills:
         self.data.ctrl[self.arm.finger_actuator] = self.data.qpos[self.arm.finger_qpos_adr] - force / kp
         yield from self.wait(0.1)
 
-    def _lift_and_check(self, body: int, site: int) -> Skill:
+    def _lift_and_check(self, body: int, site: int, height: float = LIFT) -> Skill:
         before = self.data.xpos[body, 2]
         position, _ = self.arm.site_pose(self.data, site)
-        yield from self.line_to(position + [0.0, 0.0, LIFT], site=site)
-        if self.data.xpos[body, 2] - before < LIFT_FOLLOW_FRACTION * LIFT:
+        yield from self.line_to(position + [0.0, 0.0, height], site=site)
+        if self.data.xpos[body, 2] - before < LIFT_FOLLOW_FRACTION * height:
             raise SkillFailure("grasp missed", f"{self.model.body(body).name} did not follow the lift")
 
 
     def finger_pick(self, piece: str, grasp_height: float = DEFAULT_GRASP_HEIGHT,
-                    yaw: float | None = None, offset: float = 0.0) -> Skill:
+                    yaw: float | None = None, offset: float = 0.0, lift: float = LIFT) -> Skill:
         """Fingers straddle the piece's axis (or, `offset` from it along the fingers' opening, a
-        wall: the rim of a glass), tips `grasp_height` above its bottom; close, lift."""
+        wall: the rim of a glass), tips `grasp_height` above its bottom; close; lift it `lift`
+        (over whatever stands around it)."""
         body = self.piece(piece)
         position, rotation = self.piece_pose(body)
         tool = tool_down(np.radians(yaw) if yaw is not None else self.cell.pick_yaw(self.arm.side, piece))
@@ -330,7 +350,7 @@ class ArmSkills:
         yield from self.line_to(grasp)
         yield from self._close_on(body)
         self.held = Held(body, "fingers")
-        yield from self._lift_and_check(body, self.arm.tcp_site)
+        yield from self._lift_and_check(body, self.arm.tcp_site, lift)
 
     def _stroke(self, extended: bool) -> Skill:
         """Extend the suction cup for vacuum work, or retract it behind the fingertips."""
@@ -505,7 +525,7 @@ class ArmSkills:
         for _ in range(SCREW_MAX_STROKES):
             stroke_start = self.arm.q_ref.copy()
             turned = 0.0
-            while turned < SCREW_STROKE and self.cell.assembly.thread_progress(carrier, self.data) < 1.0:
+            while turned < SCREW_STROKE and not self.cell.assembly.is_home(carrier, self.data):
                 # Screwing turns the piece about the carrier's z, and it advances along that axis
                 # (into the threaded piece) by the pitch per turn.
                 axis = self.data.xmat[spec.carrier].reshape(3, 3)[:, 2]
@@ -522,7 +542,7 @@ class ArmSkills:
             # Wide open: the fingers turn back round the piece without dragging it.
             yield from self._fingers_to(FINGER_OPEN)
             self.held = None
-            if self.cell.assembly.thread_progress(carrier, self.data) >= 1.0:
+            if self.cell.assembly.is_home(carrier, self.data):
                 break
             # The wrist turns back over the released piece and takes it again.
             yield from self.move_joints(stroke_start)
@@ -578,7 +598,7 @@ class ArmSkills:
                 child, parent = (self.piece(name) for name in attached)
                 return self.cell.assembly.is_attached(child, parent)
             if screwed is not None:
-                return self.cell.assembly.thread_progress(self.cell.thread_name(screwed, self.product), self.data) >= 1.0
+                return self.cell.assembly.is_home(self.cell.thread_name(screwed, self.product), self.data)
             _, rotation = self.cell.frame(facing_up, self.product, self.agent)
             return rotation[2, 2] > np.cos(np.radians(5.0)) and self.cell.at_rest(self.cell.frame_body(
                 facing_up, self.product, self.agent))

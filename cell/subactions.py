@@ -18,9 +18,10 @@ DEFAULT_SKILLS = Path(__file__).resolve().parents[1] / "assets" / "skills" / "sh
 
 # Each primitive with its required and optional keys (beyond `do`).
 PRIMITIVES: dict[str, tuple[frozenset[str], frozenset[str]]] = {
-    "finger_pick": (frozenset({"piece"}), frozenset({"grasp_height", "yaw", "offset"})),
+    "finger_pick": (frozenset({"piece"}), frozenset({"grasp_height", "yaw", "offset", "lift"})),
     "vacuum_pick": (frozenset({"piece"}), frozenset({"at", "offset", "pull", "lift"})),
     "release": (frozenset(), frozenset()),
+    "acc_set": (frozenset({"fraction"}), frozenset()),
     "place": (frozenset({"piece", "at"}), frozenset({"yaw", "release_height", "by", "height", "flipped",
                                                      "approach"})),
     "press": (frozenset({"at", "force", "attaches"}), frozenset({"tool", "offset"})),
@@ -126,9 +127,12 @@ def _step(path: Path, element: str, raw: object) -> Step:
     if primitive == "wait_for" and len(args) != 1:
         raise SkillsError(path, "wait_for takes one of attached, screwed, facing_up, held_by, released_by, idle",
                           f"{element} {primitive}")
-    for key in ("force", "grasp_height", "yaw", "release_height", "height", "offset", "pull", "approach"):
+    for key in ("force", "grasp_height", "yaw", "release_height", "height", "offset", "pull", "approach",
+                "fraction"):
         if key == "offset" and primitive != "finger_pick":
             continue
+    if primitive == "finger_pick" and "lift" in args:
+        args["lift"] = _number(path, f"{element} {primitive}", "lift", args["lift"])
         if key in args:
             args[key] = _number(path, f"{element} {primitive}", key, args[key])
     if "force" in args and args["force"] <= 0:

@@ -60,12 +60,12 @@
              the defaults let the fingers sink through it (shared/facts/physics.md). -->
         <default class="grip_r">
           <geom contype="2" conaffinity="5" solref="0.004 1" solimp="0.99 0.999 0.001 0.5 2"/>
-          <default class="finger_r"/>
+          <default class="finger_r"><geom condim="4" friction="1 0.02 0.0001"/></default>
           <default class="pad_r"><geom margin="0.001" solref="0.02 1" solimp="0.9 0.95 0.001 0.5 2"/></default>
         </default>
         <default class="grip_l">
           <geom contype="4" conaffinity="3" solref="0.004 1" solimp="0.99 0.999 0.001 0.5 2"/>
-          <default class="finger_l"/>
+          <default class="finger_l"><geom condim="4" friction="1 0.02 0.0001"/></default>
           <default class="pad_l"><geom margin="0.001" solref="0.02 1" solimp="0.9 0.95 0.001 0.5 2"/></default>
         </default>
       </default>
