@@ -227,7 +227,10 @@ class ArmSkills:
         here, or by way of `home`."""
         here_p, here_r = self.arm.site_pose(self.data, self.arm.tcp_site)
         up = self._solve_or_none(here_p + [0.0, 0.0, VIA_HEIGHT], here_r, None)
-        routes = [[goal]] + ([[up, goal]] if up is not None else []) + [[self.cell.home_q(self.arm.side), goal]]
+        # A hand turned over (after a hand-off) first turns back down where it is.
+        down = self._solve_or_none(here_p + [0.0, 0.0, VIA_HEIGHT], tool_down(yaw_of(here_r)), None)
+        vias = [q for q in (up, down) if q is not None]
+        routes = [[goal]] + [[via, goal] for via in vias] + [[self.cell.home_q(self.arm.side), goal]]
         yield from self._move_by_first_clear(routes)
 
     def _move_by_first_clear(self, routes: list[list[np.ndarray]]) -> Skill:
