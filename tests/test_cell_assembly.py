@@ -119,11 +119,12 @@ def test_a_thread_engages_when_turned_and_screws_home(cell, layout) -> None:
     mujoco.mj_forward(model, data)
     assert _equality_violation(model, data, "screw_1_small_caps_large_caps") < 1e-4
     carrier = "large_caps_1_large_cap_spout"
-    # Turn it (5 mN m about world -z) while the other hand holds the large cap down and still.
+    # Turn it (30 mN m about world -z: past the thread's self-locking friction of 10 mN m) while
+    # the other hand holds the large cap down and still.
     large = model.body("large_caps_1_large_cap").id
     for _ in range(2500):
-        data.xfrc_applied[small, 5] = -0.005
-        data.xfrc_applied[large, 5] = 0.005
+        data.xfrc_applied[small, 5] = -0.03
+        data.xfrc_applied[large, 5] = 0.03
         data.xfrc_applied[large, 2] = -1.0
         mujoco.mj_step(model, data)
     assert assembly.thread_progress(carrier, data) > 0.97
