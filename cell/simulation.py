@@ -50,14 +50,17 @@ class CellSim:
         self._pieces = {self.model.body(p.body).id for p in self.layout.piece_placements()}
         # The piece in each hand (set by the arms' skills), for the hand-offs of bimanual sub-actions.
         self.holding: dict[str, int | None] = {}
-        # Whether each arm is still doing its steps (a hand-off may wait for the other to be done).
+        # Whether each arm is still doing its steps (a hand-off may wait for the other to be done),
+        # and the piece it holds out for the other to take.
         self.busy: dict[str, bool] = {}
+        self.presented: dict[str, int | None] = {}
         self.reset()
 
     def reset(self) -> None:
         self.assembly.reset(self.data)
         self.holding.clear()
         self.busy.clear()
+        self.presented.clear()
         mujoco.mj_resetDataKeyframe(self.model, self.data, self._home)
         mujoco.mj_forward(self.model, self.data)
         for arm in self.arms.values():

@@ -417,6 +417,7 @@ class ArmSkills:
         yield from self.line_to(position - [0.0, 0.0, PULL_RAISE] - rotation[:, 2] * CLEARANCE, site=site)
         # Only now, backed off, is the piece free for the other arm (a hand-off waits on it).
         self.held = None
+        self.cell.presented[self.arm.side] = None
         if site == self.arm.vacuum_site:
             yield from self._stroke(extended=False)
 
@@ -570,28 +571,35 @@ class ArmSkills:
             raise SkillFailure("dropped", f"{self.model.body(body).name} is not in the hand")
         site = self.arm.tcp_site if self.held.mode == "fingers" else self.arm.vacuum_site
         position, rotation = self._release_pose(body, site, at, None, 0.0, flipped)
-        # Any turn about the frame's axis will do: the one whose arm stays highest over the cell.
+        # Any turn about the frame's axis will do: the one whose arm stays highest over the cell,
+        # among those from which the arm can go straight home once it has let go.
         frame_z = self.cell.frame(at, self.product, self.agent)[1][:, 2]
         candidates = []
         for turn in np.radians(np.arange(0.0, 360.0, 45.0)):
             turned = _about(frame_z, turn) @ rotation
             q = self._solve_or_none(position, turned, self.model.site(site).name)
-            if q is not None and self.cell.path_collision(self.arm.side, [q], self._carried()) is None:
+            if q is None or self.cell.path_collision(self.arm.side, [q], self._carried()) is not None:
+                continue
+            back = plan_joint_move(q, self.cell.home_q(self.arm.side), self.limits)
+            if self.cell.path_collision(self.arm.side, _samples(back), self._carried()) is None:
                 candidates.append((self.cell.lowest_link(self.arm.side, q), turned))
         if not candidates:
             raise SkillFailure("ik", f"{self.arm.side} arm cannot hold {self.model.body(body).name} out at {at}")
         yield from self.move_to(position, max(candidates, key=lambda c: c[0])[1], site=site)
         yield from self._settle_in_hand(body)
+        self.cell.presented[self.arm.side] = body
 
     def wait_for(self, attached: list[str] | None = None, screwed: str | None = None,
                  facing_up: str | None = None, held_by: str | None = None, released_by: str | None = None,
-                 idle: str | None = None, timeout: float = 30.0) -> Skill:
+                 idle: str | None = None, presented_by: str | None = None, timeout: float = 30.0) -> Skill:
         """Hold still until the other arm has attached a pair, finished a thread, presented a frame
-        facing up, taken what this arm holds, let go of it, or finished its steps and gone home (the
-        hand-offs of a bimanual sub-action)."""
+        facing up, taken what this arm holds, let go of it, held a piece out for this one, or finished
+        its steps and gone home (the hand-offs of a bimanual sub-action)."""
         def done() -> bool:
             if idle is not None:
                 return not self.cell.busy.get(idle, False)
+            if presented_by is not None:
+                return self.cell.presented.get(AGENT_ARMS[presented_by]) is not None
             if held_by is not None:
                 return self.held is not None and self.cell.holding.get(AGENT_ARMS[held_by]) in \
                     self.cell.assembly.group(self.held.body)
@@ -610,7 +618,7 @@ class ArmSkills:
         while not done():
             if self.data.time - start > timeout:
                 raise SkillFailure("timeout", f"waited {timeout:.0f} s for "
-                                              f"{attached or screwed or facing_up or held_by or released_by or idle}")
+                                              f"{attached or screwed or facing_up or held_by or released_by or idle or presented_by}")
             self.arm.hold(self.data)
             yield
 

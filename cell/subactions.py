@@ -29,7 +29,8 @@ PRIMITIVES: dict[str, tuple[frozenset[str], frozenset[str]]] = {
     "present": (frozenset({"piece", "at"}), frozenset({"flipped"})),
     # Bimanual hand-offs: hold still until the other arm has attached a pair, finished a thread,
     # turned a frame to face up, taken the piece in this hand, or let go of it.
-    "wait_for": (frozenset(), frozenset({"attached", "screwed", "facing_up", "held_by", "released_by", "idle"})),
+    "wait_for": (frozenset(), frozenset({"attached", "screwed", "facing_up", "held_by", "released_by", "idle",
+                                         "presented_by"})),
 }
 RESULT_KEYS = frozenset({"piece", "at", "height", "attached_to", "screwed_on", "yaw", "flipped", "position_mm",
                          "tilt_deg"})
@@ -125,7 +126,8 @@ def _step(path: Path, element: str, raw: object) -> Step:
     required, optional = PRIMITIVES[primitive]
     _check_keys(path, f"{element} {primitive}", args, required, optional)
     if primitive == "wait_for" and len(args) != 1:
-        raise SkillsError(path, "wait_for takes one of attached, screwed, facing_up, held_by, released_by, idle",
+        raise SkillsError(path, "wait_for takes one of attached, screwed, facing_up, held_by, released_by, idle, "
+                                "presented_by",
                           f"{element} {primitive}")
     for key in ("force", "grasp_height", "yaw", "release_height", "height", "offset", "pull", "approach",
                 "fraction"):
