@@ -54,10 +54,6 @@ class RunResult:
     executions: list[Execution]
     sim_time: float
 
-    @property
-    def ok(self) -> bool:
-        return all(e.ok for e in self.executions)
-
 
 @dataclass
 class CalibrationRow:

@@ -589,12 +589,12 @@ class ArmSkills:
         yield from self._settle_in_hand(body)
         self.cell.presented[self.arm.side] = body
 
-    def wait_for(self, attached: list[str] | None = None, screwed: str | None = None,
-                 facing_up: str | None = None, held_by: str | None = None, released_by: str | None = None,
-                 idle: str | None = None, presented_by: str | None = None, timeout: float = 30.0) -> Skill:
-        """Hold still until the other arm has attached a pair, finished a thread, presented a frame
-        facing up, taken what this arm holds, let go of it, held a piece out for this one, or finished
-        its steps and gone home (the hand-offs of a bimanual sub-action)."""
+    def wait_for(self, attached: list[str] | None = None, held_by: str | None = None,
+                 released_by: str | None = None, idle: str | None = None, presented_by: str | None = None,
+                 timeout: float = 30.0) -> Skill:
+        """Hold still until the other arm has attached a pair, taken what this arm holds, let go of
+        it, held a piece out for this one, or finished its steps and gone home (the hand-offs of a
+        bimanual sub-action)."""
         def done() -> bool:
             if idle is not None:
                 return not self.cell.busy.get(idle, False)
@@ -605,20 +605,14 @@ class ArmSkills:
                     self.cell.assembly.group(self.held.body)
             if released_by is not None:
                 return self.cell.holding.get(AGENT_ARMS[released_by]) is None
-            if attached is not None:
-                child, parent = (self.piece(name) for name in attached)
-                return self.cell.assembly.is_attached(child, parent)
-            if screwed is not None:
-                return self.cell.assembly.is_home(self.cell.thread_name(screwed, self.product), self.data)
-            _, rotation = self.cell.frame(facing_up, self.product, self.agent)
-            return rotation[2, 2] > np.cos(np.radians(5.0)) and self.cell.at_rest(self.cell.frame_body(
-                facing_up, self.product, self.agent))
+            child, parent = (self.piece(name) for name in attached)
+            return self.cell.assembly.is_attached(child, parent)
 
         start = self.data.time
         while not done():
             if self.data.time - start > timeout:
                 raise SkillFailure("timeout", f"waited {timeout:.0f} s for "
-                                              f"{attached or screwed or facing_up or held_by or released_by or idle or presented_by}")
+                                              f"{attached or held_by or released_by or idle or presented_by}")
             self.arm.hold(self.data)
             yield
 

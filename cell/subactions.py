@@ -27,10 +27,9 @@ PRIMITIVES: dict[str, tuple[frozenset[str], frozenset[str]]] = {
     "press": (frozenset({"at", "force", "attaches"}), frozenset({"tool", "offset"})),
     "screw": (frozenset({"piece", "thread"}), frozenset()),
     "present": (frozenset({"piece", "at"}), frozenset({"flipped"})),
-    # Bimanual hand-offs: hold still until the other arm has attached a pair, finished a thread,
-    # turned a frame to face up, taken the piece in this hand, or let go of it.
-    "wait_for": (frozenset(), frozenset({"attached", "screwed", "facing_up", "held_by", "released_by", "idle",
-                                         "presented_by"})),
+    # Bimanual hand-offs: hold still until the other arm has attached a pair, taken the piece in
+    # this hand, let go of it, held a piece out, or finished its steps.
+    "wait_for": (frozenset(), frozenset({"attached", "held_by", "released_by", "idle", "presented_by"})),
 }
 RESULT_KEYS = frozenset({"piece", "at", "height", "attached_to", "screwed_on", "yaw", "flipped", "position_mm",
                          "tilt_deg"})
@@ -126,8 +125,7 @@ def _step(path: Path, element: str, raw: object) -> Step:
     required, optional = PRIMITIVES[primitive]
     _check_keys(path, f"{element} {primitive}", args, required, optional)
     if primitive == "wait_for" and len(args) != 1:
-        raise SkillsError(path, "wait_for takes one of attached, screwed, facing_up, held_by, released_by, idle, "
-                                "presented_by",
+        raise SkillsError(path, "wait_for takes one of attached, held_by, released_by, idle, presented_by",
                           f"{element} {primitive}")
     for key in ("force", "grasp_height", "yaw", "release_height", "height", "offset", "pull", "approach",
                 "fraction"):
