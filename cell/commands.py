@@ -180,11 +180,11 @@ def run_calibrate(args: argparse.Namespace) -> int:
     sim_time = sum(r.sim_time for r in results)
     thesis = thesis_means()
     if args.json:
-        print(json.dumps({
+        print(json_text({
             "rows": [{"sub_action": r.sub_action, "agent": r.agent, "runs": r.runs,
                       "successes": len(r.durations), "mean": r.mean, "var": r.var,
                       "thesis_mean": thesis.get((r.sub_action, r.agent)),
-                      "failures": [{"cell": f["cell"], "cause": f["cause"]} for f in r.failures]}
+                      "failures": r.failures}
                      for r in rows],
             "sim_time": sim_time, "wall_time": wall_time, "out": args.out,
         }))

@@ -157,10 +157,12 @@ def _add_warehouse(spec: mujoco.MjSpec, layout: Layout, warehouse: Warehouse) ->
             size[other] = pockets[other] / 2 + POCKET_WALL_THICKNESS / 2
             size[2] = POCKET_WALL_HEIGHT / 2
             _static_geom(body, f"warehouse_{warehouse.name}_wall_{'xy'[axis]}{k}", "box", pos, size, "printed")
-    # Each pocket's floor centre: where a piece is put back in its cell (`cell.<warehouse>`).
+    # Where each pocket holds its piece (the piece's origin: its footprint centred in the pocket):
+    # the frame `cell.<warehouse>` a piece is taken from or put back to.
+    footprint = layout.pieces[warehouse.piece].footprint_center
     for cell, center in enumerate(warehouse.cell_centers(), start=1):
         body.add_site(name=f"warehouse_{warehouse.name}_cell_{cell}",
-                      pos=[*(center - warehouse.center), plate_top])
+                      pos=[*(center - warehouse.center - footprint), plate_top])
 
 
 def _add_caps_support(spec: mujoco.MjSpec, layout: Layout) -> None:

@@ -45,6 +45,8 @@ RELEASE_CLEARANCE = 0.003
 DEFAULT_GRASP_HEIGHT = 0.008
 # A grasp or a vacuum hold counts when the piece has followed a lift within this fraction.
 LIFT_FOLLOW_FRACTION = 0.8
+# A piece further than this from where a pick expects it (`from`) is missing.
+MISSING_DISTANCE = 0.02
 VACUUM_SETTLE = 0.1
 STROKE_TOLERANCE = 0.0005
 STROKE_TIMEOUT = 1.0
@@ -339,12 +341,24 @@ class ArmSkills:
             raise SkillFailure("grasp missed", f"{self.model.body(body).name} did not follow the lift")
 
 
+    def _check_present(self, body: int, expected: str | None) -> None:
+        """A piece that should be at a frame (its warehouse cell) and is not there is missing."""
+        if expected is None:
+            return
+        position, _ = self.cell.frame(expected, self.product, self.agent)
+        distance = float(np.linalg.norm(self.data.xpos[body] - position))
+        if distance > MISSING_DISTANCE:
+            raise SkillFailure("missing piece", f"{self.model.body(body).name} is not at {expected} "
+                                                f"(it is {distance * 1e3:.0f} mm away)")
+
     def finger_pick(self, piece: str, grasp_height: float = DEFAULT_GRASP_HEIGHT,
-                    yaw: float | None = None, offset: float = 0.0, lift: float = LIFT) -> Skill:
+                    yaw: float | None = None, offset: float = 0.0, lift: float = LIFT,
+                    **where: str) -> Skill:
         """Fingers straddle the piece's axis (or, `offset` from it along the fingers' opening, a
         wall: the rim of a glass), tips `grasp_height` above its bottom; close; lift it `lift`
-        (over whatever stands around it)."""
+        (over whatever stands around it). With `from`, the piece must be at that frame."""
         body = self.piece(piece)
+        self._check_present(body, where.get("from"))
         position, rotation = self.piece_pose(body)
         tool = tool_down(np.radians(yaw) if yaw is not None else self.cell.pick_yaw(self.arm.side, piece))
         grasp = position + rotation[:, 2] * grasp_height + tool[:, 0] * offset
@@ -367,12 +381,13 @@ class ArmSkills:
             yield
 
     def vacuum_pick(self, piece: str, at: str | None = None, offset: tuple[float, float] = (0.0, 0.0),
-                    pull: float = 0.0, lift: bool = True) -> Skill:
+                    pull: float = 0.0, lift: bool = True, **where: str) -> Skill:
         """The pad on a face of the piece (the frame `at`, or its top), at `offset` from the
         frame's origin in the piece's plane; vacuum on; lift. With `pull`, the piece is first raised
         a few millimetres and drawn that far out along the face's normal (out from under a press);
-        without `lift` it stays there, held."""
+        without `lift` it stays there, held. With `from`, the piece must be at that frame."""
         body = self.piece(piece)
+        self._check_present(body, where.get("from"))
         position, rotation = self.cell.frame(at, self.product, self.agent) if at else self.piece_pose(body)
         height = 0.0 if at else self.cell.piece_height(piece)
         face = position + rotation @ np.array([*offset, height])

@@ -18,8 +18,8 @@ DEFAULT_SKILLS = Path(__file__).resolve().parents[1] / "assets" / "skills" / "sh
 
 # Each primitive with its required and optional keys (beyond `do`).
 PRIMITIVES: dict[str, tuple[frozenset[str], frozenset[str]]] = {
-    "finger_pick": (frozenset({"piece"}), frozenset({"grasp_height", "yaw", "offset", "lift"})),
-    "vacuum_pick": (frozenset({"piece"}), frozenset({"at", "offset", "pull", "lift"})),
+    "finger_pick": (frozenset({"piece"}), frozenset({"grasp_height", "yaw", "offset", "lift", "from"})),
+    "vacuum_pick": (frozenset({"piece"}), frozenset({"at", "offset", "pull", "lift", "from"})),
     "release": (frozenset(), frozenset()),
     "acc_set": (frozenset({"fraction"}), frozenset()),
     "place": (frozenset({"piece", "at"}), frozenset({"yaw", "release_height", "by", "height", "flipped",
@@ -31,6 +31,9 @@ PRIMITIVES: dict[str, tuple[frozenset[str], frozenset[str]]] = {
     # this hand, let go of it, held a piece out, or finished its steps.
     "wait_for": (frozenset(), frozenset({"attached", "held_by", "released_by", "idle", "presented_by"})),
 }
+NUMERIC_KEYS = frozenset({"force", "grasp_height", "yaw", "release_height", "height", "offset", "pull",
+                          "approach", "fraction", "lift"})
+POSITIVE_KEYS = frozenset({"force", "fraction", "lift", "approach"})
 RESULT_KEYS = frozenset({"piece", "at", "height", "attached_to", "screwed_on", "yaw", "flipped", "position_mm",
                          "tilt_deg"})
 DEFAULT_POSITION_TOLERANCE_MM = 3.0
@@ -127,16 +130,19 @@ def _step(path: Path, element: str, raw: object) -> Step:
     if primitive == "wait_for" and len(args) != 1:
         raise SkillsError(path, "wait_for takes one of attached, held_by, released_by, idle, presented_by",
                           f"{element} {primitive}")
-    for key in ("force", "grasp_height", "yaw", "release_height", "height", "offset", "pull", "approach",
-                "fraction"):
-        if key == "offset" and primitive != "finger_pick":
-            continue
-    if primitive == "finger_pick" and "lift" in args:
-        args["lift"] = _number(path, f"{element} {primitive}", "lift", args["lift"])
-        if key in args:
-            args[key] = _number(path, f"{element} {primitive}", key, args[key])
-    if "force" in args and args["force"] <= 0:
-        raise SkillsError(path, f"'force' must be positive, got {args['force']}", f"{element} {primitive}")
+    # Numbers (vacuum_pick's `offset` is an (x, y) pair; its `lift` a flag).
+    numeric = NUMERIC_KEYS - ({"offset", "lift"} if primitive == "vacuum_pick" else set())
+    for key in numeric & set(args):
+        args[key] = _number(path, f"{element} {primitive}", key, args[key])
+    for key in POSITIVE_KEYS & numeric & set(args):
+        if args[key] <= 0:
+            raise SkillsError(path, f"'{key}' must be positive, got {args[key]}", f"{element} {primitive}")
+    for key in ("lift", "flipped") if primitive != "finger_pick" else ("flipped",):
+        if key in args and not isinstance(args[key], bool):
+            raise SkillsError(path, f"'{key}' must be true or false, got {args[key]!r}", f"{element} {primitive}")
+    if primitive == "acc_set" and args["fraction"] > 1:
+        raise SkillsError(path, f"'fraction' is at most 1 (the arm's limits), got {args['fraction']}",
+                          f"{element} {primitive}")
     return Step(primitive, args)
 
 

@@ -1,0 +1,61 @@
+"""Benchmark of a whole duration calibration: every robot run of the skills file in the given warehouse
+cells, over worker processes, with simulated time, wall time and their ratio (the issue's target: a
+calibration simulates at least 20 times faster than real time), and the per-row table.
+
+    PYTHONPATH=. python3 scripts/bench_calibration.py                 # cells 1-6, 1 run each, 2 jobs
+    PYTHONPATH=. python3 scripts/bench_calibration.py --cells 1 --jobs 1 --runs-per-cell 2
+
+Progress is printed by `run_calibration` on stderr.
+"""
+
+import argparse
+import os
+
+from cell.calibration import (DEFAULT_WORKFLOW, RunResult, calibration_tasks, run_calibration, summarise,
+                              thesis_means)
+from cell.commands import _cell_list
+from cell.layout import DEFAULT_LAYOUT, load_layout
+from cell.subactions import DEFAULT_SKILLS, load_skills
+from twin.mdp import compile_workflow
+
+TARGET_RATIO = 20.0
+
+
+def bench(cells: list[int], runs_per_cell: int, jobs: int) -> tuple[list[RunResult], float]:
+    """Run the calibration; the results and the wall time (s)."""
+    book = load_skills(DEFAULT_SKILLS)
+    tasks = calibration_tasks(compile_workflow(DEFAULT_WORKFLOW), book, cells, runs_per_cell, (0.0, 0.0), 0)
+    return run_calibration(load_layout(DEFAULT_LAYOUT), book, tasks, jobs)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--cells", type=_cell_list, default=list(range(1, 7)), metavar="LIST")
+    parser.add_argument("--runs-per-cell", type=int, default=1, metavar="N")
+    parser.add_argument("--jobs", type=int, default=2)
+    args = parser.parse_args()
+    results, wall_time = bench(args.cells, args.runs_per_cell, args.jobs)
+    # Only the timed executions count: the untimed human setup and settling are extra work.
+    sim_time = sum(r.sim_time for r in results)
+    thesis = thesis_means()
+    print(f"{'sub-action':<20}{'agent':<7}{'runs':>5}{'ok':>4}{'mean s':>9}{'min s':>8}{'max s':>8}"
+          f"{'thesis s':>10}{'ratio':>7}")
+    for row in summarise(results):
+        reference = thesis.get((row.sub_action, row.agent))
+        if row.durations:
+            numbers = f"{row.mean:9.3f}{min(row.durations):8.3f}{max(row.durations):8.3f}"
+            ratio = f"{row.mean / reference:7.2f}" if reference else f"{'-':>7}"
+        else:
+            numbers, ratio = f"{'-':>9}{'-':>8}{'-':>8}", f"{'-':>7}"
+        print(f"{row.sub_action:<20}{row.agent:<7}{row.runs:>5}{len(row.durations):>4}{numbers}"
+              f"{reference if reference is not None else '-':>10}{ratio}")
+        for failure in row.failures:
+            print(f"    cell {failure['cell']} run {failure['run'] + 1}: {failure['cause']}: {failure['detail']}")
+    ratio = sim_time / wall_time
+    print(f"{len(results)} runs in cells {','.join(map(str, args.cells))}, {args.jobs} job(s) on "
+          f"{os.cpu_count()} CPUs: simulated {sim_time:.1f} s in {wall_time:.1f} s wall, {ratio:.1f}x real time "
+          f"({'meets' if ratio >= TARGET_RATIO else 'below'} the {TARGET_RATIO:.0f}x target)")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,210 @@
+"""Write docs/calibration.md: the simulated robot durations beside thesis table 5.1, what explains the
+large differences, and the schedule policy iteration finds with the calibrated table beside thesis
+table 5.9.
+
+    PYTHONPATH=. python3 scripts/calibration_report.py                     # calibrate cells 1-6 (minutes)
+    PYTHONPATH=. python3 scripts/calibration_report.py --cells 1 --jobs 1  # quick
+    PYTHONPATH=. python3 scripts/calibration_report.py --json FILE         # from `yumi-cell calibrate --json`
+
+Run here, the calibration keeps every run's duration, so the report gives each row's spread over the
+cells; `yumi-cell calibrate --json` gives only means and variances, so from a FILE the spread is not shown.
+"""
+
+import argparse
+import json
+import shlex
+import sys
+import tempfile
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from cell.calibration import (DEFAULT_HUMAN, DEFAULT_WORKFLOW, THESIS_DURATIONS, CalibrationRow,
+                              calibration_tasks, durations_toml, run_calibration, summarise, thesis_means)
+from cell.commands import _cell_list
+from cell.layout import DEFAULT_LAYOUT, load_layout
+from cell.subactions import DEFAULT_SKILLS, load_skills
+from scheduler.policy_iteration import reference_optimum
+from scheduler.schedule import expected_cycle_time, schedule_steps
+from twin.atomic import write_text_atomic
+from twin.durations import DurationTable, read_durations, reward_model
+from twin.mdp import AssemblyMDP, compile_workflow
+
+REPORT = Path(__file__).resolve().parents[1] / "docs" / "calibration.md"
+# Ratios (simulated / thesis) outside this band are explained below the table.
+CLOSE_ENOUGH = (0.75, 1.33)
+# What makes our execution of each sub-action longer or shorter than RobotStudio's, from its steps in
+# assets/skills/shaker.toml and the primitives of cell/skills.py.
+EXPLANATIONS = {
+    "Place_C1": "ours opens the fingers at the Smart Gripper's 25 mm/s, closes them at that speed until both "
+                "touch the cap, squeezes and holds 0.1 s, lifts 12 cm to check the grasp, waits for the cap to "
+                "settle in the hand before the last line down, and opens again: about 2 s of finger strokes "
+                "and waits besides the arm's moves",
+    "Place_C2": "ours carries the cap upright with the suction cup at the datasheet's limits, turned to its "
+                "-90° yaw on the way, and its rigid leash simply comes to lie on the small cap; table 4.1 says "
+                "the thesis' trajectory is shaped so that the leash lays down on the small cap, which ours "
+                "does not need (its leash is rigid geometry) and table 5.1's 9.81 s presumably includes",
+    "Press_Leash": "ours is one press with closed fingers: a guarded line down at 30 mm/s, the 25 N held within "
+                   "10 % for 0.25 s, and back up, after one joint move from home",
+    "Press_Filter": "a vacuum pick, a place in the cup and a 20 N press with the suction cup",
+    "Press_Vortex": "ours is the same three steps as Press_Filter (vacuum pick, place on the filter, a 20 N "
+                    "press held 0.25 s) and takes about as long; table 5.1 gives Press_Vortex half of "
+                    "Press_Filter's time, which the text does not explain",
+    "Press_VortexFilter": "the right arm picks the vortex while the left presses the filter, then waits for the "
+                          "filter to snap in and the left arm to be home before it places and presses: its time "
+                          "holds the left arm's whole sub-action",
+    "Press_Glass": "ours presses the hand press's lever until the glass snaps, then draws the glass out from under "
+                   "the ram with the suction cup on its side, lets go, regrasps it by the rim with the fingers "
+                   "and carries it to its cell: a pick, a regrasp and a place beyond the press",
+    "Manual_ready": "ours picks the label with the suction cup, places it on the manual beside it and presses "
+                    "10 N with the fingers: three short moves at the datasheet's limits",
+    "Place_Manual": "ours lets the rolled manual go 7 cm above the glass and it drops in; there is no slow line "
+                    "down into the glass",
+    "Place_inBox": "ours lowers the arm's accelerations and jerks to 30 % (AccSet) for the whole sub-action so "
+                   "that the 19 cm shaker held by its top does not swing, and lifts it 17 cm over the glasses "
+                   "still in their warehouse",
+    "Screw_C1": "ours is a hand-off: the left arm lifts the large cap by the vortex, turns it over and holds it "
+                "out; the right takes it by its floor, sets it spout up, picks the small cap and screws it by "
+                "150° wrist strokes at 3 rad/s with a regrasp after each; each arm's time holds its waits for the other",
+}
+
+
+@dataclass
+class ReportRow:
+    """One robot row: mean and variance, and the per-run durations when they are known."""
+
+    sub_action: str
+    agent: str
+    runs: int
+    mean: float | None
+    var: float | None
+    durations: list[float] = field(default_factory=list)
+    failures: list[dict[str, object]] = field(default_factory=list)
+
+
+def rows_from_calibration(rows: list[CalibrationRow]) -> list[ReportRow]:
+    return [ReportRow(r.sub_action, r.agent, r.runs, r.mean, r.var, list(r.durations), r.failures) for r in rows]
+
+
+def rows_from_json(path: Path) -> list[ReportRow]:
+    document = json.loads(path.read_text(encoding="utf-8"))
+    return [ReportRow(r["sub_action"], r["agent"], r["runs"], r["mean"], r["var"], [], r["failures"])
+            for r in document["rows"]]
+
+
+def calibrated_table(rows: list[ReportRow]) -> tuple[DurationTable, list[tuple[str, str]]]:
+    """The table the calibration writes (`durations_toml`), and the robot rows that had no success
+    and so take thesis table 5.1's duration here (the MDP needs every one)."""
+    calibration_rows = [CalibrationRow(r.sub_action, r.agent, durations=list(r.durations), runs=r.runs)
+                        for r in rows]
+    for row, calibration_row in zip(rows, calibration_rows):
+        if not row.durations and row.mean is not None:
+            # From a JSON file: two durations with the file's mean and variance stand for the runs.
+            spread = (row.var / 2) ** 0.5
+            calibration_row.durations = [row.mean - spread, row.mean + spread]
+    text = durations_toml(calibration_rows, read_durations(DEFAULT_HUMAN), "calibration report")
+    with tempfile.TemporaryDirectory() as scratch:
+        path = Path(scratch) / "calibrated.toml"
+        path.write_text(text, encoding="utf-8")
+        table = read_durations(path)
+    thesis = read_durations(THESIS_DURATIONS)
+    missing = [key for key in thesis.entries if key not in table.entries]
+    entries = {**table.entries, **{key: thesis.entries[key] for key in missing}}
+    return DurationTable("calibrated", entries), missing
+
+
+def _differences(ours: list[tuple[str, ...]], thesis: list[tuple[str, ...]]) -> str:
+    steps = [str(k + 1) for k in range(max(len(ours), len(thesis)))
+             if k >= len(ours) or k >= len(thesis) or ours[k] != thesis[k]]
+    return "The schedules are the same." if not steps else f"The schedules differ at step(s) {', '.join(steps)}."
+
+
+def schedule_section(mdp: AssemblyMDP, table: DurationTable) -> list[str]:
+    rewards = reward_model(mdp, table)
+    optimum = reference_optimum(mdp, rewards)
+    ours = [tuple(step[agent] for agent in mdp.sub_agents) for step in schedule_steps(mdp, optimum.path)]
+    # Table 5.9 is policy iteration's schedule at table 5.1's durations (tests/test_scheduler_plan.py).
+    thesis_rewards = reward_model(mdp, read_durations(THESIS_DURATIONS))
+    thesis_path = reference_optimum(mdp, thesis_rewards).path
+    table_5_9 = [tuple(step[agent] for agent in mdp.sub_agents) for step in schedule_steps(mdp, thesis_path)]
+    agents = " | ".join(mdp.sub_agents)
+    lines = [f"| Order | {agents} | s | | {agents} | s |",
+             "|---:|" + "---|" * len(mdp.sub_agents) + "---:|---|" + "---|" * len(mdp.sub_agents) + "---:|"]
+    for order in range(max(len(ours), len(table_5_9))):
+        left = (list(ours[order]) + [f"{rewards.expected_duration[optimum.path[order]]:.2f}"]
+                if order < len(ours) else [""] * (len(mdp.sub_agents) + 1))
+        right = (list(table_5_9[order]) + [f"{thesis_rewards.expected_duration[thesis_path[order]]:.2f}"]
+                 if order < len(table_5_9) else [""] * (len(mdp.sub_agents) + 1))
+        lines.append(f"| {order + 1} | " + " | ".join(left) + " | | " + " | ".join(right) + " |")
+    lines += ["", f"Expected cycle time: {optimum.cycle_time:.2f} s with the calibrated table; table 5.9's "
+                  f"schedule takes {expected_cycle_time(thesis_path, thesis_rewards):.2f} s at table 5.1's "
+                  f"durations and {expected_cycle_time(thesis_path, rewards):.2f} s at the calibrated ones.",
+              _differences(ours, table_5_9)]
+    return lines
+
+
+def report(rows: list[ReportRow], facts: str, command: str) -> str:
+    thesis = thesis_means()
+    lines = ["# Duration calibration", "",
+             "The robot sub-actions of the shaker executed in physics (`yumi-cell calibrate`), against thesis "
+             "table 5.1 (RobotStudio). Written by `scripts/calibration_report.py`:", "",
+             f"    {command}", "", facts, "",
+             "| Sub-action | Arm | Runs | OK | Mean s | Var s² | Min–max s | Thesis s | Ratio |",
+             "|---|---|---:|---:|---:|---:|---:|---:|---:|"]
+    explained = []
+    for row in rows:
+        reference = thesis.get((row.sub_action, row.agent))
+        ok = len(row.durations) if row.durations else row.runs - len(row.failures)
+        spread = f"{min(row.durations):.2f}–{max(row.durations):.2f}" if row.durations else "–"
+        mean = f"{row.mean:.2f}" if row.mean is not None else "–"
+        var = f"{row.var:.4f}" if row.var is not None else "–"
+        ratio = row.mean / reference if row.mean is not None and reference else None
+        lines.append(f"| {row.sub_action} | {row.agent} | {row.runs} | {ok} | {mean} | {var} | {spread} | "
+                     f"{reference if reference is not None else '–'} | {f'{ratio:.2f}' if ratio else '–'} |")
+        if ratio is not None and not CLOSE_ENOUGH[0] <= ratio <= CLOSE_ENOUGH[1]:
+            explained.append(f"- **{row.sub_action}** ({row.agent}, {ratio:.2f}×): "
+                             f"{EXPLANATIONS.get(row.sub_action, 'no explanation written yet')}.")
+        for failure in row.failures:
+            explained.append(f"- **{row.sub_action}** ({row.agent}) failed in cell {failure['cell']}: "
+                             f"{failure['cause']}" + (f" ({failure['detail']})" if failure.get("detail") else ""))
+    lines += ["", f"## Large differences (ratio outside {CLOSE_ENOUGH[0]}–{CLOSE_ENOUGH[1]}) and failures", "",
+              *(explained or ["None."])]
+    mdp = compile_workflow(DEFAULT_WORKFLOW)
+    table, missing = calibrated_table(rows)
+    lines += ["", "## Schedule", "",
+              "Policy iteration's optimum with the calibrated table (left) beside thesis table 5.9 (right).", ""]
+    if missing:
+        lines += ["Rows without a successful run take table 5.1's duration here: "
+                  + ", ".join(f"{name} ({agent})" for name, agent in missing) + ".", ""]
+    lines += schedule_section(mdp, table)
+    return "\n".join(lines) + "\n"
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--json", type=Path, metavar="FILE", help="read `yumi-cell calibrate --json` output")
+    parser.add_argument("--cells", type=_cell_list, default=list(range(1, 7)), metavar="LIST")
+    parser.add_argument("--runs-per-cell", type=int, default=1, metavar="N")
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--jobs", type=int, default=2)
+    parser.add_argument("--out", type=Path, default=REPORT)
+    args = parser.parse_args(argv)
+    command = "PYTHONPATH=. python3 scripts/calibration_report.py " + shlex.join(sys.argv[1:] if argv is None else argv)
+    if args.json is not None:
+        rows = rows_from_json(args.json)
+        facts = (f"Rows read from `{args.json}` (written by `yumi-cell calibrate --json`; its cells, runs and "
+                 f"seed are those of that command). Per-run durations are not in that file: no spread.")
+    else:
+        book = load_skills(DEFAULT_SKILLS)
+        tasks = calibration_tasks(compile_workflow(DEFAULT_WORKFLOW), book, args.cells, args.runs_per_cell,
+                                  (0.0, 0.0), args.seed)
+        results, _ = run_calibration(load_layout(DEFAULT_LAYOUT), book, tasks, args.jobs)
+        rows = rows_from_calibration(summarise(results))
+        facts = (f"Cells {','.join(map(str, args.cells))}, {args.runs_per_cell} run(s) per cell, no perturbation, "
+                 f"seed {args.seed}; skills `assets/skills/shaker.toml`, layout `assets/cell/layout.toml`.")
+    write_text_atomic(args.out, report(rows, facts, command.strip()))
+    print(f"wrote {args.out}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

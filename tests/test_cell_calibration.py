@@ -1,0 +1,160 @@
+"""Duration calibration: the WIPs runs start from, the durations table it writes (read by `plan`
+unchanged), and the `yumi-cell calibrate` command's JSON output, recording and determinism
+(cell/calibration.py, cell/commands.py)."""
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+import rerun as rr
+
+from cell.calibration import (DEFAULT_HUMAN, DEFAULT_WORKFLOW, CalibrationRow, durations_toml, setup_path,
+                              thesis_means)
+from scheduler.cli import main
+from twin.durations import read_durations, reward_model
+from twin.mdp import WAIT, AssemblyMDP, compile_workflow
+
+ROW_KEYS = {"sub_action", "agent", "runs", "successes", "mean", "var", "thesis_mean", "failures"}
+# A skills file with one cheap robot sub-action, whose WIP is the null one (no human setup).
+PLACE_C1_ONLY = """
+[Place_C1]
+result = [{ piece = "small_cap", at = "caps_support.small_cap_seat" }]
+
+[Place_C1.YuMiR]
+steps = [
+  { do = "finger_pick", piece = "small_cap" },
+  { do = "place", piece = "small_cap", at = "caps_support.small_cap_seat" },
+]
+"""
+
+
+@pytest.fixture(scope="module")
+def mdp() -> AssemblyMDP:
+    return compile_workflow(DEFAULT_WORKFLOW)
+
+
+@pytest.fixture
+def place_c1_skills(tmp_path: Path) -> Path:
+    path = tmp_path / "place_c1.toml"
+    path.write_text(PLACE_C1_ONLY, encoding="utf-8")
+    return path
+
+
+def calibrate_json(capsys: pytest.CaptureFixture[str], *options: str) -> dict:
+    code = main(["calibrate", "--cells", "1", "--json", *options])
+    output = json.loads(capsys.readouterr().out)
+    assert code == (0 if all(not row["failures"] for row in output["rows"]) else 1)
+    return output
+
+
+# ---- the WIP a run starts from ----------------------------------------------------------------
+
+
+def test_place_c2_starts_after_place_c1(mdp: AssemblyMDP) -> None:
+    assert setup_path(mdp, "Place_C2", ("YuMiR",)) == (("Place_C1",),)
+
+
+def test_place_inbox_starts_from_the_product_complete_but_for_it(mdp: AssemblyMDP) -> None:
+    steps = setup_path(mdp, "Place_inBox", ("YuMiL",))
+    done = [name for step in steps for name in step]
+    everything_else = set(mdp.sub_actions) - {WAIT, "Place_inBox"}
+    # Each once, with one of the workflow's two ways of pressing the filter and the vortex in.
+    assert sorted(done) in (sorted(everything_else - {"Press_Filter", "Press_Vortex"}),
+                            sorted(everything_else - {"Press_VortexFilter"}))
+    # In an order the workflow admits: the caps before what is pressed into them, the glass before its press.
+    for before, after in [("Place_C1", "Place_C2"), ("Place_C2", "Press_Leash"), ("Place_Glass", "Press_Glass"),
+                          ("Screw_C1", "Screw_C2")]:
+        assert done.index(before) < done.index(after)
+
+
+def test_a_sub_action_the_workflow_never_admits_by_that_arm_is_refused(mdp: AssemblyMDP) -> None:
+    with pytest.raises(KeyError, match="never admits Place_C1 by YuMiL"):
+        setup_path(mdp, "Place_C1", ("YuMiL",))
+
+
+# ---- the durations table ----------------------------------------------------------------------
+
+
+def _synthetic_rows() -> list[CalibrationRow]:
+    """A row per robot (sub-action, arm) of thesis table 5.1, each with three made-up durations."""
+    return [CalibrationRow(name, agent, durations=[0.9 * mean, mean, 1.1 * mean], runs=3)
+            for (name, agent), mean in thesis_means().items() if agent != "Human"]
+
+
+@pytest.fixture
+def calibrated_table(tmp_path: Path) -> Path:
+    path = tmp_path / "calibrated.toml"
+    path.write_text(durations_toml(_synthetic_rows(), read_durations(DEFAULT_HUMAN), "made up\nfor the test"),
+                    encoding="utf-8")
+    return path
+
+
+def test_durations_toml_reads_back_with_the_simulated_means_and_the_human_rows(calibrated_table: Path) -> None:
+    table = read_durations(calibrated_table)
+    human = read_durations(DEFAULT_HUMAN)
+    for row in _synthetic_rows():
+        duration = table.entries[(row.sub_action, row.agent)]
+        assert duration.mean == pytest.approx(row.mean, abs=1e-4)
+        assert duration.var == pytest.approx(np.var(row.durations, ddof=1), abs=1e-6)
+    for key, duration in human.entries.items():
+        assert table.entries[key] == duration
+    assert calibrated_table.read_text(encoding="utf-8").startswith("# made up\n# for the test\n")
+
+
+def test_the_calibrated_table_drives_the_mdp_and_plan(calibrated_table: Path, mdp: AssemblyMDP,
+                                                      capsys: pytest.CaptureFixture[str]) -> None:
+    rewards = reward_model(mdp, read_durations(calibrated_table))
+    assert np.all(rewards.expected_duration[rewards.expected_duration > 0] > 0.5)
+    assert main(["plan", str(DEFAULT_WORKFLOW), "--durations", str(calibrated_table)]) == 0
+    assert "Place_inBox" in capsys.readouterr().out
+
+
+# ---- yumi-cell calibrate ----------------------------------------------------------------------
+
+
+def test_calibrate_json_lists_each_row_with_its_statistics(place_c1_skills: Path,
+                                                           tmp_path: Path,
+                                                           capsys: pytest.CaptureFixture[str]) -> None:
+    out = tmp_path / "durations.toml"
+    output = calibrate_json(capsys, "--skills", str(place_c1_skills), "--out", str(out))
+    assert set(output) == {"rows", "sim_time", "wall_time", "out"}
+    [row] = output["rows"]
+    assert set(row) == ROW_KEYS
+    assert (row["sub_action"], row["agent"], row["runs"], row["successes"]) == ("Place_C1", "YuMiR", 1, 1)
+    assert row["failures"] == [] and row["var"] == 0.0
+    assert row["thesis_mean"] == thesis_means()[("Place_C1", "YuMiR")]
+    assert 0.5 * row["thesis_mean"] <= row["mean"] <= 3 * row["thesis_mean"]
+    # The run's simulated time holds the sub-action and the settling before it.
+    assert row["mean"] <= output["sim_time"] and output["wall_time"] > 0
+    assert output["out"] == str(out)
+    assert read_durations(out).entries[("Place_C1", "YuMiR")].mean == pytest.approx(row["mean"], abs=1e-4)
+
+
+def test_calibrate_with_the_same_seed_and_perturbation_gives_the_same_numbers(
+        place_c1_skills: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    options = ("--skills", str(place_c1_skills), "--seed", "7", "--perturb", "3", "10")
+    first, second = (calibrate_json(capsys, *options) for _ in range(2))
+    assert first["rows"] == second["rows"] and first["sim_time"] == second["sim_time"]
+    unperturbed = calibrate_json(capsys, "--skills", str(place_c1_skills))
+    # The perturbation does move the pieces: the run differs.
+    assert unperturbed["rows"][0]["mean"] != first["rows"][0]["mean"]
+
+
+def test_calibrate_rrd_records_the_moving_pieces(place_c1_skills: Path, tmp_path: Path,
+                                                  capsys: pytest.CaptureFixture[str]) -> None:
+    recording = tmp_path / "calibration.rrd"
+    assert main(["calibrate", "--cells", "1", "--skills", str(place_c1_skills), "--rrd", str(recording)]) == 0
+    assert f"recording written to {recording}" in capsys.readouterr().out
+    translations: dict[str, list] = {}
+    for chunk in rr.chunk.RrdReader(recording).stream():
+        batch = chunk.to_record_batch()
+        if "Transform3D:translation" in batch.schema.names:
+            for value in batch.column("Transform3D:translation").to_pylist():
+                if value:
+                    translations.setdefault(chunk.entity_path, []).append(value[0])
+    small_cap = np.array(translations["/cell/small_caps_1_small_cap"])
+    # Logged over time: from its pocket, lifted over the support, set on its seat.
+    assert len(small_cap) > 10
+    assert small_cap[:, 2].max() - small_cap[0, 2] >= 0.1
+    assert np.linalg.norm(small_cap[-1, :2] - small_cap[0, :2]) > 0.05

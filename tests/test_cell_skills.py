@@ -1,0 +1,358 @@
+"""The robot's skills in the simulated cell: each primitive on its own, each robot sub-action of the
+shaker in cell 1 and cell 6, and the failures a run reports with their cause (cell/skills.py,
+cell/executor.py, cell/subactions.py)."""
+
+import dataclasses
+from collections.abc import Callable
+from pathlib import Path
+
+import mujoco
+import numpy as np
+import pytest
+
+from cell.calibration import DEFAULT_WORKFLOW, RunTask, run_task, setup_path, thesis_means
+from cell.executor import Execution, execute_step
+from cell.layout import load_layout
+from cell.simulation import CellSim
+from cell.skills import CAUSES, ArmSkills, Skill, SkillFailure
+from cell.subactions import SkillBook, SkillsError, SubAction, load_skills
+from twin.mdp import AssemblyMDP, compile_workflow
+
+HUMAN = "Human"
+HUMAN_SECONDS = 0.8  # the human's setup is not timed: fast
+PRODUCT = 1
+LIFTED_M = 0.1
+# A finished thread: the executor's own threshold is lower; the human turns it to 99 %.
+THREAD_HOME = 0.98
+THREAD_SUCCESS = 0.95
+# Simulated durations must stay within these factors of thesis table 5.1 (RobotStudio's).
+DURATION_FACTORS = (0.5, 3.0)
+# An empty corner of the table, far out of the right arm's reach.
+FAR_CORNER = np.array([0.80, -0.80])
+TABLE_TOP_Z = 0.75  # assets/cell/layout.toml [table] top_height
+
+
+@pytest.fixture(scope="module")
+def cell() -> CellSim:
+    return CellSim(load_layout())
+
+
+@pytest.fixture(scope="module")
+def book() -> SkillBook:
+    return load_skills()
+
+
+@pytest.fixture(scope="module")
+def mdp() -> AssemblyMDP:
+    return compile_workflow(DEFAULT_WORKFLOW)
+
+
+@pytest.fixture(autouse=True)
+def fresh_cell(cell: CellSim) -> CellSim:
+    cell.reset()
+    return cell
+
+
+def drive(cell: CellSim, skill: Skill, max_seconds: float = 20.0,
+          watch: Callable[[], None] | None = None) -> None:
+    """Run one primitive to its end, one physics step per command, at most `max_seconds` simulated."""
+    for _ in range(int(max_seconds / cell.model.opt.timestep)):
+        try:
+            next(skill)
+        except StopIteration:
+            return
+        cell.step()
+        if watch is not None:
+            watch()
+    raise AssertionError(f"the primitive was still running after {max_seconds} s")
+
+
+def settle(cell: CellSim, seconds: float = 0.3) -> None:
+    for _ in range(int(seconds / cell.model.opt.timestep)):
+        for arm in cell.arms.values():
+            arm.hold(cell.data)
+        cell.step()
+
+
+def put_piece(cell: CellSim, body: int, position: np.ndarray, rotation: np.ndarray = np.eye(3)) -> None:
+    """Set a free piece at a pose, at rest."""
+    joint = cell.model.body_jntadr[body]
+    address, dof = cell.model.jnt_qposadr[joint], cell.model.jnt_dofadr[joint]
+    quaternion = np.zeros(4)
+    mujoco.mju_mat2Quat(quaternion, rotation.flatten())
+    cell.data.qpos[address:address + 7] = [*position, *quaternion]
+    cell.data.qvel[dof:dof + 6] = 0.0
+    mujoco.mj_forward(cell.model, cell.data)
+
+
+def human_does(cell: CellSim, book: SkillBook, *names: str) -> None:
+    for name in names:
+        [execution] = execute_step(cell, book, {HUMAN: name}, PRODUCT, {HUMAN: HUMAN_SECONDS})
+        assert execution.ok, f"setup {name}: {execution.cause}: {execution.detail}"
+
+
+def skills_of(cell: CellSim, agent: str, *pieces: str) -> ArmSkills:
+    side = {"YuMiR": "right", "YuMiL": "left"}[agent]
+    handled = tuple(cell.piece_body(p, PRODUCT, agent) for p in pieces)
+    return ArmSkills(cell, cell.arms[side], PRODUCT, agent, handled)
+
+
+# ---- primitives ------------------------------------------------------------------------------
+
+
+def test_vacuum_pick_lifts_the_vortex_with_the_pad(cell: CellSim) -> None:
+    skills = skills_of(cell, "YuMiR", "vortex")
+    vortex, pad = skills.piece("vortex"), skills.arm.vacuum_site
+    start = cell.data.xpos[vortex].copy()
+    drive(cell, skills.vacuum_pick("vortex"))
+    assert cell.data.xpos[vortex, 2] - start[2] >= LIFTED_M
+    # Held under the pad, centred on it.
+    assert np.linalg.norm((cell.data.site_xpos[pad] - cell.data.xpos[vortex])[:2]) < 0.003
+    assert cell.data.ctrl[skills.arm.vacuum_actuator] == 1.0
+
+
+def test_place_sets_the_vortex_on_a_seat_and_lets_go(cell: CellSim) -> None:
+    skills = skills_of(cell, "YuMiR", "vortex")
+    vortex = skills.piece("vortex")
+    drive(cell, skills.vacuum_pick("vortex"))
+    drive(cell, skills.place("vortex", "caps_support.small_cap_seat"))
+    settle(cell)
+    seat, _ = cell.frame("caps_support.small_cap_seat", PRODUCT)
+    assert np.linalg.norm(cell.data.xpos[vortex] - seat) * 1e3 < 3.0
+    assert cell.data.ctrl[skills.arm.vacuum_actuator] == 0.0
+    assert skills.held is None and cell.at_rest(vortex)
+
+
+def test_finger_pick_lifts_the_small_cap_between_the_fingers(cell: CellSim) -> None:
+    skills = skills_of(cell, "YuMiR", "small_cap")
+    cap = skills.piece("small_cap")
+    start_z = cell.data.xpos[cap, 2]
+    drive(cell, skills.finger_pick("small_cap"))
+    assert cell.data.xpos[cap, 2] - start_z >= LIFTED_M
+    assert cell.touching(set(skills.arm.finger_geoms), cap)
+
+
+def test_press_reaches_its_force_and_snaps_the_filter_into_the_large_cap(cell: CellSim, book: SkillBook) -> None:
+    human_does(cell, book, "Place_C2")
+    filter_, large_cap = (cell.piece_body(p, PRODUCT, "YuMiL") for p in ("filter", "large_cap"))
+    cup, cup_rotation = cell.frame("large_cap.cup", PRODUCT)
+    put_piece(cell, filter_, cup + cup_rotation[:, 2] * 0.002, cup_rotation)
+    settle(cell)
+    assert not cell.assembly.is_attached(filter_, large_cap)
+    skills = skills_of(cell, "YuMiL", "filter")
+    peak = [0.0]
+
+    def watch() -> None:
+        peak[0] = max(peak[0], cell.contact_force(skills.arm.bodies))
+
+    drive(cell, skills.press("filter.top", 20.0, ["filter", "large_cap"], tool="vacuum"), watch=watch)
+    assert peak[0] >= 0.9 * 20.0
+    assert cell.assembly.is_attached(filter_, large_cap)
+
+
+def _wip_before_screw_c1(cell: CellSim, book: SkillBook, mdp: AssemblyMDP) -> None:
+    for step in setup_path(mdp, "Screw_C1", ("YuMiR", "YuMiL")):
+        human_does(cell, book, *step)
+
+
+def test_the_human_screws_the_small_cap_to_the_thread_end(cell: CellSim, book: SkillBook, mdp: AssemblyMDP) -> None:
+    _wip_before_screw_c1(cell, book, mdp)
+    carrier = cell.thread_name("large_cap.spout", PRODUCT)
+    assert cell.assembly.thread_progress(carrier, cell.data) < 0.5
+    human_does(cell, book, "Screw_C1")
+    assert cell.assembly.thread_progress(carrier, cell.data) >= THREAD_HOME
+    assert cell.assembly.is_attached(cell.piece_body("small_cap", PRODUCT), cell.piece_body("large_cap", PRODUCT))
+
+
+@pytest.mark.xfail(strict=True, raises=SkillFailure,
+                   reason="after the first wrist stroke the released small cap goes on screwing itself in "
+                          "(progress 0.08 -> 1.06 while the wrist turns back), so the regrasp closes on air: "
+                          "'grasp missed: fingers closed without touching small_caps_1_small_cap'")
+def test_the_robot_screws_the_small_cap_to_the_thread_end(cell: CellSim, book: SkillBook, mdp: AssemblyMDP) -> None:
+    _wip_before_screw_c1(cell, book, mdp)
+    # Only the first half of Screw_C1 by the human: the large cap turned over on its seat, spout up.
+    turned_over = SubAction("Turn_C2", book.sub_action("Screw_C1").results[:1])
+    human_does(cell, dataclasses.replace(book, sub_actions={**book.sub_actions, "Turn_C2": turned_over}), "Turn_C2")
+    settle(cell)
+    skills = skills_of(cell, "YuMiR", "small_cap", "large_cap")
+    drive(cell, skills.finger_pick("small_cap"))
+    drive(cell, skills.screw("small_cap", "large_cap.spout"), max_seconds=30.0)
+    assert cell.assembly.thread_progress(cell.thread_name("large_cap.spout", PRODUCT), cell.data) >= THREAD_HOME
+
+
+# ---- every robot sub-action in cell 1 and cell 6 -----------------------------------------------
+
+# Observed now (another engineer is fixing them); strict: a fixed one turns its test red until unmarked.
+FAILING = {
+    "Press_Glass": "cell 1: grasp missed (glasses_1_glass did not follow the side vacuum pick's lift); cells 2-6: "
+                   "collision (no clear move to the goal, gripper_l - glasses_5_glass)",
+    "Screw_C1": "collision: YuMiL: no clear move to the goal (gripper_l_finger_l - glasses_4_glass_geom_12); "
+                "earlier: YuMiR timed out waiting 30 s for large_cap.floor",
+}
+TOO_FAST = {
+    "Place_C2": "3.7 s (cell 1) and 3.9 s (cell 6) against thesis 9.81 s: 0.38-0.40 of it",
+}
+CELLS = (1, 6)
+ROBOT_RUNS = load_skills().robot_runs()
+
+
+def _params(known: dict[str, str]) -> list:
+    return [pytest.param(name, agents, product, id=f"{name}-cell{product}",
+                         marks=[pytest.mark.xfail(strict=True, reason=known[name])] if name in known else [])
+            for name, agents in ROBOT_RUNS for product in CELLS]
+
+
+@dataclasses.dataclass
+class Outcome:
+    executions: list[Execution]
+    problems: list[str]  # result checks that do not hold, checked here from the simulated state
+
+
+@pytest.fixture(scope="module")
+def outcomes() -> dict:
+    return {}
+
+
+def _result_problems(cell: CellSim, book: SkillBook, sub_action: SubAction, product: int, agent: str) -> list[str]:
+    """The sub-action's results, checked from the simulated state independently of the executor."""
+    problems = []
+    for result in sub_action.results:
+        body = cell.piece_body(result.piece, product, agent)
+        if result.at is not None:
+            position, rotation = cell.frame(result.at, product, agent)
+            error_mm = np.linalg.norm(cell.data.xpos[body] - position - result.height * rotation[:, 2]) * 1e3
+            if error_mm > (result.position_mm or book.position_tolerance_mm):
+                problems.append(f"{result.piece} {error_mm:.1f} mm from {result.at}")
+        if result.attached_to is not None and not cell.assembly.is_attached(
+                body, cell.piece_body(result.attached_to, product, agent)):
+            problems.append(f"{result.piece} not attached to {result.attached_to}")
+        if result.screwed_on is not None:
+            progress = cell.assembly.thread_progress(cell.thread_name(result.screwed_on, product), cell.data)
+            if progress < THREAD_SUCCESS:
+                problems.append(f"{result.piece} screwed {progress:.0%}")
+    return problems
+
+
+def _outcome(outcomes: dict, cell: CellSim, book: SkillBook, mdp: AssemblyMDP, name: str,
+             agents: tuple[str, ...], product: int) -> Outcome:
+    """One run per sub-action and cell, shared by the tests that look at it."""
+    key = (name, agents, product)
+    if key not in outcomes:
+        result = run_task(cell, book, RunTask(name, agents, product, 0, setup_path(mdp, name, agents), 0.0, 0.0, 0))
+        outcomes[key] = Outcome(result.executions,
+                                _result_problems(cell, book, book.sub_action(name), product, agents[0]))
+    return outcomes[key]
+
+
+@pytest.mark.parametrize(("name", "agents", "product"), _params(FAILING))
+def test_each_robot_sub_action_succeeds_in_cells_1_and_6(outcomes: dict, cell: CellSim, book: SkillBook,
+                                                          mdp: AssemblyMDP, name: str, agents: tuple[str, ...],
+                                                          product: int) -> None:
+    outcome = _outcome(outcomes, cell, book, mdp, name, agents, product)
+    assert [(e.agent, e.ok, e.cause, e.detail) for e in outcome.executions] == \
+        [(agent, True, None, None) for agent in agents]
+    assert outcome.problems == []
+
+
+@pytest.mark.parametrize(("name", "agents", "product"), _params({**FAILING, **TOO_FAST}))
+def test_each_robot_sub_action_takes_about_the_thesis_time(outcomes: dict, cell: CellSim, book: SkillBook,
+                                                            mdp: AssemblyMDP, name: str, agents: tuple[str, ...],
+                                                            product: int) -> None:
+    outcome = _outcome(outcomes, cell, book, mdp, name, agents, product)
+    thesis = thesis_means()
+    low, high = DURATION_FACTORS
+    for execution in outcome.executions:
+        assert execution.ok, f"{execution.cause}: {execution.detail}"
+        reference = thesis[(name, execution.agent)]
+        assert low * reference <= execution.duration <= high * reference, \
+            f"{execution.agent}: {execution.duration:.2f} s against the thesis' {reference} s"
+
+
+# ---- failures and their causes -------------------------------------------------------------------
+
+
+@pytest.fixture(scope="module")
+def missing_small_cap(cell: CellSim, book: SkillBook) -> tuple[Execution, str]:
+    """Place_C1 with product 1's small cap taken out of its pocket to a far corner of the table."""
+    cell.reset()
+    cap = cell.piece_body("small_cap", PRODUCT, "YuMiR")
+    put_piece(cell, cap, np.array([*FAR_CORNER, 0.751]))
+    settle(cell)
+    # The precondition: it lies at rest on the table top, touching nothing else.
+    table = cell.model.geom("table_top").bodyid[0]
+    assert abs(cell.data.xpos[cap, 2] - TABLE_TOP_Z) < 0.002 and cell.at_rest(cap)
+    assert {other for _, other in cell.contacts_with(frozenset({cap}))} <= {table}
+    [execution] = execute_step(cell, book, {"YuMiR": "Place_C1"}, PRODUCT)
+    return execution, cell.model.body(cap).name
+
+
+def test_a_missing_piece_fails_the_sub_action_with_its_cause(missing_small_cap: tuple[Execution, str]) -> None:
+    execution, _ = missing_small_cap
+    assert not execution.ok and (execution.sub_action, execution.product) == ("Place_C1", PRODUCT)
+    # Place_C1 picks the small cap `from` its warehouse cell: it is not there.
+    assert execution.cause == "missing piece"
+
+
+def test_a_missing_piece_failure_names_the_piece(missing_small_cap: tuple[Execution, str]) -> None:
+    execution, piece = missing_small_cap
+    assert piece in execution.detail
+
+
+UNREACHABLE_PLACE = """
+[Place_C1]
+result = [{ piece = "small_cap", at = "box.floor" }]
+
+[Place_C1.YuMiR]
+steps = [
+  { do = "finger_pick", piece = "small_cap" },
+  # The box is on the left arm's side of the cell.
+  { do = "place", piece = "small_cap", at = "box.floor" },
+]
+"""
+
+
+def test_an_unreachable_target_fails_with_cause_ik(cell: CellSim, tmp_path: Path) -> None:
+    path = tmp_path / "unreachable.toml"
+    path.write_text(UNREACHABLE_PLACE, encoding="utf-8")
+    cap = cell.piece_body("small_cap", PRODUCT, "YuMiR")
+    start_z = cell.data.xpos[cap, 2]
+    [execution] = execute_step(cell, load_skills(path), {"YuMiR": "Place_C1"}, PRODUCT)
+    assert (execution.ok, execution.cause) == (False, "ik")
+    assert "right arm" in execution.detail and "no IK solution" in execution.detail
+    # It failed at the place, with the cap picked up, not at the pick.
+    assert cell.data.xpos[cap, 2] - start_z >= LIFTED_M
+
+
+def test_an_obstacle_on_the_seat_fails_with_cause_collision(cell: CellSim, book: SkillBook) -> None:
+    obstacle = cell.piece_body("vortex", 2)
+    seat, _ = cell.frame("caps_support.small_cap_seat", PRODUCT)
+    put_piece(cell, obstacle, seat + [0.0, 0.0, 0.002])
+    settle(cell)
+    [execution] = execute_step(cell, book, {"YuMiR": "Place_C1"}, PRODUCT)
+    assert (execution.ok, execution.cause) == (False, "collision")
+    assert cell.model.body(obstacle).name in execution.detail
+
+
+# ---- the skills file's user errors ---------------------------------------------------------------
+
+PLACE_C1_RESULT = '[Place_C1]\nresult = [{ piece = "small_cap", at = "caps_support.small_cap_seat" }]\n'
+
+
+@pytest.mark.parametrize(("steps_table", "message", "element"), [
+    ('[Place_C1.YuMiR]\nsteps = [{ do = "teleport", piece = "small_cap" }]\n',
+     "unknown primitive 'teleport'", "[Place_C1.YuMiR] step 1"),
+    ('[Place_C1.YuMiR]\nsteps = [{ do = "finger_pick" }]\n',
+     "missing key 'piece'", "[Place_C1.YuMiR] step 1 finger_pick"),
+    ('[Place_C1.YuMiX]\nsteps = [{ do = "finger_pick", piece = "small_cap" }]\n',
+     "unknown key 'YuMiX'", "[Place_C1]"),
+    ('[Place_C1.YuMiR]\nsteps = [{ do = "finger_pick", piece = "small_cap", grasp_height = "low" }]\n',
+     "'grasp_height' must be a finite number", "[Place_C1.YuMiR] step 1 finger_pick"),
+], ids=["unknown-primitive", "missing-key", "unknown-arm", "not-a-number"])
+def test_a_malformed_skills_file_names_the_file_and_the_sub_action(tmp_path: Path, steps_table: str, message: str,
+                                                                   element: str) -> None:
+    path = tmp_path / "broken.toml"
+    path.write_text(PLACE_C1_RESULT + "\n" + steps_table, encoding="utf-8")
+    with pytest.raises(SkillsError) as error:
+        load_skills(path)
+    assert str(error.value).startswith(f"{path}: {element}: ")
+    assert message in str(error.value)
