@@ -11,16 +11,7 @@ import mujoco
 import numpy as np
 
 from cell.motion import arm_actuators, servo_lead
-from cell.reach import SIDE, arm_joint_names, vacuum_stroke_joint
-
-def subtree_bodies(model: mujoco.MjModel, root: int) -> set[int]:
-    """The body `root` and every body below it."""
-    bodies = {root}
-    for body in range(root + 1, model.nbody):
-        if model.body_parentid[body] in bodies:
-            bodies.add(body)
-    return bodies
-
+from cell.reach import SIDE, arm_joint_names, subtree_bodies, vacuum_stroke_joint
 
 @dataclass
 class Arm:
@@ -63,7 +54,7 @@ class Arm:
             stroke_actuator=model.actuator(f"vacuum_{s}_stroke").id,
             stroke_qpos_adr=int(model.jnt_qposadr[model.joint(vacuum_stroke_joint(side)).id]),
             tcp_site=model.site(f"tcp_{s}").id, vacuum_site=model.site(f"vacuum_{s}").id,
-            bodies=frozenset(subtree_bodies(model, model.body(f"yumi_link_1_{s}").id)),
+            bodies=frozenset(subtree_bodies(model, f"yumi_link_1_{s}")),
             q_ref=np.zeros(len(joints)),
         )
 

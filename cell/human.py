@@ -37,7 +37,6 @@ class HumanHand:
         self.cell, self.model, self.data = cell, cell.model, cell.data
         self.mocap = int(self.model.body_mocapid[self.model.body(HUMAN_HAND_BODY).id])
         self.weld = self.model.equality(HUMAN_GRIP_WELD).id
-        self.hand_body = self.model.body(HUMAN_HAND_BODY).id
 
     def _carry(self, body: int, goal: np.ndarray, goal_rotation: np.ndarray, seconds: float,
                set_down: bool = True) -> Skill:

@@ -148,7 +148,8 @@ def tcp_frame_task(arm: str, position: np.ndarray, rotation: np.ndarray, site: s
     return task
 
 
-def _subtree_bodies(model: mujoco.MjModel, root: str) -> set[int]:
+def subtree_bodies(model: mujoco.MjModel, root: str) -> set[int]:
+    """The body named `root` and every body below it."""
     root_id = model.body(root).id
     bodies = {root_id}
     for body in range(root_id + 1, model.nbody):
@@ -169,7 +170,7 @@ class ReachSolver:
         self.sim_model = compile_scene(layout, free_pieces=True)
         self.sim_data = mujoco.MjData(self.sim_model)
         self.home_key = self.sim_model.key("home").id
-        self.robot_bodies = _subtree_bodies(self.sim_model, "yumi_body")
+        self.robot_bodies = subtree_bodies(self.sim_model, "yumi_body")
         self.configuration = mink.Configuration(self.ik_model)
         self.configuration_limit = mink.ConfigurationLimit(self.ik_model, min_distance_from_limits=LIMIT_MARGIN_RAD)
 
@@ -177,7 +178,7 @@ class ReachSolver:
         return [model.joint(name).id for name in arm_joint_names(arm)]
 
     def _arm_bodies(self, model: mujoco.MjModel, arm: str) -> set[int]:
-        return _subtree_bodies(model, f"yumi_link_1_{SIDE[arm]}")
+        return subtree_bodies(model, f"yumi_link_1_{SIDE[arm]}")
 
     def _collision_limit(self, target: ReachTarget) -> mink.CollisionAvoidanceLimit:
         model = self.ik_model

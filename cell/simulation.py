@@ -8,11 +8,11 @@ import mujoco
 import numpy as np
 
 from cell.agents import AGENT_ARMS, HUMAN
-from cell.arm import Arm, subtree_bodies
+from cell.arm import Arm
 from cell.assembly import Assembly
 from cell.layout import Layout, PiecePlacement
 from cell.motion import ArmIK, arm_limits
-from cell.reach import SIDE
+from cell.reach import SIDE, subtree_bodies
 from cell.recorder import PoseRecorder
 from cell.scene import build_scene_spec
 
@@ -35,11 +35,11 @@ class CellSim:
         self.assembly = Assembly(self.model)
         self.recorder: PoseRecorder | None = None
         self._home = self.model.key("home").id
-        self.robot_bodies = frozenset(subtree_bodies(self.model, self.model.body("yumi_body").id))
+        self.robot_bodies = frozenset(subtree_bodies(self.model, "yumi_body"))
         # Obstacles of a planned arm motion: everything fixed to the world (the cell, the robot's
         # body), the hand press's moving parts, and the robot's arms.
         self._obstacle = (self.model.body_weldid == 0)
-        for body in self.robot_bodies | subtree_bodies(self.model, self.model.body("hand_press").id):
+        for body in self.robot_bodies | subtree_bodies(self.model, "hand_press"):
             self._obstacle[body] = True
         # Planned moves are checked on a copy of the model whose robot geoms reach CLEARANCE_MARGIN
         # further: a path is clear with room to spare for tracking errors.

@@ -13,7 +13,6 @@ press force from MuJoCo's contact forces (an admittance law, physics.md).
 from collections.abc import Generator
 from dataclasses import dataclass
 
-import mujoco
 import numpy as np
 
 from cell.agents import AGENT_ARMS

@@ -14,7 +14,7 @@ from cell.calibration import DEFAULT_WORKFLOW, RunTask, run_task, setup_path, th
 from cell.executor import Execution, execute_step
 from cell.layout import load_layout
 from cell.simulation import CellSim
-from cell.skills import CAUSES, ArmSkills, Skill, SkillFailure
+from cell.skills import ArmSkills, Skill, SkillFailure
 from cell.subactions import SkillBook, SkillsError, SubAction, load_skills
 from twin.mdp import AssemblyMDP, compile_workflow
 

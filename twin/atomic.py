@@ -5,7 +5,6 @@ Every command with outputs checks them with `validate_output` before its work an
 through `atomic_outputs`.
 """
 
-import errno
 import os
 import tempfile
 from collections.abc import Iterator, Sequence
