@@ -4,6 +4,7 @@ MuJoCo, mink and rerun are imported inside the handlers, so that other sub-comma
 """
 
 import argparse
+import sys
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -171,6 +172,13 @@ def run_calibrate(args: argparse.Namespace) -> int:
         header = (f"Robot durations simulated by `yumi-cell calibrate` in cells {','.join(map(str, cells))}, "
                   f"{args.runs_per_cell} run(s) each, perturbation {mm} mm {deg} deg, seed {args.seed}.\n"
                   f"Human rows from {args.human or DEFAULT_HUMAN}.")
+        unmeasured = [f"{r.sub_action} ({r.agent})" for r in rows if r.mean is None]
+        if args.out is not None and unmeasured:
+            # A table without these rows is one `plan` refuses: better none than an unusable one.
+            print(f"yumi-cell calibrate: not writing {args.out}: no successful run of {', '.join(unmeasured)}",
+                  file=sys.stderr)
+            outputs.remove(args.out)
+            args.out = None
         with atomic_outputs(outputs, inputs) as pending:
             for path, output in zip(outputs, pending):
                 if path is args.out:

@@ -158,3 +158,15 @@ def test_calibrate_rrd_records_the_moving_pieces(place_c1_skills: Path, tmp_path
     assert len(small_cap) > 10
     assert small_cap[:, 2].max() - small_cap[0, 2] >= 0.1
     assert np.linalg.norm(small_cap[-1, :2] - small_cap[0, :2]) > 0.05
+
+
+def test_a_calibration_with_an_unmeasured_row_writes_no_table(tmp_path: Path,
+                                                              capsys: pytest.CaptureFixture[str]) -> None:
+    # The right arm cannot reach the box: Place_C1 fails, so there is no robot duration for it.
+    skills = tmp_path / "unreachable.toml"
+    skills.write_text(PLACE_C1_ONLY.replace('at = "caps_support.small_cap_seat" },\n]', 'at = "box.floor" },\n]'),
+                      encoding="utf-8")
+    out = tmp_path / "durations.toml"
+    code = main(["calibrate", "--cells", "1", "--skills", str(skills), "--out", str(out)])
+    assert code == 1 and not out.exists()
+    assert f"not writing {out}: no successful run of Place_C1 (YuMiR)" in capsys.readouterr().err
