@@ -157,7 +157,9 @@ class Assembly:
                 self._leashes.append((tendon, int(small), int(large)))
         # Body pairs whose contact force matters, as keys low * nbody + high, for a fast filter.
         pairs = [(c, p) for _, c, p, _ in self._snaps] + [(s, l) for _, s, l in self._leashes]
-        self._watched_keys = np.array(sorted({min(a, b) * model.nbody + max(a, b) for a, b in pairs}))
+        self._watched = np.zeros((model.nbody, model.nbody), dtype=bool)
+        for a, b in pairs:
+            self._watched[a, b] = self._watched[b, a] = True
         self._links: list[tuple[int, int]] = []
         self._snaps_by_pair: dict[tuple[int, int], list[tuple[int, int, int, float]]] = {}
         for snap in self._snaps:
@@ -257,10 +259,10 @@ class Assembly:
     def _contact_forces(self, data: mujoco.MjData) -> dict[tuple[int, int], float]:
         """Total normal contact force per watched pair of bodies (lower id first)."""
         forces: dict[tuple[int, int], float] = {}
-        if not data.ncon or not len(self._watched_keys):
+        if not data.ncon:
             return forces
         bodies = np.sort(self.model.geom_bodyid[data.contact.geom[:data.ncon]], axis=1)
-        watched = np.flatnonzero(np.isin(bodies[:, 0] * self.model.nbody + bodies[:, 1], self._watched_keys))
+        watched = np.flatnonzero(self._watched[bodies[:, 0], bodies[:, 1]])
         wrench = np.zeros(6)
         for index in watched:
             mujoco.mj_contactForce(self.model, data, int(index), wrench)

@@ -36,7 +36,7 @@ POSTURE_COST = 1e-3
 MAX_POSITION_ERROR_M = 1e-3
 MAX_ORIENTATION_ERROR_RAD = np.radians(1.0)
 # Waypoint spacing along a line, and the shortest line (a pure reorientation is a joint move).
-LINE_STEP_M = 0.002
+LINE_STEP_M = 0.005
 MIN_LINE_LENGTH_M = 1e-3
 # The curvature term q''·ṡ² of a joint's acceleration along a path may use this share of its limit.
 CURVATURE_SHARE = 0.5

@@ -47,6 +47,7 @@ class CellSim:
         robot_geoms = np.isin(self.model.geom_bodyid, list(self.robot_bodies))
         self._check_model.geom_margin[robot_geoms] = PLANNING_CLEARANCE
         self._scratch = mujoco.MjData(self._check_model)
+        self._masks: dict[frozenset[int], np.ndarray] = {}
         self._pieces = {self.model.body(p.body).id for p in self.layout.piece_placements()}
         # The piece in each hand (set by the arms' skills), for the hand-offs of bimanual sub-actions.
         self.holding: dict[str, int | None] = {}
@@ -84,7 +85,7 @@ class CellSim:
             if not len(geoms):
                 continue
             bodies = model.geom_bodyid[geoms]
-            mine = np.isin(bodies, list(arm.bodies))
+            mine = self._mask(arm.bodies)[bodies]
             fixed = obstacle[bodies] & ~mine
             hits = np.flatnonzero((mine[:, 0] & fixed[:, 1]) | (mine[:, 1] & fixed[:, 0]))
             if len(hits):
@@ -182,6 +183,17 @@ class CellSim:
 
     # ---- contacts ------------------------------------------------------------------------------
 
+    def _mask(self, bodies: frozenset[int] | set[int]) -> np.ndarray:
+        """A boolean per body of the model, true for `bodies` (the arms' masks are kept)."""
+        key = frozenset(bodies)
+        mask = self._masks.get(key)
+        if mask is None:
+            mask = np.zeros(self.model.nbody, dtype=bool)
+            mask[list(key)] = True
+            if len(self._masks) < 64:
+                self._masks[key] = mask
+        return mask
+
     def _solver_contacts(self) -> np.ndarray:
         return np.flatnonzero(self.data.contact.exclude[:self.data.ncon] == 0)
 
@@ -196,8 +208,8 @@ class CellSim:
         pairs, indices = self._contact_bodies(), self._solver_contacts()
         if not len(pairs):
             return 0.0
-        mine = np.isin(pairs, list(bodies))
-        other = ~mine if others is None else np.isin(pairs, list(others))
+        mine = self._mask(bodies)[pairs]
+        other = ~mine if others is None else self._mask(others)[pairs]
         hits = indices[(mine[:, 0] & other[:, 1]) | (mine[:, 1] & other[:, 0])]
         wrench = np.zeros(6)
         total = 0.0
@@ -225,7 +237,7 @@ class CellSim:
         pairs = self._contact_bodies()
         if not len(pairs):
             return set()
-        mine = np.isin(pairs, list(bodies))
+        mine = self._mask(bodies)[pairs]
         first, second = mine[:, 0] & ~mine[:, 1], mine[:, 1] & ~mine[:, 0]
         return ({(int(a), int(b)) for a, b in pairs[first]}
                 | {(int(b), int(a)) for a, b in pairs[second]})
