@@ -16,8 +16,9 @@ from cell.reach import SIDE, subtree_bodies
 from cell.recorder import PoseRecorder
 from cell.scene import build_scene_spec
 
-# Room a planned arm move keeps to everything it must not touch (m).
+# Room a planned arm move keeps to everything it must not touch (m), and the most any check asks.
 PLANNING_CLEARANCE = 0.005
+MAX_CHECKED_CLEARANCE = 0.03
 
 
 
@@ -45,7 +46,7 @@ class CellSim:
         # further: a path is clear with room to spare for tracking errors.
         self._check_model = copy.deepcopy(self.model)
         robot_geoms = np.isin(self.model.geom_bodyid, list(self.robot_bodies))
-        self._check_model.geom_margin[robot_geoms] = PLANNING_CLEARANCE
+        self._check_model.geom_margin[robot_geoms] = MAX_CHECKED_CLEARANCE
         self._scratch = mujoco.MjData(self._check_model)
         self._masks: dict[frozenset[int], np.ndarray] = {}
         self._pieces = {self.model.body(p.body).id for p in self.layout.piece_placements()}
@@ -68,10 +69,11 @@ class CellSim:
             arm.q_ref = arm.q(self.data)
 
     def path_collision(self, side: str, configurations: list[np.ndarray],
-                       carried: set[int] = frozenset()) -> str | None:
+                       carried: set[int] = frozenset(), clearance: float = PLANNING_CLEARANCE) -> str | None:
         """The first contact (as `geom - geom`) of the arm, at any of the given joint positions, with
         the fixed cell, the robot (the other arm where it is now) or a piece other than the
-        `carried` ones; None when every one is clear."""
+        `carried` ones, within `clearance` (at most MAX_CHECKED_CLEARANCE); None when every one is
+        clear."""
         arm, model, scratch = self.arms[side], self._check_model, self._scratch
         obstacle = self._obstacle.copy()
         obstacle[list(self._pieces - set(carried))] = True
@@ -81,7 +83,7 @@ class CellSim:
             scratch.qpos[arm.qpos_adr] = q
             mujoco.mj_kinematics(model, scratch)
             mujoco.mj_collision(model, scratch)
-            geoms = scratch.contact.geom[:scratch.ncon][scratch.contact.dist[:scratch.ncon] < PLANNING_CLEARANCE]
+            geoms = scratch.contact.geom[:scratch.ncon][scratch.contact.dist[:scratch.ncon] < clearance]
             if not len(geoms):
                 continue
             bodies = model.geom_bodyid[geoms]

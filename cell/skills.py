@@ -51,6 +51,10 @@ STROKE_TOLERANCE = 0.0005
 STROKE_TIMEOUT = 1.0
 # A frame whose z is within 25° of world up is a top face (picked with the tool pointing down).
 FACING_UP = np.cos(np.radians(25.0))
+# How far an arm backs off along its tool after letting go where it is (m).
+RELEASE_BACKOFF = 0.02
+# Room an arm holding a piece out for the other keeps to the cell (m).
+HOLD_OUT_CLEARANCE = 0.025
 # A piece drawn out sideways is first raised this much off what it stands on.
 PULL_RAISE = 0.004
 # The press: a guarded move at its speed bound until the force passes half its target, then an
@@ -65,6 +69,8 @@ SCREW_STROKE = np.radians(150.0)
 SCREW_SPEED = 3.0  # rad/s of the wrist during a stroke
 SCREW_MAX_STROKES = 10
 DAMPING = 1e-4
+# Pull (1/s) of the null-space posture term of a twist.
+POSTURE_GAIN = 2.0
 
 
 class SkillFailure(Exception):
@@ -269,11 +275,16 @@ class ArmSkills:
         qpos[self.arm.qpos_adr] = self.arm.q_ref
         return qpos
 
-    def twist(self, site: int, linear: np.ndarray, angular: np.ndarray) -> None:
-        """Advance the reference one step along a tool twist (world frame), by damped least squares."""
+    def twist(self, site: int, linear: np.ndarray, angular: np.ndarray, posture: np.ndarray | None = None) -> None:
+        """Advance the reference one step along a tool twist (world frame), by damped least squares;
+        with `posture`, the arm's redundancy (7 joints for a 6-D twist) holds it near those joints,
+        so that the elbow does not drift over many steps."""
         jacobian = self.arm.site_jacobian(self.data, site)
         twist = np.concatenate([linear, angular])
-        qd = jacobian.T @ np.linalg.solve(jacobian @ jacobian.T + DAMPING * np.eye(6), twist)
+        pseudo_inverse = jacobian.T @ np.linalg.inv(jacobian @ jacobian.T + DAMPING * np.eye(6))
+        qd = pseudo_inverse @ twist
+        if posture is not None:
+            qd += (np.eye(len(qd)) - pseudo_inverse @ jacobian) @ (POSTURE_GAIN * (posture - self.arm.q_ref))
         self.arm.command(self.data, self.arm.q_ref + qd * self.model.opt.timestep, qd)
 
     def wait(self, seconds: float) -> Skill:
@@ -415,9 +426,10 @@ class ArmSkills:
         if lift:
             yield from self._lift_and_check(body, site)
 
-    def release(self) -> Skill:
+    def release(self, retreat: list[float] | None = None) -> Skill:
         """Set the held piece down where it is (as far as a pull raised it) and let go; back off
-        along the tool's axis."""
+        along the tool's axis, and by `retreat` (m, world frame: out of the other arm's way in a
+        hand-off) before the piece counts as free."""
         if self.held is None:
             raise SkillFailure("dropped", "nothing in the hand to release")
         site = self.arm.tcp_site if self.held.mode == "fingers" else self.arm.vacuum_site
@@ -428,12 +440,16 @@ class ArmSkills:
         else:
             self.data.ctrl[self.arm.vacuum_actuator] = 0.0
             yield from self.wait(VACUUM_SETTLE)
-        yield from self.line_to(position - [0.0, 0.0, PULL_RAISE] - rotation[:, 2] * CLEARANCE, site=site)
+            # The cup draws back from the piece before the arm moves (a hand turned over, under the
+            # piece, must not drop its elbow onto what is below).
+            yield from self._stroke(extended=False)
+        backed_off = position - [0.0, 0.0, PULL_RAISE] - rotation[:, 2] * RELEASE_BACKOFF
+        yield from self.line_to(backed_off, site=site)
+        if retreat is not None:
+            yield from self.line_to(backed_off + np.asarray(retreat, dtype=float), site=site)
         # Only now, backed off, is the piece free for the other arm (a hand-off waits on it).
         self.held = None
         self.cell.presented[self.arm.side] = None
-        if site == self.arm.vacuum_site:
-            yield from self._stroke(extended=False)
 
     def place(self, piece: str, at: str, yaw: float | None = None, release_height: float = 0.002,
               by: str | None = None, height: float = 0.0, flipped: bool = False,
@@ -540,6 +556,7 @@ class ArmSkills:
         yield from self._settle_in_hand(body)
         goal, _ = self._thread_start_tool_pose(body, carrier)
         yield from self.line_to(goal)
+        posture = self.arm.q_ref.copy()
         for _ in range(SCREW_MAX_STROKES):
             stroke_start = self.arm.q_ref.copy()
             turned = 0.0
@@ -552,7 +569,7 @@ class ArmSkills:
                 # the threaded piece round in a circle.
                 lever = self.data.site_xpos[self.arm.tcp_site] - self.data.xpos[spec.carrier]
                 self.twist(self.arm.tcp_site, axis * spec.pitch * SCREW_SPEED / (2 * np.pi) + np.cross(spin, lever),
-                           spin)
+                           spin, posture)
                 turned += SCREW_SPEED * self.model.opt.timestep
                 yield
             if not self.cell.assembly.is_engaged(carrier, self.data):
@@ -592,7 +609,9 @@ class ArmSkills:
         for turn in np.radians(np.arange(0.0, 360.0, 45.0)):
             turned = _about(frame_z, turn) @ rotation
             q = self._solve_or_none(position, turned, self.model.site(site).name)
-            if q is None or self.cell.path_collision(self.arm.side, [q], self._carried()) is not None:
+            # Held out, the arm is pushed on by the other one: it keeps more room to the cell.
+            if q is None or self.cell.path_collision(self.arm.side, [q], self._carried(),
+                                                     HOLD_OUT_CLEARANCE) is not None:
                 continue
             back = plan_joint_move(q, self.cell.home_q(self.arm.side), self.limits)
             if self.cell.path_collision(self.arm.side, _samples(back), self._carried()) is None:

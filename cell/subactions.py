@@ -20,7 +20,7 @@ DEFAULT_SKILLS = Path(__file__).resolve().parents[1] / "assets" / "skills" / "sh
 PRIMITIVES: dict[str, tuple[frozenset[str], frozenset[str]]] = {
     "finger_pick": (frozenset({"piece"}), frozenset({"grasp_height", "yaw", "offset", "lift", "from"})),
     "vacuum_pick": (frozenset({"piece"}), frozenset({"at", "offset", "pull", "lift", "from"})),
-    "release": (frozenset(), frozenset()),
+    "release": (frozenset(), frozenset({"retreat"})),
     "acc_set": (frozenset({"fraction"}), frozenset()),
     "place": (frozenset({"piece", "at"}), frozenset({"yaw", "release_height", "by", "height", "flipped",
                                                      "approach"})),
@@ -132,6 +132,11 @@ def _step(path: Path, element: str, raw: object) -> Step:
                           f"{element} {primitive}")
     # Numbers (vacuum_pick's `offset` is an (x, y) pair; its `lift` a flag).
     numeric = NUMERIC_KEYS - ({"offset", "lift"} if primitive == "vacuum_pick" else set())
+    if "retreat" in args:
+        retreat = args["retreat"]
+        if (not isinstance(retreat, list) or len(retreat) != 3
+                or any(isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) for v in retreat)):
+            raise SkillsError(path, f"'retreat' must be 3 numbers (m), got {retreat!r}", f"{element} {primitive}")
     for key in numeric & set(args):
         args[key] = _number(path, f"{element} {primitive}", key, args[key])
     for key in POSITIVE_KEYS & numeric & set(args):

@@ -182,12 +182,13 @@ def test_the_robot_screws_the_small_cap_to_the_thread_end(cell: CellSim, book: S
 
 # ---- every robot sub-action in cell 1 and cell 6 -----------------------------------------------
 
-# Observed now (another engineer is fixing them); strict: a fixed one turns its test red until unmarked.
+# Observed now (issue 8 is open on them); strict: a fixed one turns its test red until unmarked.
 FAILING = {
-    "Press_Glass": "cell 1: grasp missed (glasses_1_glass did not follow the side vacuum pick's lift); cells 2-6: "
-                   "collision (no clear move to the goal, gripper_l - glasses_5_glass)",
-    "Screw_C1": "collision: YuMiL: no clear move to the goal (gripper_l_finger_l - glasses_4_glass_geom_12); "
-                "earlier: YuMiR timed out waiting 30 s for large_cap.floor",
+    "Press_Glass": "cell 1: grasp missed (the rim regrasp after the glass is drawn out from under the ram "
+                   "slips); cells 2-6: collision (no clear move to the goal past the full glasses warehouse)",
+    "Screw_C1": "the hand-off works; the right arm's straight line down onto the seat with the cap turned over "
+                "takes 8 s near a singular pose and its retreat then touches the robot's body "
+                "(yumi_link_2_r - yumi_body)",
 }
 TOO_FAST = {
     "Place_C2": "3.7 s (cell 1) and 3.9 s (cell 6) against thesis 9.81 s: 0.38-0.40 of it",
