@@ -5,12 +5,12 @@ as a robot would attach it. Any order the workflow allows can then be executed i
 import mujoco
 import numpy as np
 
-from cell.skills import Skill
 from cell.agents import HUMAN
-from cell.poses import slerp, upright_on
-from cell.subactions import SubAction
 from cell.assembly import weld_now
+from cell.poses import slerp, upright_on
 from cell.scene import HUMAN_GRIP_WELD, HUMAN_HAND_BODY
+from cell.skills import Skill
+from cell.subactions import SubAction
 
 # The hand lifts a piece this high over everything on the way, and sets it down this far above its place.
 CARRY_HEIGHT = 0.12

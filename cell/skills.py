@@ -482,16 +482,20 @@ class ArmSkills:
         if site == self.arm.vacuum_site:
             yield from self._stroke(extended=False)
 
+    def _tool_for(self, body: int, site: int, target_p: np.ndarray,
+                  target_r: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The pose of tool `site` that brings piece `body` to a target pose, the piece sitting in the
+        hand as it does now."""
+        piece_p, piece_r = self.piece_pose(body)
+        tool_p, tool_r = self.arm.site_pose(self.data, site)
+        return target_p + target_r @ (piece_r.T @ (tool_p - piece_p)), target_r @ (piece_r.T @ tool_r)
+
     def _release_pose(self, placed: int, site: int, at: str, yaw: float | None,
                       height: float, flipped: bool = False) -> tuple[np.ndarray, np.ndarray]:
         """The tool pose that puts `placed` `height` over frame `at`, from how it sits in the hand now."""
         frame_p, frame_r = self.cell.frame(at, self.product, self.agent)
-        placed_p, placed_r = self.piece_pose(placed)
-        tool_p, tool_r = self.arm.site_pose(self.data, site)
-        tool_in_piece_p, tool_in_piece_r = placed_r.T @ (tool_p - placed_p), placed_r.T @ tool_r
-        target_r = upright_on(frame_r, placed_r, yaw, flipped)
-        target_p = frame_p + frame_r[:, 2] * height
-        return target_p + target_r @ tool_in_piece_p, target_r @ tool_in_piece_r
+        return self._tool_for(placed, site, frame_p + frame_r[:, 2] * height,
+                              upright_on(frame_r, self.piece_pose(placed)[1], yaw, flipped))
 
     def _settle_in_hand(self, body: int, timeout: float = 0.5) -> Skill:
         end = self.data.time + timeout
@@ -590,10 +594,7 @@ class ArmSkills:
 
     def _thread_start_tool_pose(self, body: int, carrier: str) -> tuple[np.ndarray, np.ndarray]:
         """The TCP pose that sets the held piece on the thread's start, from how it sits in the hand."""
-        start_p, start_r = self.cell.assembly.thread_start_pose(carrier, self.data)
-        piece_p, piece_r = self.piece_pose(body)
-        tool_p, tool_r = self.arm.site_pose(self.data, self.arm.tcp_site)
-        return start_p + start_r @ (piece_r.T @ (tool_p - piece_p)), start_r @ (piece_r.T @ tool_r)
+        return self._tool_for(body, self.arm.tcp_site, *self.cell.assembly.thread_start_pose(carrier, self.data))
 
     def present(self, piece: str, at: str, flipped: bool = False) -> Skill:
         """Hold the piece out at a frame (its origin there, upright or turned over): a hand-off."""
