@@ -11,7 +11,7 @@ from cell.agents import AGENT_ARMS, HUMAN
 from cell.human import HumanHand
 from cell.simulation import CellSim
 from cell.skills import ArmSkills, Skill, SkillFailure
-from cell.subactions import SkillBook, SubAction
+from cell.subactions import SkillBook, SkillsError, SubAction
 
 # A sub-action still running after this much simulated time has failed (cause: timeout).
 STEP_TIMEOUT = 60.0
@@ -115,7 +115,7 @@ def execute_step(cell: CellSim, book: SkillBook, assignment: dict[str, str], pro
         execution = Execution(agent, name, product, start)
         if agent in AGENT_ARMS:
             if agent not in sub_action.arms:
-                raise KeyError(f"{name} has no steps for {agent} in {book.source}")
+                raise SkillsError(book.source, f"no steps for {agent}, whom the schedule gives it", f"[{name}]")
             arm = cell.arms[AGENT_ARMS[agent]]
             handled = tuple(cell.piece_body(r.piece, product, agent) for r in sub_action.results)
             skill = ArmSkills(cell, arm, product, agent, handled).run(sub_action.arms[agent])
@@ -190,7 +190,6 @@ def _check_all(cell: CellSim, book: SkillBook, runs: dict, product: int, before:
     by_sub_action: dict[str, list[Execution]] = {}
     for execution, _ in runs.values():
         by_sub_action.setdefault(execution.sub_action, []).append(execution)
-    others_before = dict(before)
     for name, executions in by_sub_action.items():
         if any(not e.ok for e in executions):
             failed = next(e for e in executions if not e.ok)
@@ -205,7 +204,7 @@ def _check_all(cell: CellSim, book: SkillBook, runs: dict, product: int, before:
                 for r in sub.results:
                     handled |= cell.assembly.group(cell.piece_body(r.piece, product, other_runs[0].agent))
         problem = check_results(cell, book, book.sub_action(name), product, executions[0].agent,
-                                {b: p for b, p in others_before.items() if b not in handled})
+                                {b: p for b, p in before.items() if b not in handled})
         if problem is not None:
             for e in executions:
                 e.ok = False

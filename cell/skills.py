@@ -321,6 +321,18 @@ class ArmSkills:
             yield
         yield from self.wait(0.05)
 
+    def _held_site(self) -> int:
+        """The tool site holding the piece in the hand: the fingertips or the suction cup's face."""
+        return self.arm.tcp_site if self.held.mode == "fingers" else self.arm.vacuum_site
+
+    def _open_hand(self) -> Skill:
+        """Let go of the piece in the hand, whichever way it is held."""
+        if self.held.mode == "fingers":
+            yield from self._let_go()
+        else:
+            self.data.ctrl[self.arm.vacuum_actuator] = 0.0
+            yield from self.wait(VACUUM_SETTLE)
+
     def _let_go(self) -> Skill:
         """Open the fingers just clear of the piece they hold (wide open, they could wedge against
         what surrounds it: the wall of a glass)."""
@@ -432,14 +444,11 @@ class ArmSkills:
         hand-off) before the piece counts as free."""
         if self.held is None:
             raise SkillFailure("dropped", "nothing in the hand to release")
-        site = self.arm.tcp_site if self.held.mode == "fingers" else self.arm.vacuum_site
+        site = self._held_site()
         position, rotation = self.arm.site_pose(self.data, site)
         yield from self.line_to(position - [0.0, 0.0, PULL_RAISE], site=site)
-        if self.held.mode == "fingers":
-            yield from self._let_go()
-        else:
-            self.data.ctrl[self.arm.vacuum_actuator] = 0.0
-            yield from self.wait(VACUUM_SETTLE)
+        yield from self._open_hand()
+        if self.held.mode == "vacuum":
             # The cup draws back from the piece before the arm moves (a hand turned over, under the
             # piece, must not drop its elbow onto what is below).
             yield from self._stroke(extended=False)
@@ -466,17 +475,13 @@ class ArmSkills:
         if self.held is None or self.held.body != body:
             raise SkillFailure("dropped", f"{self.model.body(body).name} is not in the hand")
         placed = self.piece(by) if by else body
-        site = self.arm.tcp_site if self.held.mode == "fingers" else self.arm.vacuum_site
+        site = self._held_site()
         release, release_r = self._release_pose(placed, site, at, yaw, height + release_height, flipped)
         yield from self.move_to(release + [0.0, 0.0, approach], release_r, site=site)
         yield from self._settle_in_hand(placed)
         release, _ = self._release_pose(placed, site, at, yaw, height + release_height, flipped)
         yield from self.line_to(release, site=site)
-        if self.held.mode == "fingers":
-            yield from self._let_go()
-        else:
-            self.data.ctrl[self.arm.vacuum_actuator] = 0.0
-            yield from self.wait(VACUUM_SETTLE)
+        yield from self._open_hand()
         self.held = None
         yield from self.line_to(release + [0.0, 0.0, CLEARANCE], site=site)
         if site == self.arm.vacuum_site:
@@ -601,7 +606,7 @@ class ArmSkills:
         body = self.piece(piece)
         if self.held is None or self.held.body != body:
             raise SkillFailure("dropped", f"{self.model.body(body).name} is not in the hand")
-        site = self.arm.tcp_site if self.held.mode == "fingers" else self.arm.vacuum_site
+        site = self._held_site()
         position, rotation = self._release_pose(body, site, at, None, 0.0, flipped)
         # Any turn about the frame's axis will do: the one whose arm stays highest over the cell,
         # among those from which the arm can go straight home once it has let go.
