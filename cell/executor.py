@@ -86,12 +86,18 @@ def check_results(cell: CellSim, book: SkillBook, sub_action: SubAction, product
     return None
 
 
+def _moved_bodies(cell: CellSim, sub_action: SubAction, product: int, agent: str) -> set[int]:
+    """The bodies a sub-action moves: its pieces and whatever is attached to them."""
+    moved = set()
+    for piece in sub_action.pieces:
+        moved |= cell.assembly.group(cell.piece_body(piece, product, agent))
+    return moved
+
+
 def _allowed_bodies(cell: CellSim, sub_action: SubAction, product: int, agent: str) -> set[int]:
     """What an arm may touch while doing a sub-action: its pieces, what they are attached to, and
     the frames it presses or places on."""
-    allowed = set()
-    for result in sub_action.results:
-        allowed |= cell.assembly.group(cell.piece_body(result.piece, product, agent))
+    allowed = _moved_bodies(cell, sub_action, product, agent)
     for step in sub_action.arms.get(agent, ()):
         for key in ("piece", "at"):
             value = step.args.get(key)
@@ -117,7 +123,7 @@ def execute_step(cell: CellSim, book: SkillBook, assignment: dict[str, str], pro
             if agent not in sub_action.arms:
                 raise SkillsError(book.source, f"no steps for {agent}, whom the schedule gives it", f"[{name}]")
             arm = cell.arms[AGENT_ARMS[agent]]
-            handled = tuple(cell.piece_body(r.piece, product, agent) for r in sub_action.results)
+            handled = tuple(cell.piece_body(piece, product, agent) for piece in sub_action.pieces)
             skill = ArmSkills(cell, arm, product, agent, handled).run(sub_action.arms[agent])
             watched[agent] = (arm.bodies, _allowed_bodies(cell, sub_action, product, agent))
         elif agent == HUMAN:
@@ -200,9 +206,7 @@ def _check_all(cell: CellSim, book: SkillBook, runs: dict, product: int, before:
         handled = set()
         for other, other_runs in by_sub_action.items():
             if other != name:
-                sub = book.sub_action(other)
-                for r in sub.results:
-                    handled |= cell.assembly.group(cell.piece_body(r.piece, product, other_runs[0].agent))
+                handled |= _moved_bodies(cell, book.sub_action(other), product, other_runs[0].agent)
         problem = check_results(cell, book, book.sub_action(name), product, executions[0].agent,
                                 {b: p for b, p in before.items() if b not in handled})
         if problem is not None:

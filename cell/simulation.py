@@ -12,14 +12,14 @@ from cell.arm import Arm
 from cell.assembly import Assembly
 from cell.layout import Layout, PiecePlacement
 from cell.motion import ArmIK, arm_limits
-from cell.reach import SIDE, subtree_bodies
+from cell.reach import COLLISION_CLEARANCE_M, COLLISION_DETECTION_M, SIDE, subtree_bodies
 from cell.recorder import PoseRecorder
 from cell.scene import build_scene_spec
 
-# Room a planned arm move keeps to everything it must not touch (m), and the most any check asks.
-PLANNING_CLEARANCE = 0.005
-MAX_CHECKED_CLEARANCE = 0.03
-
+# Room a planned arm move keeps to everything it must not touch (m), and the most any check asks:
+# the clearance and detection distance the reach check of issue 4 holds its IK solutions to.
+PLANNING_CLEARANCE = COLLISION_CLEARANCE_M
+MAX_CHECKED_CLEARANCE = COLLISION_DETECTION_M
 
 
 class CellSim:
@@ -42,14 +42,14 @@ class CellSim:
         self._obstacle = (self.model.body_weldid == 0)
         for body in self.robot_bodies | subtree_bodies(self.model, "hand_press"):
             self._obstacle[body] = True
-        # Planned moves are checked on a copy of the model whose robot geoms reach CLEARANCE_MARGIN
+        # Planned moves are checked on a copy of the model whose robot geoms reach MAX_CHECKED_CLEARANCE
         # further: a path is clear with room to spare for tracking errors.
         self._check_model = copy.deepcopy(self.model)
         robot_geoms = np.isin(self.model.geom_bodyid, list(self.robot_bodies))
         self._check_model.geom_margin[robot_geoms] = MAX_CHECKED_CLEARANCE
         self._scratch = mujoco.MjData(self._check_model)
         self._masks: dict[frozenset[int], np.ndarray] = {}
-        self._pieces = {self.model.body(p.body).id for p in self.layout.piece_placements()}
+        self._pieces = {self.model.body(p.body).id for p in self.placements}
         # The piece in each hand (set by the arms' skills), for the hand-offs of bimanual sub-actions.
         self.holding: dict[str, int | None] = {}
         # Whether each arm is still doing its steps (a hand-off may wait for the other to be done),

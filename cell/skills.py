@@ -301,10 +301,6 @@ class ArmSkills:
     def piece_pose(self, body: int) -> tuple[np.ndarray, np.ndarray]:
         return self.data.xpos[body].copy(), self.data.xmat[body].reshape(3, 3).copy()
 
-    def contact_force(self, bodies: frozenset[int], others: set[int] | None = None) -> float:
-        """Total normal force (N) between the arm's `bodies` and `others` (anything when None)."""
-        return self.cell.contact_force(self.arm.bodies if bodies is None else bodies, others)
-
     def fingers_touch(self, body: int) -> bool:
         return self.cell.touching(set(self.arm.finger_geoms), body)
 
@@ -320,6 +316,10 @@ class ArmSkills:
             self.arm.hold(self.data)
             yield
         yield from self.wait(0.05)
+
+    def _require_held(self, body: int) -> None:
+        if self.held is None or self.held.body != body:
+            raise SkillFailure("dropped", f"{self.model.body(body).name} is not in the hand")
 
     def _held_site(self) -> int:
         """The tool site holding the piece in the hand: the fingertips or the suction cup's face."""
@@ -361,7 +361,6 @@ class ArmSkills:
         yield from self.line_to(position + [0.0, 0.0, height], site=site)
         if self.data.xpos[body, 2] - before < LIFT_FOLLOW_FRACTION * height:
             raise SkillFailure("grasp missed", f"{self.model.body(body).name} did not follow the lift")
-
 
     def _check_present(self, body: int, expected: str | None) -> None:
         """A piece that should be at a frame (its warehouse cell) and is not there is missing."""
@@ -472,8 +471,7 @@ class ArmSkills:
         last, straight line down from there.
         """
         body = self.piece(piece)
-        if self.held is None or self.held.body != body:
-            raise SkillFailure("dropped", f"{self.model.body(body).name} is not in the hand")
+        self._require_held(body)
         placed = self.piece(by) if by else body
         site = self._held_site()
         release, release_r = self._release_pose(placed, site, at, yaw, height + release_height, flipped)
@@ -557,8 +555,7 @@ class ArmSkills:
         body = self.piece(piece)
         carrier = self.cell.thread_name(thread, self.product)
         spec = self.cell.assembly.threads[carrier]
-        if self.held is None or self.held.body != body:
-            raise SkillFailure("dropped", f"{self.model.body(body).name} is not in the hand")
+        self._require_held(body)
         goal, goal_r = self._thread_start_tool_pose(body, carrier)
         yield from self.move_to(goal + [0.0, 0.0, CLEARANCE], goal_r)
         # Aimed again once the piece has settled in the fingers, as a place is.
@@ -604,8 +601,7 @@ class ArmSkills:
     def present(self, piece: str, at: str, flipped: bool = False) -> Skill:
         """Hold the piece out at a frame (its origin there, upright or turned over): a hand-off."""
         body = self.piece(piece)
-        if self.held is None or self.held.body != body:
-            raise SkillFailure("dropped", f"{self.model.body(body).name} is not in the hand")
+        self._require_held(body)
         site = self._held_site()
         position, rotation = self._release_pose(body, site, at, None, 0.0, flipped)
         # Any turn about the frame's axis will do: the one whose arm stays highest over the cell,
