@@ -61,6 +61,11 @@ LEVER_MASS, KNOB_MASS, RAM_MASS = 0.15, 0.03, 0.2
 # Height of the hand-off point over the caps support: room to turn the large cap over.
 HANDOVER_HEIGHT = 0.4
 LEVER_SPRING_NM_PER_RAD = 0.5
+# Polypropylene on the press's polished steel bed (0.25, assumed; PP on steel is 0.2-0.3): the glass
+# on its foot, drawn out from under the ram by a cup 125 mm above the bed, slides instead of tipping
+# (it tips where friction x height exceeds the foot's 40 mm radius). A priority, so that the bed's
+# value holds rather than the larger of the pair.
+PRESS_BED_FRICTION = (0.25, 0.005, 0.0001)
 LEVER_SPRING_PRELOAD_RAD = 1.0  # springref this far above the rest stop: 0.5 N m holds it up
 GEOM_TYPES = {
     "box": mujoco.mjtGeom.mjGEOM_BOX,
@@ -192,6 +197,7 @@ def _add_hand_press(spec: mujoco.MjSpec, layout: Layout, movable: bool) -> None:
     body = spec.worldbody.add_body(name="hand_press", pos=[*press.center, top])
     bx, by, bz = press.base_size
     _static_geom(body, "hand_press_base", "box", [0, 0, bz / 2], press.base_size / 2, "metal")
+    body.geoms[-1].friction, body.geoms[-1].priority = PRESS_BED_FRICTION, 1
     column = 0.02
     column_x = bx / 2 - column
     _static_geom(body, "hand_press_column", "box", [column_x, 0, bz + press.column_height / 2],

@@ -22,6 +22,21 @@ PLANNING_CLEARANCE = COLLISION_CLEARANCE_M
 MAX_CHECKED_CLEARANCE = COLLISION_DETECTION_M
 
 
+def _relative_pose(data: mujoco.MjData, frame: int, body: int) -> tuple[np.ndarray, np.ndarray]:
+    """Pose of `body` in the frame of body `frame` (position, quaternion)."""
+    inverse_p, inverse_q = np.zeros(3), np.zeros(4)
+    mujoco.mju_negPose(inverse_p, inverse_q, data.xpos[frame], data.xquat[frame])
+    position, quaternion = np.zeros(3), np.zeros(4)
+    mujoco.mju_mulPose(position, quaternion, inverse_p, inverse_q, data.xpos[body], data.xquat[body])
+    return position, quaternion
+
+
+def _carry(data: mujoco.MjData, frame: int, position: np.ndarray, quaternion: np.ndarray,
+           free_qpos: np.ndarray) -> None:
+    """Write into a free joint's qpos the pose that is (position, quaternion) in body `frame`."""
+    mujoco.mju_mulPose(free_qpos[:3], free_qpos[3:7], data.xpos[frame], data.xquat[frame], position, quaternion)
+
+
 class CellSim:
     """One simulation of the cell: reset to `home` with every piece in its warehouse cell."""
 
@@ -69,32 +84,63 @@ class CellSim:
             arm.q_ref = arm.q(self.data)
 
     def path_collision(self, side: str, configurations: list[np.ndarray],
-                       carried: set[int] = frozenset(), clearance: float = PLANNING_CLEARANCE) -> str | None:
+                       carried: set[int] = frozenset(), clearance: float = PLANNING_CLEARANCE,
+                       held: set[int] = frozenset()) -> str | None:
         """The first contact (as `geom - geom`) of the arm, at any of the given joint positions, with
         the fixed cell, the robot (the other arm where it is now) or a piece other than the
         `carried` ones, within `clearance` (at most MAX_CHECKED_CLEARANCE); None when every one is
-        clear."""
+        clear. The `held` pieces (among the carried) go with the hand as they sit in it now and count
+        as the arm's, except against what they touch already (where they are set down, the other hand)."""
         arm, model, scratch = self.arms[side], self._check_model, self._scratch
         obstacle = self._obstacle.copy()
         obstacle[list(self._pieces - set(carried))] = True
+        mine_mask = self._mask(arm.bodies | set(held))
         scratch.qpos[:] = self.data.qpos
         scratch.mocap_pos[:], scratch.mocap_quat[:] = self.data.mocap_pos, self.data.mocap_quat
-        for q in configurations:
-            scratch.qpos[arm.qpos_adr] = q
-            mujoco.mj_kinematics(model, scratch)
-            mujoco.mj_collision(model, scratch)
-            geoms = scratch.contact.geom[:scratch.ncon][scratch.contact.dist[:scratch.ncon] < clearance]
-            if not len(geoms):
-                continue
-            bodies = model.geom_bodyid[geoms]
-            mine = self._mask(arm.bodies)[bodies]
-            fixed = obstacle[bodies] & ~mine
-            hits = np.flatnonzero((mine[:, 0] & fixed[:, 1]) | (mine[:, 1] & fixed[:, 0]))
-            if len(hits):
-                g1, g2 = geoms[hits[0]]
-                return f"{model.geom(g1).name or model.body(model.geom_bodyid[g1]).name} - " \
-                       f"{model.geom(g2).name or model.body(model.geom_bodyid[g2]).name}"
-        return None
+        hand = model.site_bodyid[arm.tcp_site]
+        in_hand = [(model.jnt_qposadr[model.body_jntadr[b]], *_relative_pose(self.data, hand, b)) for b in held]
+        held_geoms = np.isin(model.geom_bodyid, list(held))
+        model.geom_margin[held_geoms] = MAX_CHECKED_CLEARANCE
+        try:
+            touching = self._near_held(held, clearance) if held else None
+            for q in configurations:
+                scratch.qpos[arm.qpos_adr] = q
+                mujoco.mj_kinematics(model, scratch)
+                if in_hand:
+                    for address, position, quaternion in in_hand:
+                        _carry(scratch, hand, position, quaternion, scratch.qpos[address:address + 7])
+                    mujoco.mj_kinematics(model, scratch)
+                mujoco.mj_collision(model, scratch)
+                geoms = scratch.contact.geom[:scratch.ncon][scratch.contact.dist[:scratch.ncon] < clearance]
+                if not len(geoms):
+                    continue
+                bodies = model.geom_bodyid[geoms]
+                mine = mine_mask[bodies]
+                fixed = obstacle[bodies] & ~mine
+                if touching is not None:
+                    # A held piece against what it is already near is no hit (where it was just
+                    # picked or set down, the other hand in a hand-off).
+                    from_held = np.isin(bodies, list(held))
+                    fixed &= ~(touching[bodies] & from_held[:, ::-1])
+                hits = np.flatnonzero((mine[:, 0] & fixed[:, 1]) | (mine[:, 1] & fixed[:, 0]))
+                if len(hits):
+                    g1, g2 = geoms[hits[0]]
+                    return f"{model.geom(g1).name or model.body(model.geom_bodyid[g1]).name} - " \
+                           f"{model.geom(g2).name or model.body(model.geom_bodyid[g2]).name}"
+            return None
+        finally:
+            model.geom_margin[held_geoms] = self.model.geom_margin[held_geoms]
+
+    def _near_held(self, held: set[int], clearance: float) -> np.ndarray:
+        """Mask of the bodies within `clearance` of the held pieces where they are now."""
+        model, scratch = self._check_model, self._scratch
+        scratch.qpos[:] = self.data.qpos
+        mujoco.mj_kinematics(model, scratch)
+        mujoco.mj_collision(model, scratch)
+        near = scratch.contact.dist[:scratch.ncon] < clearance
+        pairs = model.geom_bodyid[scratch.contact.geom[:scratch.ncon][near]]
+        from_held = np.isin(pairs, list(held))
+        return self._mask(set(pairs[:, 1][from_held[:, 0]]) | set(pairs[:, 0][from_held[:, 1]]))
 
     def lowest_link(self, side: str, q: np.ndarray) -> float:
         """Height (m) of the arm's lowest link origin, the hand's excepted, at joint positions q."""

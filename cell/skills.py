@@ -20,6 +20,7 @@ from cell.arm import Arm
 from cell.motion import JointLimits, MotionError, plan_joint_move, plan_tcp_line
 from cell.poses import tool_down, tool_facing, upright_on, yaw_of
 from cell.reach import VACUUM_EXTENDED, VACUUM_RETRACTED
+from cell.simulation import PLANNING_CLEARANCE
 from cell.subactions import Step
 
 Skill = Generator[None, None, None]
@@ -47,6 +48,9 @@ LIFT_FOLLOW_FRACTION = 0.8
 # A piece further than this from where a pick expects it (`from`) is missing.
 MISSING_DISTANCE = 0.02
 VACUUM_SETTLE = 0.1
+# A piece slid by the cup: within this of the distance asked, after at most this many lines.
+PULL_TOLERANCE = 0.003
+PULL_TRIES = 4
 STROKE_TOLERANCE = 0.0005
 STROKE_TIMEOUT = 1.0
 # A frame whose z is within 25° of world up is a top face (picked with the tool pointing down).
@@ -55,8 +59,6 @@ FACING_UP = np.cos(np.radians(25.0))
 RELEASE_BACKOFF = 0.02
 # Room an arm holding a piece out for the other keeps to the cell (m).
 HOLD_OUT_CLEARANCE = 0.025
-# A piece drawn out sideways is first raised this much off what it stands on.
-PULL_RAISE = 0.004
 # The press: a guarded move at its speed bound until the force passes half its target, then an
 # admittance law (physics.md: 2e-4 (m/s)/N held 20 N within 10 %; 1e-3 settles faster here without
 # overshoot); how long the force must hold within 10 % before the press counts.
@@ -68,7 +70,11 @@ PRESS_TIMEOUT = 5.0
 SCREW_STROKE = np.radians(150.0)
 SCREW_SPEED = 3.0  # rad/s of the wrist during a stroke
 SCREW_MAX_STROKES = 10
+# Pull (1/s) of a screwing wrist back onto the thread's axis where the screwing started.
+SCREW_HOLD_GAIN = 10.0
 DAMPING = 1e-4
+# Joints moved by a twist keep this far inside their ranges (rad).
+LIMIT_MARGIN = np.radians(1.0)
 # Pull (1/s) of the null-space posture term of a twist.
 POSTURE_GAIN = 2.0
 
@@ -115,6 +121,8 @@ class ArmSkills:
         self.acceleration_fraction = 1.0
         self.model, self.data = cell.model, cell.data
         self.held = None
+        # The piece a move goes to pick: an obstacle on the way there, though the sub-action moves it.
+        self._avoiding: frozenset[int] = frozenset()
 
     @property
     def held(self) -> Held | None:
@@ -153,13 +161,22 @@ class ArmSkills:
         yield
 
     def move_to(self, position: np.ndarray, rotation: np.ndarray, site: int | None = None,
-                away: np.ndarray | None = None) -> Skill:
+                away: np.ndarray | None = None, avoiding: int | None = None) -> Skill:
         """Point-to-point joint move to a tool pose (IK for the goal, ruckig for the timing).
 
         Where the direct move would hit the cell or the other arm, the move goes by way of a pose
         VIA_HEIGHT away from the goal (above it, or along `away`: coming onto the goal from there),
-        of `home` (the arm's known clear pose), or both.
+        of `home` (the arm's known clear pose), or both. With `avoiding`, that piece (and what is
+        attached to it) is an obstacle on the way: the one the move goes to pick.
         """
+        self._avoiding = frozenset(self.cell.assembly.group(avoiding)) if avoiding is not None else frozenset()
+        try:
+            yield from self._move_to(position, rotation, site, away)
+        finally:
+            self._avoiding = frozenset()
+
+    def _move_to(self, position: np.ndarray, rotation: np.ndarray, site: int | None,
+                 away: np.ndarray | None) -> Skill:
         name = self._site_name(site)
         goals = self._goal_solutions(position, rotation, name)
         home = self.cell.home_q(self.arm.side)
@@ -190,11 +207,18 @@ class ArmSkills:
                                      limits=self.limits)
             except MotionError:
                 raise failure from None
-            if self.cell.path_collision(self.arm.side, _samples(over), self._carried()) is not None:
+            if self._hit(_samples(over)) is not None:
                 raise failure from None
             yield from self._follow(over)
             if high[2] - position[2] > 1e-3:
                 yield from self.line_to(position, site=site)
+
+    def _hit(self, configurations: list[np.ndarray], clearance: float = PLANNING_CLEARANCE,
+             empty_handed: bool = False) -> str | None:
+        """The first contact of the arm, and of what is in its hand (unless it will have let go),
+        along joint positions; None when clear."""
+        held = frozenset() if self.held is None or empty_handed else self.cell.assembly.group(self.held.body)
+        return self.cell.path_collision(self.arm.side, configurations, self._carried(), clearance, held)
 
     def _carried(self) -> set[int]:
         """What the arm may touch on the way: the piece in the hand and the ones the sub-action
@@ -202,7 +226,7 @@ class ArmSkills:
         carried: set[int] = set()
         for body in (*self.handled, *([self.held.body] if self.held is not None else [])):
             carried |= self.cell.assembly.group(body)
-        return carried
+        return carried - self._avoiding
 
     def _goal_solutions(self, position: np.ndarray, rotation: np.ndarray, site: str | None) -> list[np.ndarray]:
         """The arm's joint positions for a tool pose, solved from where it is and from `home` (two
@@ -221,7 +245,7 @@ class ArmSkills:
                 solutions.append(q)
         if not solutions:
             raise SkillFailure("ik", str(error))
-        return sorted(solutions, key=lambda q: self.cell.path_collision(self.arm.side, [q], self._carried()) is not None)
+        return sorted(solutions, key=lambda q: self._hit([q]) is not None)
 
     def _solve_or_none(self, position: np.ndarray, rotation: np.ndarray, site: str | None) -> np.ndarray | None:
         try:
@@ -249,8 +273,7 @@ class ArmSkills:
                 plan = [plan_joint_move(a, b, limits) for a, b in zip([self.arm.q_ref, *route[:-1]], route)]
             except MotionError as error:
                 raise SkillFailure("ik", str(error)) from None
-            hit = next(filter(None, (self.cell.path_collision(self.arm.side, _samples(t), self._carried())
-                                     for t in plan)), None)
+            hit = next(filter(None, (self._hit(_samples(t)) for t in plan)), None)
             if hit is None:
                 for trajectory in plan:
                     yield from self._follow(trajectory)
@@ -279,12 +302,25 @@ class ArmSkills:
         """Advance the reference one step along a tool twist (world frame), by damped least squares;
         with `posture`, the arm's redundancy (7 joints for a 6-D twist) holds it near those joints,
         so that the elbow does not drift over many steps."""
-        jacobian = self.arm.site_jacobian(self.data, site)
+        full = self.arm.site_jacobian(self.data, site)
         twist = np.concatenate([linear, angular])
-        pseudo_inverse = jacobian.T @ np.linalg.inv(jacobian @ jacobian.T + DAMPING * np.eye(6))
-        qd = pseudo_inverse @ twist
-        if posture is not None:
-            qd += (np.eye(len(qd)) - pseudo_inverse @ jacobian) @ (POSTURE_GAIN * (posture - self.arm.q_ref))
+        low, high = self.model.jnt_range[self.arm.joint_ids].T
+        free = np.ones(len(low), dtype=bool)
+        # A joint that the step would take within LIMIT_MARGIN of its range is held, and the twist
+        # solved by the others (a shoulder at its limit would otherwise lag its reference and push).
+        for _ in range(2):
+            jacobian = full * free
+            pseudo_inverse = jacobian.T @ np.linalg.inv(jacobian @ jacobian.T + DAMPING * np.eye(6))
+            qd = pseudo_inverse @ twist
+            if posture is not None:
+                null_space = np.eye(len(qd)) - pseudo_inverse @ jacobian
+                qd += (null_space @ (POSTURE_GAIN * (posture - self.arm.q_ref))) * free
+            q_next = self.arm.q_ref + qd * self.model.opt.timestep
+            blocked = ((q_next < low + LIMIT_MARGIN) & (qd < 0)) | ((q_next > high - LIMIT_MARGIN) & (qd > 0))
+            if not blocked.any():
+                break
+            free &= ~blocked
+        qd = qd * free
         self.arm.command(self.data, self.arm.q_ref + qd * self.model.opt.timestep, qd)
 
     def wait(self, seconds: float) -> Skill:
@@ -330,8 +366,14 @@ class ArmSkills:
         if self.held.mode == "fingers":
             yield from self._let_go()
         else:
+            # The vacuum decays over the settle time rather than at once: the cup, pressed into the
+            # face by its suction, relaxes without kicking a light piece away.
+            end = self.data.time + VACUUM_SETTLE
+            while self.data.time < end:
+                self.data.ctrl[self.arm.vacuum_actuator] = (end - self.data.time) / VACUUM_SETTLE
+                self.arm.hold(self.data)
+                yield
             self.data.ctrl[self.arm.vacuum_actuator] = 0.0
-            yield from self.wait(VACUUM_SETTLE)
 
     def _let_go(self) -> Skill:
         """Open the fingers just clear of the piece they hold (wide open, they could wedge against
@@ -384,7 +426,7 @@ class ArmSkills:
         tool = tool_down(np.radians(yaw) if yaw is not None else self.cell.pick_yaw(self.arm.side, piece))
         grasp = position + rotation[:, 2] * grasp_height + tool[:, 0] * offset
         yield from self._fingers_to(FINGER_OPEN)
-        yield from self.move_to(grasp + [0.0, 0.0, CLEARANCE], tool)
+        yield from self.move_to(grasp + [0.0, 0.0, CLEARANCE], tool, avoiding=body)
         yield from self.line_to(grasp)
         yield from self._close_on(body)
         self.held = Held(body, "fingers")
@@ -404,8 +446,8 @@ class ArmSkills:
     def vacuum_pick(self, piece: str, at: str | None = None, offset: tuple[float, float] = (0.0, 0.0),
                     pull: float = 0.0, lift: bool = True, **where: str) -> Skill:
         """The pad on a face of the piece (the frame `at`, or its top), at `offset` from the
-        frame's origin in the piece's plane; vacuum on; lift. With `pull`, the piece is first raised
-        a few millimetres and drawn that far out along the face's normal (out from under a press);
+        frame's origin in the piece's plane; vacuum on; lift. With `pull`, the piece is first slid
+        that far along the face's normal on what it stands on (out from under a press);
         without `lift` it stays there, held. With `from`, the piece must be at that frame."""
         body = self.piece(piece)
         self._check_present(body, where.get("from"))
@@ -420,38 +462,51 @@ class ArmSkills:
         else:  # a side face: approached along its normal, the fingers up or down, whichever reaches
             tools = [tool_facing(normal, roll_up=True), tool_facing(normal, roll_up=False)]
         name = self.model.site(site).name
-        reachable = [t for t in tools if self._solve_or_none(face + normal * CLEARANCE, t, name) is not None]
+        approaches = [(t, self._solve_or_none(face + normal * CLEARANCE, t, name)) for t in tools]
+        # The ones whose approach pose is itself clear of the cell first (the hand beside the cup
+        # may be on either side of it).
+        reachable = [t for t, q in sorted((a for a in approaches if a[1] is not None),
+                                          key=lambda a: self._hit([a[1]]) is not None)]
         if not reachable:
             raise SkillFailure("ik", f"{self.arm.side} arm: no IK solution for the pad facing "
                                      f"{self.model.body(body).name} at {np.round(face, 4).tolist()}")
-        yield from self.move_to(face + normal * CLEARANCE, reachable[0], site=site, away=normal)
-        # Onto the face: the cup's compliance and its reach (the pad's contact margin) seal it.
-        yield from self.line_to(face, site=site)
+        yield from self.move_to(face + normal * CLEARANCE, reachable[0], site=site, away=normal, avoiding=body)
+        # Onto the face with the vacuum on: the cup seals within its reach (the pad's contact margin)
+        # and draws on a piece that its touch would push away (a glass sliding on a press's bed).
         self.data.ctrl[self.arm.vacuum_actuator] = 1.0
+        yield from self.line_to(face, site=site)
         yield from self.wait(VACUUM_SETTLE)
         self.held = Held(body, "vacuum")
         if pull:
-            position, _ = self.arm.site_pose(self.data, site)
-            yield from self.line_to(position + [0.0, 0.0, PULL_RAISE], site=site)
-            yield from self.line_to(position + [0.0, 0.0, PULL_RAISE] + normal * pull, site=site)
+            # The compliant cup stretches as it drags the piece: the line is extended by what the
+            # piece lagged, until the piece itself has come the whole way.
+            start = self.data.xpos[body].copy()
+            for _ in range(PULL_TRIES):
+                lagged = pull - float((self.data.xpos[body] - start) @ normal)
+                if lagged < PULL_TOLERANCE:
+                    break
+                position, _ = self.arm.site_pose(self.data, site)
+                yield from self.line_to(position + normal * lagged, site=site)
+            else:
+                raise SkillFailure("dropped", f"{self.model.body(body).name} slid {(pull - lagged) * 1e3:.0f} mm "
+                                              f"of {pull * 1e3:.0f} mm")
         if lift:
             yield from self._lift_and_check(body, site)
 
     def release(self, retreat: list[float] | None = None) -> Skill:
-        """Set the held piece down where it is (as far as a pull raised it) and let go; back off
-        along the tool's axis, and by `retreat` (m, world frame: out of the other arm's way in a
-        hand-off) before the piece counts as free."""
+        """Let go of the held piece where it is; back off along the tool's axis, and by `retreat`
+        (m, world frame: out of the other arm's way in a hand-off) before the piece counts as free."""
         if self.held is None:
             raise SkillFailure("dropped", "nothing in the hand to release")
         site = self._held_site()
-        position, rotation = self.arm.site_pose(self.data, site)
-        yield from self.line_to(position - [0.0, 0.0, PULL_RAISE], site=site)
         yield from self._open_hand()
         if self.held.mode == "vacuum":
             # The cup draws back from the piece before the arm moves (a hand turned over, under the
             # piece, must not drop its elbow onto what is below).
             yield from self._stroke(extended=False)
-        backed_off = position - [0.0, 0.0, PULL_RAISE] - rotation[:, 2] * RELEASE_BACKOFF
+        # From where the site is now: the drawn-back cup's face is 50 mm behind where it held.
+        position, rotation = self.arm.site_pose(self.data, site)
+        backed_off = position - rotation[:, 2] * RELEASE_BACKOFF
         yield from self.line_to(backed_off, site=site)
         if retreat is not None:
             yield from self.line_to(backed_off + np.asarray(retreat, dtype=float), site=site)
@@ -563,6 +618,10 @@ class ArmSkills:
         goal, _ = self._thread_start_tool_pose(body, carrier)
         yield from self.line_to(goal)
         posture = self.arm.q_ref.copy()
+        # Where the thread's axis is as the screwing starts: the twist is corrected towards it, so
+        # that what the integrated twist drifts (joints held at their limits leave the others short
+        # of the twist) does not push the threaded pieces across their seat.
+        anchor = self.data.xpos[spec.carrier].copy()
         for _ in range(SCREW_MAX_STROKES):
             stroke_start = self.arm.q_ref.copy()
             turned = 0.0
@@ -574,8 +633,10 @@ class ArmSkills:
                 # About the thread's axis, not the TCP's: a grasp a little off-centre must not drag
                 # the threaded piece round in a circle.
                 lever = self.data.site_xpos[self.arm.tcp_site] - self.data.xpos[spec.carrier]
-                self.twist(self.arm.tcp_site, axis * spec.pitch * SCREW_SPEED / (2 * np.pi) + np.cross(spin, lever),
-                           spin, posture)
+                drift = anchor - self.data.xpos[spec.carrier]
+                drift -= (drift @ axis) * axis
+                self.twist(self.arm.tcp_site, axis * spec.pitch * SCREW_SPEED / (2 * np.pi) + np.cross(spin, lever)
+                           + SCREW_HOLD_GAIN * drift, spin, posture)
                 turned += SCREW_SPEED * self.model.opt.timestep
                 yield
             if not self.cell.assembly.is_engaged(carrier, self.data):
@@ -585,8 +646,11 @@ class ArmSkills:
             self.held = None
             if self.cell.assembly.is_home(carrier, self.data):
                 break
-            # The wrist turns back over the released piece and takes it again.
-            yield from self.move_joints(stroke_start)
+            # The wrist alone turns back over the released piece (the TCP is on its axis: the
+            # open fingers turn about the piece without pushing it) and takes it again.
+            turned_back = self.arm.q_ref.copy()
+            turned_back[-1] = stroke_start[-1]
+            yield from self._move_by_first_clear([[turned_back]])
             yield from self._close_on(body)
             self.held = Held(body, "fingers")
         else:
@@ -612,11 +676,10 @@ class ArmSkills:
             turned = _about(frame_z, turn) @ rotation
             q = self._solve_or_none(position, turned, self.model.site(site).name)
             # Held out, the arm is pushed on by the other one: it keeps more room to the cell.
-            if q is None or self.cell.path_collision(self.arm.side, [q], self._carried(),
-                                                     HOLD_OUT_CLEARANCE) is not None:
+            if q is None or self._hit([q], clearance=HOLD_OUT_CLEARANCE) is not None:
                 continue
             back = plan_joint_move(q, self.cell.home_q(self.arm.side), self.limits)
-            if self.cell.path_collision(self.arm.side, _samples(back), self._carried()) is None:
+            if self._hit(_samples(back), empty_handed=True) is None:
                 candidates.append((self.cell.lowest_link(self.arm.side, q), turned))
         if not candidates:
             raise SkillFailure("ik", f"{self.arm.side} arm cannot hold {self.model.body(body).name} out at {at}")

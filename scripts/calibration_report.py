@@ -52,9 +52,12 @@ EXPLANATIONS = {
     "Press_VortexFilter": "the right arm picks the vortex while the left presses the filter, then waits for the "
                           "filter to snap in and the left arm to be home before it places and presses: its time "
                           "holds the left arm's whole sub-action",
-    "Press_Glass": "ours presses the hand press's lever until the glass snaps, then draws the glass out from under "
-                   "the ram with the suction cup on its side, lets go, regrasps it by the rim with the fingers "
-                   "and carries it to its cell: a pick, a regrasp and a place beyond the press",
+    "Press_Glass": "ours pushes the hand press's lever knob 11 cm down at the press's 30 mm/s guarded speed "
+                   "until the glass snaps into the foot (about 5.6 s), slides the glass on its foot 86 mm out "
+                   "from under the ram with the suction cup on its side, lets go, takes it again by the rim "
+                   "with the fingers and carries it to its cell at AccSet 50 % (held 37 mm off its axis, it "
+                   "would turn in the fingers at full accelerations), lowered in from 17 cm over the glasses "
+                   "around its cell: a press, a slide, a regrasp and a careful place",
     "Manual_ready": "ours picks the label with the suction cup, places it on the manual beside it and presses "
                     "10 N with the fingers: three short moves at the datasheet's limits",
     "Place_Manual": "ours lets the rolled manual go 7 cm above the glass and it drops in; there is no slow line "

@@ -165,9 +165,8 @@ def test_the_human_screws_the_small_cap_to_the_thread_end(cell: CellSim, book: S
 
 
 @pytest.mark.xfail(strict=True, raises=SkillFailure,
-                   reason="after the first wrist stroke the released small cap goes on screwing itself in "
-                          "(progress 0.08 -> 1.06 while the wrist turns back), so the regrasp closes on air: "
-                          "'grasp missed: fingers closed without touching small_caps_1_small_cap'")
+                   reason="the shoulder (joint 2) is held at its limit while the wrist turns and the other "
+                          "joints fall short of the twist: by a later regrasp the fingers close beside the cap")
 def test_the_robot_screws_the_small_cap_to_the_thread_end(cell: CellSim, book: SkillBook, mdp: AssemblyMDP) -> None:
     _wip_before_screw_c1(cell, book, mdp)
     # Only the first half of Screw_C1 by the human: the large cap turned over on its seat, spout up.
@@ -184,22 +183,30 @@ def test_the_robot_screws_the_small_cap_to_the_thread_end(cell: CellSim, book: S
 
 # Observed now (issue 8 is open on them); strict: a fixed one turns its test red until unmarked.
 FAILING = {
-    "Press_Glass": "cell 1: grasp missed (the rim regrasp after the glass is drawn out from under the ram "
-                   "slips); cells 2-6: collision (no clear move to the goal past the full glasses warehouse)",
-    "Screw_C1": "the hand-off works; the right arm's straight line down onto the seat with the cap turned over "
-                "takes 8 s near a singular pose and its retreat then touches the robot's body "
-                "(yumi_link_2_r - yumi_body)",
+    "Screw_C1": "the hand-off and the first three wrist strokes work; the right shoulder (joint 2) is held at "
+                "its limit while the wrist turns, the others fall short of the twist, and by the fourth regrasp "
+                "the fingers close beside the small cap: 'grasp missed: fingers closed without touching "
+                "small_caps_N_small_cap'",
 }
 TOO_FAST = {
     "Place_C2": "3.7 s (cell 1) and 3.9 s (cell 6) against thesis 9.81 s: 0.38-0.40 of it",
+}
+# Per cell where it holds in one cell only.
+TOO_SLOW = {
+    ("Press_Glass", 1): "18.6 s against thesis 6.1 s (3.0x; cell 6 is within 2x): the lever pressed at the press's "
+                        "30 mm/s guarded speed (5.6 s), the glass slid out from under the ram and taken again by "
+                        "its rim, and carried at AccSet 50 %",
 }
 CELLS = (1, 6)
 ROBOT_RUNS = load_skills().robot_runs()
 
 
-def _params(known: dict[str, str]) -> list:
-    return [pytest.param(name, agents, product, id=f"{name}-cell{product}",
-                         marks=[pytest.mark.xfail(strict=True, reason=known[name])] if name in known else [])
+def _params(known: dict) -> list:
+    """Keys: a sub-action's name (every cell) or (name, cell)."""
+    def marks(name: str, product: int) -> list:
+        reason = known.get(name, known.get((name, product)))
+        return [pytest.mark.xfail(strict=True, reason=reason)] if reason else []
+    return [pytest.param(name, agents, product, id=f"{name}-cell{product}", marks=marks(name, product))
             for name, agents in ROBOT_RUNS for product in CELLS]
 
 
@@ -255,7 +262,7 @@ def test_each_robot_sub_action_succeeds_in_cells_1_and_6(outcomes: dict, cell: C
     assert outcome.problems == []
 
 
-@pytest.mark.parametrize(("name", "agents", "product"), _params({**FAILING, **TOO_FAST}))
+@pytest.mark.parametrize(("name", "agents", "product"), _params({**FAILING, **TOO_FAST, **TOO_SLOW}))
 def test_each_robot_sub_action_takes_about_the_thesis_time(outcomes: dict, cell: CellSim, book: SkillBook,
                                                             mdp: AssemblyMDP, name: str, agents: tuple[str, ...],
                                                             product: int) -> None:
