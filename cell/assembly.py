@@ -160,7 +160,10 @@ class Assembly:
         self._watched = np.zeros((model.nbody, model.nbody), dtype=bool)
         for a, b in pairs:
             self._watched[a, b] = self._watched[b, a] = True
+        # Rigid attachments (press fits, threads) and leash tethers, as (child, parent) pieces: a
+        # leashed pair may be screwed together too.
         self._links: list[tuple[int, int]] = []
+        self._tethers: list[tuple[int, int]] = []
         self._snaps_by_pair: dict[tuple[int, int], list[tuple[int, int, int, float]]] = {}
         for snap in self._snaps:
             self._snaps_by_pair.setdefault((min(snap[1], snap[2]), max(snap[1], snap[2])), []).append(snap)
@@ -172,17 +175,17 @@ class Assembly:
         """Forget every attachment (for a simulation reset to its keyframe)."""
         eq_data, eq_obj2id, tendon_range = self._initial
         self.model.eq_data[:], self.model.eq_obj2id[:], self.model.tendon_range[:] = eq_data, eq_obj2id, tendon_range
-        self.events, self._links = [], []
+        self.events, self._links, self._tethers = [], [], []
 
     # -- queries ------------------------------------------------------------------------------
     def is_attached(self, child: int, parent: int) -> bool:
         """Is body `child` snapped onto, screwed on the thread of, or leashed to body `parent`?"""
-        return (child, parent) in self._links
+        return (child, parent) in self._links or (child, parent) in self._tethers
 
     def group(self, body: int, leashed: bool = True) -> set[int]:
         """The body and every piece attached to it, directly or through others; without `leashed`,
         only the rigid attachments (press fits and threads), not the leash's tether."""
-        links = self._links if leashed else [link for link in self._links if link not in self._leash_links]
+        links = self._links + self._tethers if leashed else self._links
         group, frontier = {body}, [body]
         while frontier:
             current = frontier.pop()
@@ -230,7 +233,7 @@ class Assembly:
     def engage(self, data: mujoco.MjData, carrier: str) -> None:
         """Engage a thread as a person would: the piece is welded to the carrier where it is."""
         thread = self.threads[carrier]
-        self.events.append(self._weld(data, thread.eq, thread.child, thread.carrier, "screw"))
+        self.events.append(self._catch(data, thread))
 
     def update(self, data: mujoco.MjData) -> list[Event]:
         """Switch on whatever the current state warrants; returns the new events."""
@@ -248,9 +251,9 @@ class Assembly:
                     and self._turning_in(data, thread.child, thread.carrier)
                     and _aligned(data, thread.child, thread.carrier, thread.mating_point, thread.axis_sign,
                                  THREAD_START_TOLERANCE_M)):
-                new.append(self._weld(data, thread.eq, thread.child, thread.carrier, "screw"))
+                new.append(self._catch(data, thread))
         for tendon, small, large in self._leashes:
-            if ((small, large) not in self._links
+            if ((small, large) not in self._tethers
                     and forces.get((min(small, large), max(small, large)), 0.0) > LEASH_FORCE_N):
                 new.append(self._tether(data, tendon, small, large))
         self.events.extend(new)
@@ -279,6 +282,15 @@ class Assembly:
         axis = data.xmat[carrier].reshape(3, 3)[:, 2]
         return float((velocity[:3] - carrier_velocity[:3]) @ axis) > THREAD_CATCH_SPEED_RAD_S
 
+    def _catch(self, data: mujoco.MjData, thread: Thread) -> Event:
+        """Engage a thread: the piece held on the carrier with its mating point at the thread's
+        start, on its axis. A thread draws what it catches onto itself (the catch allows
+        THREAD_START_TOLERANCE_M along the axis and COAXIAL_TOLERANCE_M off it), so its end, where the
+        piece meets its face, is the end of the travel whatever the catch."""
+        event = self._weld(data, thread.eq, thread.child, thread.carrier, "screw")
+        self.model.eq_data[thread.eq, 3:6] = thread.mating_point  # the carrier's origin in the child's frame
+        return event
+
     def _weld(self, data: mujoco.MjData, eq: int, child: int, parent: int, kind: str) -> Event:
         """Switch weld `eq` on, holding child and parent in the pose they have now."""
         weld_now(self.model, data, eq)
@@ -286,15 +298,11 @@ class Assembly:
         self._links.append((child, int(self.model.body_parentid[parent]) if kind == "screw" else parent))
         return Event(float(data.time), kind, self.model.equality(eq).name)
 
-    @property
-    def _leash_links(self) -> set[tuple[int, int]]:
-        return {(small, large) for _, small, large in self._leashes}
-
     def _tether(self, data: mujoco.MjData, tendon: int, small: int, large: int) -> Event:
         # The leash's end is now fixed on the small cap; the strap folds, so the cap may move away
         # from where it was pressed (onto the spout, for Screw_C1).
         self.model.tendon_range[tendon, 1] = float(data.ten_length[tendon]) + LEASH_SLACK_M
-        self._links.append((small, large))
+        self._tethers.append((small, large))
         return Event(float(data.time), "leash", self.model.tendon(tendon).name)
 
 

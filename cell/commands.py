@@ -171,7 +171,7 @@ def run_calibrate(args: argparse.Namespace) -> int:
         rows = summarise(results)
         header = (f"Robot durations simulated by `yumi-cell calibrate` in cells {','.join(map(str, cells))}, "
                   f"{args.runs_per_cell} run(s) each, perturbation {mm} mm {deg} deg, seed {args.seed}.\n"
-                  f"Human rows from {args.human or DEFAULT_HUMAN}.")
+                  f"Human rows from {args.human or DEFAULT_HUMAN.relative_to(DEFAULT_HUMAN.parents[2])}.")
         unmeasured = [f"{r.sub_action} ({r.agent})" for r in rows if r.mean is None]
         if args.out is not None and unmeasured:
             # A table without these rows is one `plan` refuses: better none than an unusable one.

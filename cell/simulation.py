@@ -98,7 +98,10 @@ class CellSim:
         scratch.qpos[:] = self.data.qpos
         scratch.mocap_pos[:], scratch.mocap_quat[:] = self.data.mocap_pos, self.data.mocap_quat
         hand = model.site_bodyid[arm.tcp_site]
-        in_hand = [(model.jnt_qposadr[model.body_jntadr[b]], *_relative_pose(self.data, hand, b)) for b in held]
+        # Each free piece held is placed as it sits in the hand; what hangs on it (a thread's carrier) follows.
+        free = [b for b in held
+                if model.body_jntnum[b] and model.jnt_type[model.body_jntadr[b]] == mujoco.mjtJoint.mjJNT_FREE]
+        in_hand = [(model.jnt_qposadr[model.body_jntadr[b]], *_relative_pose(self.data, hand, b)) for b in free]
         held_geoms = np.isin(model.geom_bodyid, list(held))
         model.geom_margin[held_geoms] = MAX_CHECKED_CLEARANCE
         try:

@@ -17,7 +17,7 @@ import numpy as np
 
 from cell.agents import AGENT_ARMS
 from cell.arm import Arm
-from cell.motion import JointLimits, MotionError, plan_joint_move, plan_tcp_line
+from cell.motion import MIN_LINE_LENGTH_M, JointLimits, MotionError, plan_joint_move, plan_tcp_line
 from cell.poses import tool_down, tool_facing, upright_on, yaw_of
 from cell.reach import VACUUM_EXTENDED, VACUUM_RETRACTED
 from cell.simulation import PLANNING_CLEARANCE
@@ -70,6 +70,11 @@ PRESS_TIMEOUT = 5.0
 SCREW_STROKE = np.radians(150.0)
 SCREW_SPEED = 3.0  # rad/s of the wrist during a stroke
 SCREW_MAX_STROKES = 10
+# A thread is turned tight: to this fraction of its travel, or home and advancing less than
+# SCREW_STALL_PROGRESS of its travel in SCREW_STALL_WINDOW (seated on its face).
+SCREW_TIGHT = 0.98
+SCREW_STALL_PROGRESS = 0.002
+SCREW_STALL_WINDOW = 0.1
 # Pull (1/s) of a screwing wrist back onto the thread's axis where the screwing started.
 SCREW_HOLD_GAIN = 10.0
 DAMPING = 1e-4
@@ -217,7 +222,8 @@ class ArmSkills:
              empty_handed: bool = False) -> str | None:
         """The first contact of the arm, and of what is in its hand (unless it will have let go),
         along joint positions; None when clear."""
-        held = frozenset() if self.held is None or empty_handed else self.cell.assembly.group(self.held.body)
+        held = (frozenset() if self.held is None or empty_handed
+                else self.cell.assembly.group(self.held.body, leashed=False))
         return self.cell.path_collision(self.arm.side, configurations, self._carried(), clearance, held)
 
     def _carried(self) -> set[int]:
@@ -298,14 +304,22 @@ class ArmSkills:
         qpos[self.arm.qpos_adr] = self.arm.q_ref
         return qpos
 
-    def twist(self, site: int, linear: np.ndarray, angular: np.ndarray, posture: np.ndarray | None = None) -> None:
+    def twist(self, site: int, linear: np.ndarray, angular: np.ndarray, posture: np.ndarray | None = None,
+              wrist_speed: float | None = None) -> None:
         """Advance the reference one step along a tool twist (world frame), by damped least squares;
         with `posture`, the arm's redundancy (7 joints for a 6-D twist) holds it near those joints,
-        so that the elbow does not drift over many steps."""
+        so that the elbow does not drift over many steps. With `wrist_speed` (rad/s), the last joint
+        (the flange) turns at that speed and the others make up the rest of the twist: a screwing
+        wrist turns the flange, as a robot does, instead of spreading the turn over a wrist whose
+        joints 4 and 6 are nearly in line."""
         full = self.arm.site_jacobian(self.data, site)
         twist = np.concatenate([linear, angular])
         low, high = self.model.jnt_range[self.arm.joint_ids].T
         free = np.ones(len(low), dtype=bool)
+        driven = np.zeros(len(low))
+        if wrist_speed is not None:
+            free[-1], driven[-1] = False, wrist_speed
+            twist = twist - full[:, -1] * wrist_speed
         # A joint that the step would take within LIMIT_MARGIN of its range is held, and the twist
         # solved by the others (a shoulder at its limit would otherwise lag its reference and push).
         for _ in range(2):
@@ -320,7 +334,7 @@ class ArmSkills:
             if not blocked.any():
                 break
             free &= ~blocked
-        qd = qd * free
+        qd = qd * free + driven
         self.arm.command(self.data, self.arm.q_ref + qd * self.model.opt.timestep, qd)
 
     def wait(self, seconds: float) -> Skill:
@@ -343,8 +357,11 @@ class ArmSkills:
     # ---- grasping ------------------------------------------------------------------------------
 
     def _fingers_to(self, opening: float) -> Skill:
-        """Open or close the fingers at their stroke speed to a half-opening (m)."""
+        """Open or close the fingers at their stroke speed to a half-opening (m). Opening starts
+        from where the fingers are: a squeezing setpoint past them is let go at once."""
         current = float(self.data.ctrl[self.arm.finger_actuator])
+        if opening > current:
+            current = max(current, float(self.data.qpos[self.arm.finger_qpos_adr]))
         step = FINGER_SPEED * self.model.opt.timestep
         while abs(current - opening) > 1e-9:
             current += float(np.clip(opening - current, -step, step))
@@ -622,10 +639,31 @@ class ArmSkills:
         # that what the integrated twist drifts (joints held at their limits leave the others short
         # of the twist) does not push the threaded pieces across their seat.
         anchor = self.data.xpos[spec.carrier].copy()
+        seated = False
+        # The flange turns the piece: its joint's axis is the tool's, along or against the thread's.
+        axis = self.data.xmat[spec.carrier].reshape(3, 3)[:, 2]
+        flange_sense = np.sign(self.arm.site_jacobian(self.data, self.arm.tcp_site)[3:, -1] @ axis)
+        flange_low, flange_high = self.model.jnt_range[self.arm.joint_ids[-1]] + [LIMIT_MARGIN, -LIMIT_MARGIN]
         for _ in range(SCREW_MAX_STROKES):
-            stroke_start = self.arm.q_ref.copy()
             turned = 0.0
-            while turned < SCREW_STROKE and not self.cell.assembly.is_home(carrier, self.data):
+            # Where along the axis the fingers hold the piece: they go down the thread with it.
+            grasp_depth = (self.data.site_xpos[self.arm.tcp_site] - self.data.xpos[spec.carrier]) @ axis
+            window_end = self.data.time + SCREW_STALL_WINDOW
+            window_progress = self.cell.assembly.thread_progress(carrier, self.data)
+            # A stroke ends where the flange would run out of its range (the next starts a stroke back).
+            while turned < SCREW_STROKE and flange_low < self.arm.q_ref[-1] + flange_sense * 0.01 < flange_high:
+                # Turned until tight: to the thread's end, or home and no longer advancing (the piece
+                # seated on its face).
+                progress = self.cell.assembly.thread_progress(carrier, self.data)
+                if progress >= SCREW_TIGHT:
+                    seated = True
+                    break
+                if self.data.time >= window_end:
+                    stalled = progress - window_progress < SCREW_STALL_PROGRESS
+                    if stalled and self.cell.assembly.is_home(carrier, self.data):
+                        seated = True
+                        break
+                    window_end, window_progress = self.data.time + SCREW_STALL_WINDOW, progress
                 # Screwing turns the piece about the carrier's z, and it advances along that axis
                 # (into the threaded piece) by the pitch per turn.
                 axis = self.data.xmat[spec.carrier].reshape(3, 3)[:, 2]
@@ -634,23 +672,33 @@ class ArmSkills:
                 # the threaded piece round in a circle.
                 lever = self.data.site_xpos[self.arm.tcp_site] - self.data.xpos[spec.carrier]
                 drift = anchor - self.data.xpos[spec.carrier]
-                drift -= (drift @ axis) * axis
+                drift += (grasp_depth - lever @ axis - drift @ axis) * axis
                 self.twist(self.arm.tcp_site, axis * spec.pitch * SCREW_SPEED / (2 * np.pi) + np.cross(spin, lever)
-                           + SCREW_HOLD_GAIN * drift, spin, posture)
+                           + SCREW_HOLD_GAIN * drift, spin, posture, wrist_speed=flange_sense * SCREW_SPEED)
                 turned += SCREW_SPEED * self.model.opt.timestep
                 yield
             if not self.cell.assembly.is_engaged(carrier, self.data):
                 raise SkillFailure("thread not engaged", f"{self.model.body(body).name} did not catch on {thread}")
-            # Wide open: the fingers turn back round the piece without dragging it.
+            if seated:
+                # The arm stops pushing (its reference where it is) before the fingers let go, so that
+                # the piece, pressed on its seat, does not spring back up the thread.
+                self.arm.command(self.data, self.arm.q(self.data))
+            # Wide open: the fingers turn back round the piece without dragging it, even off its axis.
             yield from self._fingers_to(FINGER_OPEN)
             self.held = None
-            if self.cell.assembly.is_home(carrier, self.data):
+            if seated:
                 break
             # The wrist alone turns back over the released piece (the TCP is on its axis: the
             # open fingers turn about the piece without pushing it) and takes it again.
             turned_back = self.arm.q_ref.copy()
-            turned_back[-1] = stroke_start[-1]
+            turned_back[-1] = np.clip(turned_back[-1] - flange_sense * SCREW_STROKE, flange_low, flange_high)
             yield from self._move_by_first_clear([[turned_back]])
+            # Over the piece's axis again (the thread has centred it on its own), then take it.
+            tcp = self.data.site_xpos[self.arm.tcp_site].copy()
+            off_axis = tcp - self.data.xpos[body]
+            off_axis -= (off_axis @ axis) * axis
+            if np.linalg.norm(off_axis) >= MIN_LINE_LENGTH_M:  # less, the closing fingers centre it
+                yield from self.line_to(tcp - off_axis)
             yield from self._close_on(body)
             self.held = Held(body, "fingers")
         else:

@@ -65,9 +65,11 @@ EXPLANATIONS = {
     "Place_inBox": "ours lowers the arm's accelerations and jerks to 30 % (AccSet) for the whole sub-action so "
                    "that the 19 cm shaker held by its top does not swing, and lifts it 17 cm over the glasses "
                    "still in their warehouse",
-    "Screw_C1": "ours is a hand-off: the left arm lifts the large cap by the vortex, turns it over and holds it "
-                "out; the right takes it by its floor, sets it spout up, picks the small cap and screws it by "
-                "150° wrist strokes at 3 rad/s with a regrasp after each; each arm's time holds its waits for the other",
+    "Screw_C1": "ours is a hand-off: the left arm lifts the large cap by the vortex, turns it over at AccSet 25 % "
+                "and holds it out; the right waits for it (about 2.4 s), takes it by its floor, waits for the "
+                "left to draw back (1.3 s), sets it spout up, picks the small cap and screws it 1.5 turns by "
+                "150° strokes of the flange at 3 rad/s with a regrasp after each (four strokes, about 1.7 s each) "
+                "until it is seated; each arm's time holds its waits for the other",
 }
 
 
