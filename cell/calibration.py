@@ -53,6 +53,7 @@ class RunResult:
     task: RunTask
     executions: list[Execution]
     sim_time: float
+    physics_wall: float  # wall time of MuJoCo's steps in the timed part
 
 
 @dataclass
@@ -139,11 +140,11 @@ def run_task(cell: CellSim, book: SkillBook, task: RunTask) -> RunResult:
                 for execution in failed:
                     execution.fail("setup", f"the human's {name} before it: {done.cause}: {done.detail}",
                                    cell.data.time)
-                return RunResult(task, failed, 0.0)
+                return RunResult(task, failed, 0.0, 0.0)
     _settle(cell, SETTLE_SECONDS)
-    start = cell.data.time
+    start, physics_start = cell.data.time, cell.physics_seconds
     executions = execute_step(cell, book, {agent: task.sub_action for agent in task.agents}, task.cell)
-    return RunResult(task, executions, cell.data.time - start)
+    return RunResult(task, executions, cell.data.time - start, cell.physics_seconds - physics_start)
 
 
 def calibration_tasks(mdp: AssemblyMDP, book: SkillBook, cells: list[int], runs_per_cell: int,

@@ -2,6 +2,7 @@
 the simulated state (pieces of a product, named frames, contact forces) that skills and checks use."""
 
 import copy
+import time
 from functools import cached_property
 
 import mujoco
@@ -71,6 +72,8 @@ class CellSim:
         # and the piece it holds out for the other to take.
         self.busy: dict[str, bool] = {}
         self.presented: dict[str, int | None] = {}
+        # Wall time spent in MuJoCo's step (the physics alone), for benchmarks.
+        self.physics_seconds = 0.0
         self.reset()
 
     def reset(self) -> None:
@@ -164,7 +167,9 @@ class CellSim:
         return bool(np.abs(self.data.cvel[body]).max() < speed)
 
     def step(self) -> None:
+        started = time.perf_counter()
         mujoco.mj_step(self.model, self.data)
+        self.physics_seconds += time.perf_counter() - started
         self.assembly.update(self.data)
         if self.recorder is not None:
             self.recorder.log(self.data)

@@ -10,7 +10,8 @@ Contact work (pressing, screwing) is a differential-kinematics loop on the tool'
 press force from MuJoCo's contact forces (an admittance law, physics.md).
 """
 
-from collections.abc import Generator
+from collections.abc import Generator, Iterable, Iterator
+from functools import cache
 from dataclasses import dataclass
 
 import numpy as np
@@ -183,24 +184,39 @@ class ArmSkills:
     def _move_to(self, position: np.ndarray, rotation: np.ndarray, site: int | None,
                  away: np.ndarray | None) -> Skill:
         name = self._site_name(site)
-        goals = self._goal_solutions(position, rotation, name)
-        home = self.cell.home_q(self.arm.side)
-        directions = [np.array([0.0, 0.0, 1.0])] + ([away] if away is not None else [])
-        vias = [q for q in (self._solve_or_none(position + VIA_HEIGHT * d, rotation, name) for d in directions)
-                if q is not None]
-        # Up from where the arm is first: away from what it has just worked on.
         here_p, here_r = self.arm.site_pose(self.data, site if site is not None else self.arm.tcp_site)
-        up = self._solve_or_none(here_p + [0.0, 0.0, VIA_HEIGHT], here_r, name)
-        # Half way, high over both ends: a joint move between far apart poses may sag between them.
-        middle_p = (here_p + position) / 2
-        middle_p[2] = max(here_p[2], position[2]) + VIA_HEIGHT
-        middle = self._solve_or_none(middle_p, rotation, name)
-        vias = ([middle] if middle is not None else []) + vias
-        firsts = [[]] + ([[up]] if up is not None else [])
-        routes = [first + middle + [goal] for goal in goals for first in firsts
-                  for middle in [[]] + [[via] for via in vias] + [[home]] + [[home, via] for via in vias]]
+
+        @cache
+        def up() -> list[np.ndarray]:
+            # Up from where the arm is first: away from what it has just worked on.
+            q = self._solve_or_none(here_p + [0.0, 0.0, VIA_HEIGHT], here_r, name)
+            return [] if q is None else [q]
+
+        @cache
+        def vias() -> list[np.ndarray]:
+            # Half way, high over both ends: a joint move between far apart poses may sag between
+            # them; then over the goal (and `away` from it).
+            middle_p = (here_p + position) / 2
+            middle_p[2] = max(here_p[2], position[2]) + VIA_HEIGHT
+            points = [middle_p] + [position + VIA_HEIGHT * d for d in [np.array([0.0, 0.0, 1.0])]
+                                   + ([away] if away is not None else [])]
+            return [q for q in (self._solve_or_none(p, rotation, name) for p in points) if q is not None]
+
+        def routes() -> Iterator[list[np.ndarray]]:
+            # Generated as they are tried: a via is solved only once the routes before it hit.
+            home = self.cell.home_q(self.arm.side)
+            for goal in self._goal_solutions(position, rotation, name):
+                for first in ([], "up"):
+                    if first == "up" and not up():
+                        continue
+                    start = up() if first == "up" else []
+                    yield start + [goal]
+                    yield from (start + [via, goal] for via in vias())
+                    yield start + [home, goal]
+                    yield from (start + [home, via, goal] for via in vias())
+
         try:
-            yield from self._move_by_first_clear(routes)
+            yield from self._move_by_first_clear(routes())
         except SkillFailure as failure:
             if failure.cause != "collision":
                 raise
@@ -234,24 +250,36 @@ class ArmSkills:
             carried |= self.cell.assembly.group(body)
         return carried - self._avoiding
 
-    def _goal_solutions(self, position: np.ndarray, rotation: np.ndarray, site: str | None) -> list[np.ndarray]:
+    def _goal_solutions(self, position: np.ndarray, rotation: np.ndarray, site: str | None) -> Iterator[np.ndarray]:
         """The arm's joint positions for a tool pose, solved from where it is and from `home` (two
         seeds find the elbow-up and elbow-down solutions a cluttered cell needs to choose from);
-        the ones that are themselves clear of the cell first."""
-        seeds = [self.data.qpos.copy(), self.data.qpos.copy()]
-        seeds[1][self.arm.qpos_adr] = self.cell.home_q(self.arm.side)
-        solutions, error = [], None
-        for seed in seeds:
+        the ones that are themselves clear of the cell first. The second is solved only when the
+        moves to the first are not all clear or the first is not."""
+        errors = []
+
+        def solve(seed: np.ndarray) -> np.ndarray | None:
             try:
-                q = self.cell.ik.solve_pose(seed, self.arm.side, position, rotation, site=site)
+                return self.cell.ik.solve_pose(seed, self.arm.side, position, rotation, site=site)
             except MotionError as failure:
-                error = failure
-                continue
-            if not any(np.allclose(q, other, atol=1e-2) for other in solutions):
-                solutions.append(q)
-        if not solutions:
-            raise SkillFailure("ik", str(error))
-        return sorted(solutions, key=lambda q: self._hit([q]) is not None)
+                errors.append(failure)
+                return None
+
+        home_seed = self.data.qpos.copy()
+        home_seed[self.arm.qpos_adr] = self.cell.home_q(self.arm.side)
+        first = solve(self.data.qpos.copy())
+        first_clear = first is not None and self._hit([first]) is None
+        if first_clear:
+            yield first
+        second = solve(home_seed)
+        found = [q for q in (first, second) if q is not None]
+        if len(found) == 2 and np.allclose(first, second, atol=1e-2):
+            found = found[:1]
+        if not found:
+            raise SkillFailure("ik", str(errors[-1]))
+        if first_clear:
+            yield from found[1:]
+        else:
+            yield from sorted(found, key=lambda q: self._hit([q]) is not None)
 
     def _solve_or_none(self, position: np.ndarray, rotation: np.ndarray, site: str | None) -> np.ndarray | None:
         try:
@@ -263,14 +291,19 @@ class ArmSkills:
         """Point-to-point joint move, directly or, where that would hit, first straight up from
         here, or by way of `home`."""
         here_p, here_r = self.arm.site_pose(self.data, self.arm.tcp_site)
-        up = self._solve_or_none(here_p + [0.0, 0.0, VIA_HEIGHT], here_r, None)
-        # A hand turned over (after a hand-off) first turns back down where it is.
-        down = self._solve_or_none(here_p + [0.0, 0.0, VIA_HEIGHT], tool_down(yaw_of(here_r)), None)
-        vias = [q for q in (up, down) if q is not None]
-        routes = [[goal]] + [[via, goal] for via in vias] + [[self.cell.home_q(self.arm.side), goal]]
-        yield from self._move_by_first_clear(routes)
 
-    def _move_by_first_clear(self, routes: list[list[np.ndarray]]) -> Skill:
+        def routes() -> Iterator[list[np.ndarray]]:
+            yield [goal]
+            # Straight up; a hand turned over (after a hand-off) first turns back down where it is.
+            for rotation in (here_r, tool_down(yaw_of(here_r))):
+                via = self._solve_or_none(here_p + [0.0, 0.0, VIA_HEIGHT], rotation, None)
+                if via is not None:
+                    yield [via, goal]
+            yield [self.cell.home_q(self.arm.side), goal]
+
+        yield from self._move_by_first_clear(routes())
+
+    def _move_by_first_clear(self, routes: Iterable[list[np.ndarray]]) -> Skill:
         """Follow the first route (joint positions to pass through, rest to rest) whose moves are all
         clear of the cell and the other arm."""
         limits, hit = self.limits, None

@@ -55,6 +55,12 @@ def main() -> None:
     print(f"{len(results)} runs in cells {','.join(map(str, args.cells))}, {args.jobs} job(s) on "
           f"{os.cpu_count()} CPUs: simulated {sim_time:.1f} s in {wall_time:.1f} s wall, {ratio:.1f}x real time "
           f"({'meets' if ratio >= TARGET_RATIO else 'below'} the {TARGET_RATIO:.0f}x target)")
+    # The bound the physics itself sets: MuJoCo's steps alone, in the timed parts of the runs.
+    physics_wall = sum(r.physics_wall for r in results)
+    if physics_wall > 0:
+        alone = sim_time / physics_wall
+        print(f"physics alone: {physics_wall:.1f} s of MuJoCo steps for {sim_time:.1f} s simulated, {alone:.1f}x "
+              f"real time per process, at most {alone * args.jobs:.1f}x with {args.jobs} job(s)")
 
 
 if __name__ == "__main__":

@@ -11,6 +11,7 @@ import rerun as rr
 
 from cell.calibration import (DEFAULT_HUMAN, DEFAULT_WORKFLOW, CalibrationRow, durations_toml, setup_path,
                               thesis_means)
+from cell.subactions import load_skills
 from scheduler.cli import main
 from twin.durations import read_durations, reward_model
 from twin.mdp import WAIT, AssemblyMDP, compile_workflow
@@ -170,3 +171,20 @@ def test_a_calibration_with_an_unmeasured_row_writes_no_table(tmp_path: Path,
     code = main(["calibrate", "--cells", "1", "--skills", str(skills), "--out", str(out)])
     assert code == 1 and not out.exists()
     assert f"not writing {out}: no successful run of Place_C1 (YuMiR)" in capsys.readouterr().err
+
+
+def test_the_shipped_calibrated_table_has_every_robot_row_and_plans(capsys: pytest.CaptureFixture) -> None:
+    """`assets/durations/calibrated.toml` (written by `yumi-cell calibrate --out`) holds a simulated
+    row for every robot sub-action and arm of the skills file, the human's from table 5.1, and
+    `plan` takes it."""
+    calibrated = Path(DEFAULT_HUMAN).with_name("calibrated.toml")
+    table = read_durations(calibrated)
+    robot_rows = {(name, agent) for name, agents in load_skills().robot_runs() for agent in agents}
+    assert robot_rows <= set(table.entries)
+    human = read_durations(DEFAULT_HUMAN)
+    assert {key: table.entries[key] for key in human.entries} == human.entries
+    thesis = thesis_means()
+    # Simulated, not copied from table 5.1.
+    assert all(table.entries[key].mean != thesis[key] for key in robot_rows)
+    assert main(["plan", str(DEFAULT_WORKFLOW), "--durations", str(calibrated), "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["cycle_time"] > 0

@@ -148,7 +148,7 @@ def test_coordinates_that_are_not_finite_are_refused(tmp_path: Path, old: str, n
     ("center = [0.30, 0.33]", "center = [0.52, 0.30]", ["warehouses.glasses", "warehouses.filters", "overlap"]),
     ("center = [0.215, 0.58]", "center = [0.215, 0.85]", ["box", "table top"]),
     ("base = [0.0, 0.0]", "base = [0.15, 0.0]", ["the robot's base", "overlap"]),
-    ("center = [0.40, -0.014]", "center = [0.56, -0.014]", ["caps_support", "warehouses.manuals", "overlap"]),
+    ("center = [0.40, 0.0]", "center = [0.56, 0.0]", ["caps_support", "warehouses.manuals", "overlap"]),
     ("pitch = [0.09, 0.09]", "pitch = [0.06, 0.09]", ["warehouses.feet.pitch", "foot", "pocket"]),
 ])
 def test_elements_that_overlap_or_leave_the_table_are_refused(tmp_path: Path, old: str, new: str,
