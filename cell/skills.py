@@ -76,6 +76,8 @@ SCREW_MAX_STROKES = 10
 SCREW_TIGHT = 0.98
 SCREW_STALL_PROGRESS = 0.002
 SCREW_STALL_WINDOW = 0.1
+# Room a screwing arm's joints (the flange's excepted) keep to their limits where the elbow allows.
+JOINT_ROOM = np.radians(20.0)
 # Pull (1/s) of a screwing wrist back onto the thread's axis where the screwing started.
 SCREW_HOLD_GAIN = 10.0
 DAMPING = 1e-4
@@ -663,6 +665,7 @@ class ArmSkills:
         self._require_held(body)
         goal, goal_r = self._thread_start_tool_pose(body, carrier)
         yield from self.move_to(goal + [0.0, 0.0, CLEARANCE], goal_r)
+        yield from self._elbow_with_room()
         # Aimed again once the piece has settled in the fingers, as a place is.
         yield from self._settle_in_hand(body)
         goal, _ = self._thread_start_tool_pose(body, carrier)
@@ -738,6 +741,31 @@ class ArmSkills:
             raise SkillFailure("timeout", f"{thread} not at its end after {SCREW_MAX_STROKES} strokes")
         position, _ = self.arm.site_pose(self.data, self.arm.tcp_site)
         yield from self.line_to(position + [0.0, 0.0, CLEARANCE])
+
+    def _elbow_with_room(self) -> Skill:
+        """At the same tool pose, the elbow turned (the arm's redundancy) so that no joint but the
+        flange is within JOINT_ROOM of its limit, where IK finds such a pose: screwing drives the
+        shoulder, and a joint held at its limit leaves the others short of the twist."""
+        low, high = self.model.jnt_range[self.arm.joint_ids].T
+
+        def room(q: np.ndarray) -> float:
+            return float(np.minimum(q - low, high - q)[:-1].min())
+
+        if room(self.arm.q_ref) >= JOINT_ROOM:
+            return
+        seed = self.data.qpos.copy()
+        seed[self.arm.qpos_adr] = np.clip(self.arm.q_ref, low + JOINT_ROOM, high - JOINT_ROOM)
+        position, rotation = self.arm.site_pose(self.data, self.arm.tcp_site)
+        try:
+            roomier = self.cell.ik.solve_pose(seed, self.arm.side, position, rotation)
+        except MotionError:
+            return
+        if room(roomier) <= room(self.arm.q_ref):
+            return
+        try:
+            yield from self._move_by_first_clear([[roomier]])
+        except SkillFailure:
+            return  # no clear way there: screwing from where it is
 
     def _thread_start_tool_pose(self, body: int, carrier: str) -> tuple[np.ndarray, np.ndarray]:
         """The TCP pose that sets the held piece on the thread's start, from how it sits in the hand."""
