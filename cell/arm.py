@@ -22,6 +22,7 @@ class Arm:
     qpos_adr: np.ndarray
     dof_adr: np.ndarray
     joint_ids: np.ndarray
+    joint_range: np.ndarray  # (7, 2): the joints' lower and upper limits (rad)
     actuators: np.ndarray
     feed_forward: np.ndarray
     finger_actuator: int
@@ -47,7 +48,7 @@ class Arm:
         return cls(
             side=side, model=model,
             qpos_adr=model.jnt_qposadr[joints].copy(), dof_adr=model.jnt_dofadr[joints].copy(),
-            joint_ids=joints, actuators=actuators, feed_forward=servo_lead(model, actuators),
+            joint_ids=joints, joint_range=model.jnt_range[joints].copy(), actuators=actuators, feed_forward=servo_lead(model, actuators),
             finger_actuator=model.actuator(f"gripper_{s}").id,
             finger_qpos_adr=int(model.jnt_qposadr[finger_joint]), finger_geoms=finger_geoms,
             vacuum_actuator=model.actuator(f"vacuum_{s}").id,
@@ -81,6 +82,5 @@ class Arm:
 
     def joint_limit_violation(self, data: mujoco.MjData) -> float:
         """How far (rad) the arm's joints are past their limits; 0 when within."""
-        low, high = self.model.jnt_range[self.joint_ids].T
         q = data.qpos[self.qpos_adr]
-        return float(max(0.0, np.max(low - q), np.max(q - high)))
+        return max(0.0, float((self.joint_range[:, 0] - q).max()), float((q - self.joint_range[:, 1]).max()))

@@ -239,20 +239,20 @@ class Assembly:
         """Switch on whatever the current state warrants; returns the new events."""
         forces = self._contact_forces(data)
         new = []
-        for pair in forces:
+        for pair in forces:  # usually none: no watched pair is in contact
             for eq, child, parent, threshold in self._snaps_by_pair.get(pair, ()):
                 if (not data.eq_active[eq] and forces[pair] > threshold
                         and _aligned(data, child, parent, np.zeros(3), 1.0, None)):
                     new.append(self._weld(data, eq, child, parent, "snap"))
-        near = np.linalg.norm(data.xpos[self._thread_children] - data.xpos[self._thread_carriers], axis=1)
-        for index in np.flatnonzero(near < THREAD_NEAR_M):
+        offsets = data.xpos[self._thread_children] - data.xpos[self._thread_carriers]
+        for index in np.flatnonzero(np.einsum("ij,ij->i", offsets, offsets) < THREAD_NEAR_M ** 2):
             thread = self._thread_list[index]
             if (not data.eq_active[thread.eq]
                     and self._turning_in(data, thread.child, thread.carrier)
                     and _aligned(data, thread.child, thread.carrier, thread.mating_point, thread.axis_sign,
                                  THREAD_START_TOLERANCE_M)):
                 new.append(self._catch(data, thread))
-        for tendon, small, large in self._leashes:
+        for tendon, small, large in self._leashes if forces else ():
             if ((small, large) not in self._tethers
                     and forces.get((min(small, large), max(small, large)), 0.0) > LEASH_FORCE_N):
                 new.append(self._tether(data, tendon, small, large))
@@ -264,12 +264,13 @@ class Assembly:
         forces: dict[tuple[int, int], float] = {}
         if not data.ncon:
             return forces
-        bodies = np.sort(self.model.geom_bodyid[data.contact.geom[:data.ncon]], axis=1)
-        watched = np.flatnonzero(self._watched[bodies[:, 0], bodies[:, 1]])
+        bodies = self.model.geom_bodyid[data.contact.geom[:data.ncon]]
+        watched = np.flatnonzero(self._watched[bodies[:, 0], bodies[:, 1]])  # symmetric: either order
         wrench = np.zeros(6)
         for index in watched:
             mujoco.mj_contactForce(self.model, data, int(index), wrench)
-            pair = (int(bodies[index, 0]), int(bodies[index, 1]))
+            a, b = int(bodies[index, 0]), int(bodies[index, 1])
+            pair = (a, b) if a < b else (b, a)
             forces[pair] = forces.get(pair, 0.0) + wrench[0]
         return forces
 

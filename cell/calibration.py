@@ -52,8 +52,9 @@ class RunTask:
 class RunResult:
     task: RunTask
     executions: list[Execution]
-    sim_time: float
+    sim_time: float  # the timed execution
     physics_wall: float  # wall time of MuJoCo's steps in the timed part
+    total_sim_time: float  # the whole run: the untimed setup and settling too
 
 
 @dataclass
@@ -130,7 +131,7 @@ def run_task(cell: CellSim, book: SkillBook, task: RunTask) -> RunResult:
     if task.perturb_mm or task.perturb_deg:
         perturb_pieces(cell, task.cell, task.perturb_mm, task.perturb_deg,
                        np.random.default_rng([task.seed, task.cell, task.run]))
-    mujoco.mj_forward(cell.model, cell.data)
+    cell.forward()
     _settle(cell, SETTLE_SECONDS)
     for step in task.setup:
         for name in step:
@@ -140,11 +141,11 @@ def run_task(cell: CellSim, book: SkillBook, task: RunTask) -> RunResult:
                 for execution in failed:
                     execution.fail("setup", f"the human's {name} before it: {done.cause}: {done.detail}",
                                    cell.data.time)
-                return RunResult(task, failed, 0.0, 0.0)
+                return RunResult(task, failed, 0.0, 0.0, cell.data.time)
     _settle(cell, SETTLE_SECONDS)
     start, physics_start = cell.data.time, cell.physics_seconds
     executions = execute_step(cell, book, {agent: task.sub_action for agent in task.agents}, task.cell)
-    return RunResult(task, executions, cell.data.time - start, cell.physics_seconds - physics_start)
+    return RunResult(task, executions, cell.data.time - start, cell.physics_seconds - physics_start, cell.data.time)
 
 
 def calibration_tasks(mdp: AssemblyMDP, book: SkillBook, cells: list[int], runs_per_cell: int,
@@ -225,6 +226,7 @@ def _run_indexed(indexed: tuple[int, RunTask]) -> RunResult:
             result = run_task(cell, book, task)
         finally:
             cell.recorder = None
+            recorder.flush()
         for execution in result.executions:
             verdict = "ok" if execution.ok else f"FAILED: {execution.cause}: {execution.detail}"
             recorder.annotate(f"agents/{execution.agent}", f"{execution.sub_action} {verdict}",

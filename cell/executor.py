@@ -43,7 +43,7 @@ class Execution:
             self.ok, self.cause, self.detail, self.end = False, cause, detail, time
 
 
-def _pose_error(cell: CellSim, body: int, frame: str, height: float, product: int,
+def pose_error(cell: CellSim, body: int, frame: str, height: float, product: int,
                 agent: str, flipped: bool) -> tuple[float, float]:
     """Distance (mm) of a piece's origin from `height` over a frame, and the angle (deg) between the
     piece's z axis and the frame's (or its opposite, for a piece turned over)."""
@@ -62,7 +62,7 @@ def check_results(cell: CellSim, book: SkillBook, sub_action: SubAction, product
         name = cell.model.body(body).name
         handled |= cell.assembly.group(body)
         if result.at is not None:
-            distance, tilt = _pose_error(cell, body, result.at, result.height, product, agent, result.flipped)
+            distance, tilt = pose_error(cell, body, result.at, result.height, product, agent, result.flipped)
             if (distance > (result.position_mm or book.position_tolerance_mm)
                     or tilt > (result.tilt_deg or book.tilt_tolerance_deg)):
                 return "misplaced", f"{name} {distance:.1f} mm from {result.at}, tilted {tilt:.1f}°"
@@ -145,6 +145,8 @@ def execute_step(cell: CellSim, book: SkillBook, assignment: dict[str, str], pro
             except SkillFailure as failure:
                 execution.fail(failure.cause, failure.detail, cell.data.time)
                 del active[agent]
+        if not active:  # the step ends when its last sub-action does
+            break
         cell.step()
         _watch(cell, runs, watched, active, start + timeout)
         _stop_partners_of_failed(cell, runs, active)
@@ -167,7 +169,8 @@ def _stop_partners_of_failed(cell: CellSim, runs: dict, active: dict) -> None:
 def _watch(cell: CellSim, runs: dict, watched: dict, active: dict, deadline: float) -> None:
     """Per physics step: unwanted contacts of the working arms, joint limits, stability, time."""
     data = cell.data
-    fast = np.flatnonzero(~(np.abs(data.qvel) < MAX_SPEED))
+    # One reduction per step; which joint it was only once it happened (NaN counts as too fast).
+    fast = [] if np.abs(data.qvel).max() < MAX_SPEED else np.flatnonzero(~(np.abs(data.qvel) < MAX_SPEED))
     for agent in list(active):
         execution = runs[agent][0]
         if len(fast):
@@ -181,8 +184,11 @@ def _watch(cell: CellSim, runs: dict, watched: dict, active: dict, deadline: flo
             arm = cell.arms[AGENT_ARMS[agent]]
             for mine, other in cell.contacts_with(bodies):
                 if other not in allowed:
-                    execution.fail("collision", f"{agent} ({cell.model.body(mine).name}) touched "
-                                                f"{cell.model.body(other).name} at {data.time - execution.start:.2f} s",
+                    # The two arms meeting is the failure concurrent work must never show: named apart.
+                    other_arm = any(other in a.bodies for a in cell.arms.values() if a is not arm)
+                    cause = "arm contact" if other_arm else "collision"
+                    execution.fail(cause, f"{agent} ({cell.model.body(mine).name}) touched "
+                                          f"{cell.model.body(other).name} at {data.time - execution.start:.2f} s",
                                    data.time)
                     break
             if arm.joint_limit_violation(data) > JOINT_LIMIT_TOLERANCE:

@@ -133,12 +133,17 @@ class Warehouse:
 
     def cell_centers(self) -> list[np.ndarray]:
         """Centres of the pockets (xy), numbered row by row from the robot's side."""
-        centers = []
-        for i in range(self.grid[0]):
-            for j in range(self.grid[1]):
-                offset = (np.array([i, j]) - (np.array(self.grid) - 1) / 2) * self.pitch
-                centers.append(self.center + offset)
-        return centers
+        return grid_centers(self.center, self.grid, self.pitch)
+
+
+def grid_centers(center: np.ndarray, grid: tuple[int, int], pitch: np.ndarray) -> list[np.ndarray]:
+    """Centres (xy) of grid[0] x grid[1] places `pitch` apart around `center`, numbered row by row
+    from the robot's side (along x first)."""
+    centers = []
+    for i in range(grid[0]):
+        for j in range(grid[1]):
+            centers.append(center + (np.array([i, j]) - (np.array(grid) - 1) / 2) * pitch)
+    return centers
 
 
 @dataclass(frozen=True)
@@ -174,10 +179,25 @@ class HandPress:
 
 @dataclass(frozen=True)
 class Box:
+    """An open box with a slot on its floor for each of the six products (product k in slot k)."""
+
     center: np.ndarray
     size: np.ndarray
     wall: float
+    grid: tuple[int, int]
+    pitch: np.ndarray
+    row_yaws_deg: tuple[float, ...]
     targets: tuple[Target, ...]
+
+    def slot_centers(self) -> list[np.ndarray]:
+        """Centres of the slots (xy, world), numbered from the corner farthest from the robot: the
+        left arm lowers each shaker in beside the ones boxed before, never reaching over them."""
+        return grid_centers(self.center, self.grid, self.pitch)[::-1]
+
+    def slot_yaws_deg(self) -> list[float]:
+        """Yaw of each slot's frame (degrees from world x): its row's (rows along x, from the robot's side)."""
+        rows = [j for _ in range(self.grid[0]) for j in range(self.grid[1])][::-1]
+        return [self.row_yaws_deg[j] for j in rows]
 
 
 @dataclass(frozen=True)
@@ -409,13 +429,18 @@ def _warehouse(section: _Section, name: str, pieces: dict[str, PieceKind]) -> Wa
     piece = section.text("piece")
     if piece not in pieces:
         raise LayoutError(section.path, f"{section.name}.piece", f"no piece named '{piece}' in [pieces]")
-    grid = section.vector("grid", 2, positive=True)
-    if grid[0] * grid[1] != 6 or not all(g.is_integer() for g in grid):
-        raise LayoutError(section.path, f"{section.name}.grid", "a warehouse has 6 cells (thesis §4.3)")
     return Warehouse(
-        name=name, piece=piece, center=section.vector("center", 2), grid=(int(grid[0]), int(grid[1])),
+        name=name, piece=piece, center=section.vector("center", 2), grid=_six_places(section, "a warehouse"),
         pitch=section.vector("pitch", 2, positive=True), targets=section.targets(),
     )
+
+
+def _six_places(section: _Section, what: str) -> tuple[int, int]:
+    """A `grid` of six places: a warehouse's cells, the box's slots (one per product, thesis §4.3)."""
+    grid = section.vector("grid", 2, positive=True)
+    if grid[0] * grid[1] != 6 or not all(g.is_integer() for g in grid):
+        raise LayoutError(section.path, f"{section.name}.grid", f"{what} has 6 places, one per product (thesis §4.3)")
+    return int(grid[0]), int(grid[1])
 
 
 def load_layout(path: str | Path = DEFAULT_LAYOUT) -> Layout:
@@ -443,6 +468,7 @@ def load_layout(path: str | Path = DEFAULT_LAYOUT) -> Layout:
     support = root.section("caps_support")
     press = root.section("hand_press")
     box = root.section("box")
+    box_grid = _six_places(box, "the box")
     layout = Layout(
         path=path,
         table=Table(table.number("top_height", positive=True), table.vector("center", 2),
@@ -463,7 +489,8 @@ def load_layout(path: str | Path = DEFAULT_LAYOUT) -> Layout:
                              press.number("ram_travel", positive=True),
                              press.number("pinion_radius", positive=True), press.targets()),
         box=Box(box.vector("center", 2), box.vector("size", 3, positive=True),
-                box.number("wall", positive=True), box.targets()),
+                box.number("wall", positive=True), box_grid, box.vector("pitch", 2, positive=True),
+                tuple(map(float, box.vector("row_yaws", box_grid[1]))), box.targets()),
     )
     root.refuse_unknown_keys()
     _check_sizes(layout)
@@ -481,6 +508,11 @@ def _check_sizes(layout: Layout) -> None:
     if 2 * box.wall >= min(box.size[:2]):
         raise LayoutError(layout.path, "box.wall", f"a wall ({box.wall:g} m) must be thinner than half the box "
                           f"({min(box.size[:2]) / 2:g} m)")
+    slots, inside = np.array(box.grid) * box.pitch, box.size[:2] - 2 * box.wall
+    if np.any(slots > inside + FOOTPRINT_TOLERANCE):
+        raise LayoutError(layout.path, "box.pitch", f"{box.grid[0]} x {box.grid[1]} slots {box.pitch[0]:g} x "
+                          f"{box.pitch[1]:g} m apart ({slots[0]:.3f} x {slots[1]:.3f} m) do not fit inside the "
+                          f"walls ({inside[0]:.3f} x {inside[1]:.3f} m)")
 
 
 def _check_footprints(layout: Layout) -> None:

@@ -114,7 +114,8 @@ def reach_targets(layout: Layout) -> list[ReachTarget]:
         add(target, "hand_press", knob_top, "hand_press_lever")
     box = layout.box
     for target in box.targets:
-        add(target, "box", np.array([*box.center, top + box.size[2]]), "box")
+        for k, center in enumerate(box.slot_centers(), start=1):
+            add(target, f"box[{k}]", np.array([*center, top + box.size[2]]), "box")
     return sorted(targets, key=lambda t: (ARMS.index(t.arm), t.name))
 
 

@@ -15,11 +15,13 @@ TIMELINE = "sim_time"
 DEFAULT_RATE_HZ = 30.0
 # Pose change (m, and quaternion units) below which a body counts as not having moved.
 POSE_RESOLUTION = 1e-5
+# Frames kept in memory before they are sent (about 30 s of simulated time at 30 Hz).
+FLUSH_FRAMES = 1000
 
 
 def _xyzw(wxyz: np.ndarray) -> np.ndarray:
     """rerun quaternions are x, y, z, w; MuJoCo's are w, x, y, z."""
-    return np.roll(wxyz, -1)
+    return np.roll(wxyz, -1, axis=-1)
 
 
 def body_entity_path(model: mujoco.MjModel, body: int) -> str:
@@ -27,7 +29,9 @@ def body_entity_path(model: mujoco.MjModel, body: int) -> str:
 
 
 class PoseRecorder:
-    """Logs a simulation to a rerun recording; call `log(data)` every physics step."""
+    """Logs a simulation to a rerun recording; call `log(data)` every physics step and `flush()`
+    at the end. Poses are kept in memory and sent per body as columns (one message per body and
+    batch, not one per body and frame: logging frame by frame cost more than the physics)."""
 
     def __init__(self, model: mujoco.MjModel, data: mujoco.MjData, recording: rr.RecordingStream,
                  rate_hz: float = DEFAULT_RATE_HZ, time_offset: float = 0.0) -> None:
@@ -37,7 +41,10 @@ class PoseRecorder:
         self._next_time = -np.inf
         # Bodies welded to the world never move; everything else is logged over time.
         self.moving = np.array([b for b in range(1, model.nbody) if model.body_weldid[b] != 0], dtype=int)
+        self._paths = [body_entity_path(model, body) for body in self.moving]
         self._logged_pose = np.full((self.moving.size, 7), np.nan)
+        self._times: list[float] = []
+        self._poses: list[np.ndarray] = []
         self._log_geometry(data)
 
     def _log_geometry(self, data: mujoco.MjData) -> None:
@@ -58,21 +65,38 @@ class PoseRecorder:
             recording.log(path, shape, static=True)
 
     def log(self, data: mujoco.MjData, force: bool = False) -> None:
-        """Log the moving bodies' poses if a recording period has passed (or `force`)."""
+        """Keep the moving bodies' poses if a recording period has passed (or `force`)."""
         if not force and data.time < self._next_time:
             return
         self._next_time = data.time + self.period
-        self.recording.set_time(TIMELINE, duration=self.time_offset + data.time)
-        pose = np.hstack([data.xpos[self.moving], data.xquat[self.moving]])
+        self._times.append(self.time_offset + data.time)
+        self._poses.append(np.hstack([data.xpos[self.moving], data.xquat[self.moving]]))
+        if len(self._times) >= FLUSH_FRAMES:
+            self.flush()
+
+    def flush(self) -> None:
+        """Send the poses kept so far: per body, the frames in which it moved."""
+        if not self._times:
+            return
+        times, poses = np.array(self._times), np.stack(self._poses)  # (frames, bodies, 7)
+        self._times, self._poses = [], []
+        previous = np.concatenate([self._logged_pose[None], poses[:-1]])
         # A body at rest (most pieces, most of the time) is not logged again: the viewer holds its pose.
-        changed = ~(np.abs(pose - self._logged_pose) < POSE_RESOLUTION).all(axis=1)
-        for index in np.flatnonzero(changed):
-            body = self.moving[index]
-            self.recording.log(body_entity_path(self.model, body),
-                               rr.Transform3D(translation=pose[index, :3], quaternion=_xyzw(pose[index, 3:])))
-        self._logged_pose[changed] = pose[changed]
+        changed = ~(np.abs(poses - previous) < POSE_RESOLUTION).all(axis=2)
+        for index in np.flatnonzero(changed.any(axis=0)):
+            frames = np.flatnonzero(changed[:, index])
+            rr.send_columns(self._paths[index], indexes=[rr.TimeColumn(TIMELINE, duration=times[frames])],
+                            columns=rr.Transform3D.columns(translation=poses[frames, index, :3],
+                                                           quaternion=_xyzw(poses[frames, index, 3:])),
+                            recording=self.recording)
+        self._logged_pose = poses[-1]
 
     def annotate(self, entity: str, text: str, time: float) -> None:
         """A text entry (a sub-agent's current sub-action, a failure) at simulated time `time`."""
         self.recording.set_time(TIMELINE, duration=self.time_offset + time)
         self.recording.log(entity, rr.TextLog(text))
+
+    def log_scalar(self, entity: str, value: float, time: float) -> None:
+        """A number on a plot over simulated time (a cycle time, a step's duration)."""
+        self.recording.set_time(TIMELINE, duration=self.time_offset + time)
+        self.recording.log(entity, rr.Scalars(value))

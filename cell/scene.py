@@ -251,7 +251,9 @@ def _add_box(spec: mujoco.MjSpec, layout: Layout) -> None:
     sx, sy, sz = box.size
     w = box.wall
     _static_geom(body, "box_floor", "box", [0, 0, w / 2], [sx / 2, sy / 2, w / 2], "cardboard")
-    body.add_site(name="box_floor", pos=[0, 0, w])
+    # Frame `box.slot` of product k: the site box_slot_k.
+    for k, (center, yaw) in enumerate(zip(box.slot_centers(), box.slot_yaws_deg()), start=1):
+        body.add_site(name=f"box_slot_{k}", pos=[*(center - box.center), w], quat=_yaw_quat(np.radians(yaw)))
     for name, pos, size in (
         ("box_wall_front", [sx / 2 - w / 2, 0, sz / 2], [w / 2, sy / 2, sz / 2]),
         ("box_wall_back", [-sx / 2 + w / 2, 0, sz / 2], [w / 2, sy / 2, sz / 2]),

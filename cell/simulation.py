@@ -74,6 +74,9 @@ class CellSim:
         self.presented: dict[str, int | None] = {}
         # Wall time spent in MuJoCo's step (the physics alone), for benchmarks.
         self.physics_seconds = 0.0
+        # Which state of the simulation (counted by steps and forwards) the contacts were read in.
+        self._state, self._contacts_of = 0, -1
+        self._contact_cache = (np.zeros(0, dtype=int), np.zeros((0, 2), dtype=int), np.zeros((0, 2), dtype=int))
         self.reset()
 
     def reset(self) -> None:
@@ -82,9 +85,14 @@ class CellSim:
         self.busy.clear()
         self.presented.clear()
         mujoco.mj_resetDataKeyframe(self.model, self.data, self._home)
-        mujoco.mj_forward(self.model, self.data)
+        self.forward()
         for arm in self.arms.values():
             arm.q_ref = arm.q(self.data)
+
+    def forward(self) -> None:
+        """mj_forward after the state was set by hand (a reset, pieces moved): contacts anew."""
+        mujoco.mj_forward(self.model, self.data)
+        self._state += 1
 
     def path_collision(self, side: str, configurations: list[np.ndarray],
                        carried: set[int] = frozenset(), clearance: float = PLANNING_CLEARANCE,
@@ -170,6 +178,7 @@ class CellSim:
         started = time.perf_counter()
         mujoco.mj_step(self.model, self.data)
         self.physics_seconds += time.perf_counter() - started
+        self._state += 1
         self.assembly.update(self.data)
         if self.recorder is not None:
             self.recorder.log(self.data)
@@ -216,16 +225,20 @@ class CellSim:
                         return float(np.radians(target.yaw_deg))
         return 0.0
 
-    def frame(self, name: str, product: int, agent: str | None = None) -> tuple[np.ndarray, np.ndarray]:
-        """Position and rotation of a named frame: `element.site`, `piece.site` or `cell.<warehouse>`."""
+    def _frame_site(self, name: str, product: int, agent: str | None) -> int:
+        """The site of a named frame: `element.site` (product k's own `element_site_k` where the
+        element has one per product, as the box's slots), `piece.site` or `cell.<warehouse>`."""
         owner, site = name.split(".", 1)
         if owner == "cell":
-            site_name = f"warehouse_{site}_cell_{product}"
-        elif owner in self.layout.pieces:
-            site_name = f"{self.model.body(self.piece_body(owner, product, agent)).name}_{site}"
-        else:
-            site_name = f"{owner}_{site}"
-        site_id = self.model.site(site_name).id
+            return self.model.site(f"warehouse_{site}_cell_{product}").id
+        if owner in self.layout.pieces:
+            return self.model.site(f"{self.model.body(self.piece_body(owner, product, agent)).name}_{site}").id
+        per_product = mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_SITE, f"{owner}_{site}_{product}")
+        return per_product if per_product >= 0 else self.model.site(f"{owner}_{site}").id
+
+    def frame(self, name: str, product: int, agent: str | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """Position and rotation of a named frame (see `_frame_site`)."""
+        site_id = self._frame_site(name, product, agent)
         return self.data.site_xpos[site_id].copy(), self.data.site_xmat[site_id].reshape(3, 3).copy()
 
     def frame_body(self, name: str, product: int, agent: str | None = None) -> int:
@@ -235,7 +248,7 @@ class CellSim:
             return self.model.body(f"warehouse_{site}").id
         if owner in self.layout.pieces:
             return self.piece_body(owner, product, agent)
-        return int(self.model.site_bodyid[self.model.site(f"{owner}_{site}").id])
+        return int(self.model.site_bodyid[self._frame_site(name, product, agent)])
 
     # ---- contacts ------------------------------------------------------------------------------
 
@@ -250,14 +263,23 @@ class CellSim:
                 self._masks[key] = mask
         return mask
 
+    def _contacts(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Indices, geoms (n, 2) and bodies (n, 2) of the contacts the solver uses, once per physics
+        step (the checks and the skills ask several times a step); contacts kept only within a geom's
+        gap (the suction cup's reach for adhesion) touch nothing yet."""
+        if self._contacts_of != self._state:
+            contact = self.data.contact
+            indices = np.flatnonzero(contact.exclude[:self.data.ncon] == 0)
+            geoms = contact.geom[indices]
+            self._contact_cache = (indices, geoms, self.model.geom_bodyid[geoms].reshape(-1, 2))
+            self._contacts_of = self._state
+        return self._contact_cache
+
     def _solver_contacts(self) -> np.ndarray:
-        return np.flatnonzero(self.data.contact.exclude[:self.data.ncon] == 0)
+        return self._contacts()[0]
 
     def _contact_bodies(self) -> np.ndarray:
-        """Bodies of both geoms of every contact the solver uses, shape (ncon, 2); contacts kept
-        only within a geom's gap (the suction cup's reach for adhesion) touch nothing yet."""
-        geoms = self.data.contact.geom[self._solver_contacts()]
-        return self.model.geom_bodyid[geoms] if len(geoms) else np.zeros((0, 2), dtype=int)
+        return self._contacts()[2]
 
     def contact_force(self, bodies: frozenset[int] | set[int], others: set[int] | None = None) -> float:
         """Total normal force (N) on `bodies` from contacts with `others` (with anything when None)."""
@@ -277,7 +299,7 @@ class CellSim:
     def touching(self, geoms: set[int], body: int) -> bool:
         """Whether every one of `geoms` touches `body` or a piece attached to it (both fingers on a
         piece, or on the label stuck to it)."""
-        contacts = self.data.contact.geom[self._solver_contacts()]
+        contacts = self._contacts()[1]
         group = self.assembly.group(body)
         touched = set()
         for g1, g2 in contacts:

@@ -67,6 +67,9 @@ PRESS_ADMITTANCE = 1e-3
 PRESS_MAX_SPEED = 0.03
 PRESS_HOLD = 0.25
 PRESS_TIMEOUT = 5.0
+# The contact force is low-passed (first order, 20 ms) as a wrist force sensor's signal is: a finger
+# rocking on a piece set down a millimetre off makes the raw per-step force chatter by ±15 %.
+PRESS_FORCE_FILTER_S = 0.02
 # Screwing by wrist strokes (§4.1: the YuMi screws by turning its wrist and regrasping).
 SCREW_STROKE = np.radians(150.0)
 SCREW_SPEED = 3.0  # rad/s of the wrist during a stroke
@@ -349,7 +352,7 @@ class ArmSkills:
         joints 4 and 6 are nearly in line."""
         full = self.arm.site_jacobian(self.data, site)
         twist = np.concatenate([linear, angular])
-        low, high = self.model.jnt_range[self.arm.joint_ids].T
+        low, high = self.arm.joint_range.T
         free = np.ones(len(low), dtype=bool)
         driven = np.zeros(len(low))
         if wrist_speed is not None:
@@ -568,24 +571,29 @@ class ArmSkills:
 
     def place(self, piece: str, at: str, yaw: float | None = None, release_height: float = 0.002,
               by: str | None = None, height: float = 0.0, flipped: bool = False,
-              approach: float = LIFT) -> Skill:
+              approach: float = LIFT, settle_above: float = 0.0, frame_yaw: float | None = None) -> Skill:
         """Carry the held piece over a frame and let go `release_height` above it.
 
         The piece `by` (the held one by default; another of the held, attached group otherwise) ends
         with its origin `height` over the frame, upright along the frame's z and turned to `yaw`
-        (degrees from world x; as it is held when not given). The arm comes `approach` above the
+        (degrees from world x), or `frame_yaw` (degrees from the frame's x: a frame per product that
+        says which way its piece must face), or as it is held. The arm comes `approach` above the
         release, waits for the piece to settle in the hand (a suction cup is compliant) and aims the
-        last, straight line down from there.
+        last, straight line down from there; with `settle_above`, it stops that high above the
+        release, waits and aims again (a piece held off its axis swings on the long way down).
         """
         body = self.piece(piece)
         self._require_held(body)
+        if frame_yaw is not None:
+            yaw = np.degrees(yaw_of(self.cell.frame(at, self.product, self.agent)[1])) + frame_yaw
         placed = self.piece(by) if by else body
         site = self._held_site()
         release, release_r = self._release_pose(placed, site, at, yaw, height + release_height, flipped)
         yield from self.move_to(release + [0.0, 0.0, approach], release_r, site=site)
-        yield from self._settle_in_hand(placed)
-        release, _ = self._release_pose(placed, site, at, yaw, height + release_height, flipped)
-        yield from self.line_to(release, site=site)
+        for above in ([settle_above] if settle_above else []) + [0.0]:
+            yield from self._settle_in_hand(placed)
+            release, _ = self._release_pose(placed, site, at, yaw, height + release_height, flipped)
+            yield from self.line_to(release + [0.0, 0.0, above], site=site)
         yield from self._open_hand()
         self.held = None
         yield from self.line_to(release + [0.0, 0.0, CLEARANCE], site=site)
@@ -629,9 +637,10 @@ class ArmSkills:
         yield from self.move_to(point + [0.0, 0.0, CLEARANCE], tool_down(yaw_of(current_r)), site=site)
         yield from self.line_to(point + [0.0, 0.0, 0.01], site=site)
         child, parent = (self.piece(name) for name in attaches)
-        start, held_since, touched = self.data.time, None, False
+        start, held_since, touched, measured = self.data.time, None, False, 0.0
+        smoothing = min(self.model.opt.timestep / PRESS_FORCE_FILTER_S, 1.0)
         while True:
-            measured = self.cell.contact_force(self.arm.bodies, None)
+            measured += smoothing * (self.cell.contact_force(self.arm.bodies, None) - measured)
             # A guarded move until the force builds (a lever first travels against its spring),
             # then the admittance law on the contact force.
             touched = touched or measured > 0.5 * force
@@ -746,7 +755,7 @@ class ArmSkills:
         """At the same tool pose, the elbow turned (the arm's redundancy) so that no joint but the
         flange is within JOINT_ROOM of its limit, where IK finds such a pose: screwing drives the
         shoulder, and a joint held at its limit leaves the others short of the twist."""
-        low, high = self.model.jnt_range[self.arm.joint_ids].T
+        low, high = self.arm.joint_range.T
 
         def room(q: np.ndarray) -> float:
             return float(np.minimum(q - low, high - q)[:-1].min())

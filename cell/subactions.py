@@ -23,7 +23,7 @@ PRIMITIVES: dict[str, tuple[frozenset[str], frozenset[str]]] = {
     "release": (frozenset(), frozenset({"retreat"})),
     "acc_set": (frozenset({"fraction"}), frozenset()),
     "place": (frozenset({"piece", "at"}), frozenset({"yaw", "release_height", "by", "height", "flipped",
-                                                     "approach"})),
+                                                     "approach", "settle_above", "frame_yaw"})),
     "press": (frozenset({"at", "force", "attaches"}), frozenset({"tool", "offset"})),
     "screw": (frozenset({"piece", "thread"}), frozenset()),
     "present": (frozenset({"piece", "at"}), frozenset({"flipped"})),
@@ -32,7 +32,7 @@ PRIMITIVES: dict[str, tuple[frozenset[str], frozenset[str]]] = {
     "wait_for": (frozenset(), frozenset({"attached", "held_by", "released_by", "idle", "presented_by"})),
 }
 NUMERIC_KEYS = frozenset({"force", "grasp_height", "yaw", "release_height", "height", "offset", "pull",
-                          "approach", "fraction", "lift"})
+                          "approach", "fraction", "lift", "settle_above", "frame_yaw"})
 POSITIVE_KEYS = frozenset({"force", "fraction", "lift", "approach"})
 RESULT_KEYS = frozenset({"piece", "at", "height", "attached_to", "screwed_on", "yaw", "flipped", "position_mm",
                          "tilt_deg"})
@@ -127,6 +127,9 @@ def _step(path: Path, element: str, raw: object) -> Step:
     args = {key: value for key, value in raw.items() if key != "do"}
     required, optional = PRIMITIVES[primitive]
     _check_keys(path, f"{element} {primitive}", args, required, optional)
+    if {"yaw", "frame_yaw"} <= set(args):
+        raise SkillsError(path, "give 'yaw' (from world x) or 'frame_yaw' (from the frame's x), not both",
+                          f"{element} {primitive}")
     if primitive == "wait_for" and len(args) != 1:
         raise SkillsError(path, "wait_for takes one of attached, held_by, released_by, idle, presented_by",
                           f"{element} {primitive}")

@@ -14,6 +14,7 @@ def build_parser() -> argparse.ArgumentParser:
     # Imported here so that each package owns the sub-commands of its domain.
     from cell import commands as cell_commands
     from scheduler import commands as scheduler_commands
+    from scheduler import play_command
     from twin import commands as twin_commands
 
     parser = argparse.ArgumentParser(
@@ -21,7 +22,7 @@ def build_parser() -> argparse.ArgumentParser:
         description="Simulation and RL scheduling of an ABB YuMi collaborative assembly cell.",
     )
     subparsers = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
-    for module in (twin_commands, scheduler_commands, cell_commands):
+    for module in (twin_commands, scheduler_commands, play_command, cell_commands):
         module.register(subparsers)
     return parser
 

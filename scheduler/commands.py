@@ -22,7 +22,7 @@ from twin.json_output import json_text
 from twin.mdp import AssemblyMDP
 
 
-def _load(args: argparse.Namespace) -> tuple[AssemblyMDP, RewardModel]:
+def load_model(args: argparse.Namespace) -> tuple[AssemblyMDP, RewardModel]:
     mdp = compile_from_args(args)
     return mdp, reward_model(mdp, read_durations(args.durations), args.human_var)
 
@@ -33,7 +33,7 @@ def _rate(value: float | None, decimals: int, unit: str = "") -> str:
 
 
 def _plan(args: argparse.Namespace) -> int:
-    mdp, rewards = _load(args)
+    mdp, rewards = load_model(args)
     optimum = reference_optimum(mdp, rewards)
     indexes = schedule_indexes(WaitSplit.of(mdp), rewards.mean[optimum.path])
     if args.json:
@@ -70,7 +70,7 @@ def _train(args: argparse.Namespace) -> int:
     check_run_size(config.episodes, args.seeds)
     if args.rrd is not None:
         validate_output(args.rrd, inputs, "--rrd")  # before the training, not after it
-    mdp, rewards = _load(args)
+    mdp, rewards = load_model(args)
     # A scenario only pins choices and keeps the optimal path, so its optimum is the full MDP's.
     optimum = reference_optimum(mdp, rewards)
     scenario = build_scenario(mdp, optimum, args.scenario)
@@ -125,7 +125,7 @@ def _variance(text: str) -> float:
         raise argparse.ArgumentTypeError(str(error)) from None
 
 
-def _add_model_arguments(parser: argparse.ArgumentParser) -> None:
+def add_model_arguments(parser: argparse.ArgumentParser) -> None:
     add_workflow_arguments(parser)
     parser.add_argument("--durations", required=True, metavar="TOML", help="sub-action durations")
     parser.add_argument("--human-var", type=_variance, metavar="V",
@@ -139,14 +139,14 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "plan", help="optimal schedule by policy iteration at the expected durations",
         description="Policy iteration (thesis algorithm 13) at the expected durations: the optimal "
                     "schedule, its expected cycle time, wait times, throughput and OEE.")
-    _add_model_arguments(plan)
+    add_model_arguments(plan)
     plan.set_defaults(func=_plan)
 
     train = subparsers.add_parser(
         "train", help="seeded Q-learning or Delayed Q-learning runs on the twin",
         description="K seeded learners (thesis algorithms 1 and 2) on the twin's environment: "
                     "episodes to the optimal policy, final schedule, learning-phase working time.")
-    _add_model_arguments(train)
+    add_model_arguments(train)
     train.add_argument("--algorithm", required=True, choices=ALGORITHMS)
     train.add_argument("--strategy", default="B-C", choices=STRATEGIES,
                        help="Q-learning α-ε strategy of thesis §5.2.1.1 (default B-C)")

@@ -55,6 +55,11 @@ def main() -> None:
     print(f"{len(results)} runs in cells {','.join(map(str, args.cells))}, {args.jobs} job(s) on "
           f"{os.cpu_count()} CPUs: simulated {sim_time:.1f} s in {wall_time:.1f} s wall, {ratio:.1f}x real time "
           f"({'meets' if ratio >= TARGET_RATIO else 'below'} the {TARGET_RATIO:.0f}x target)")
+    # Everything the physics simulated: the human setup that brings each run to its WIP, and the
+    # settling, are simulated as fully as the timed part.
+    total = sum(r.total_sim_time for r in results)
+    print(f"with the untimed setup and settling: simulated {total:.1f} s, {total / wall_time:.1f}x real time "
+          f"({'meets' if total / wall_time >= TARGET_RATIO else 'below'} the target)")
     # The bound the physics itself sets: MuJoCo's steps alone, in the timed parts of the runs.
     physics_wall = sum(r.physics_wall for r in results)
     if physics_wall > 0:

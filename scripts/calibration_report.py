@@ -63,8 +63,9 @@ EXPLANATIONS = {
     "Place_Manual": "ours lets the rolled manual go 7 cm above the glass and it drops in; there is no slow line "
                     "down into the glass",
     "Place_inBox": "ours lowers the arm's accelerations and jerks to 30 % (AccSet) for the whole sub-action so "
-                   "that the 19 cm shaker held by its top does not swing, and lifts it 17 cm over the glasses "
-                   "still in their warehouse",
+                   "that the 19 cm shaker held by its top does not swing, lifts it 17 cm over the glasses "
+                   "still in their warehouse and lowers it 21 cm into its slot of the six-slot box, from over "
+                   "the shakers boxed before",
     "Screw_C1": "ours is a hand-off: the left arm lifts the large cap by the vortex, turns it over at AccSet 25 % "
                 "and holds it out; the right waits for it (about 2.4 s), takes it by its floor, waits for the "
                 "left to draw back (1.3 s), sets it spout up, picks the small cap and screws it 1.5 turns by "

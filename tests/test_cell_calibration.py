@@ -165,7 +165,7 @@ def test_a_calibration_with_an_unmeasured_row_writes_no_table(tmp_path: Path,
                                                               capsys: pytest.CaptureFixture[str]) -> None:
     # The right arm cannot reach the box: Place_C1 fails, so there is no robot duration for it.
     skills = tmp_path / "unreachable.toml"
-    skills.write_text(PLACE_C1_ONLY.replace('at = "caps_support.small_cap_seat" },\n]', 'at = "box.floor" },\n]'),
+    skills.write_text(PLACE_C1_ONLY.replace('at = "caps_support.small_cap_seat" },\n]', 'at = "box.slot" },\n]'),
                       encoding="utf-8")
     out = tmp_path / "durations.toml"
     code = main(["calibrate", "--cells", "1", "--skills", str(skills), "--out", str(out)])

@@ -36,7 +36,8 @@ def scene_outputs(tmp_path_factory: pytest.TempPathFactory) -> Path:
 def test_reach_json_lists_every_target(capsys: pytest.CaptureFixture[str]) -> None:
     assert _run(["reach", "--json"]) == 0
     results = json.loads(capsys.readouterr().out)
-    assert len(results) == 52
+    # 8 warehouse targets of 6 cells, the caps support for both arms, the press, the box's 6 slots.
+    assert len(results) == 8 * 6 + 2 + 1 + 6
     for result in results:
         assert {"arm", "target", "position_error_mm", "orientation_error_deg", "passed"} <= set(result)
         assert result["passed"] is True
@@ -62,7 +63,7 @@ def test_reach_table_ends_with_the_count_of_passing_targets(capsys: pytest.Captu
     assert _run(["reach"]) == 0
     lines = capsys.readouterr().out.splitlines()
     assert lines[0].split()[:2] == ["arm", "target"]
-    assert len(lines) == 52 + 2 and lines[-1] == "52/52 targets pass"
+    assert len(lines) == 57 + 2 and lines[-1] == "57/57 targets pass"
 
 
 def test_scene_mjcf_loads_in_mujoco(scene_outputs: Path) -> None:
@@ -88,7 +89,10 @@ def _broken_layout(tmp_path: Path, old: str, new: str) -> Path:
 @pytest.mark.parametrize(("old", "new", "message"), [
     ("column_height = 0.26", "", "hand_press: missing key 'column_height'"),
     ('piece = "glass"', 'piece = "mug"', "warehouses.glasses.piece: no piece named 'mug'"),
-    ("grid = [2, 3]", "grid = [2, 2]", "warehouses.small_caps.grid: a warehouse has 6 cells"),
+    ("grid = [2, 3]", "grid = [2, 2]", "warehouses.small_caps.grid: a warehouse has 6 places"),
+    ("grid = [3, 2]                         # slots", "grid = [3, 3]                         # slots",
+     "box.grid: the box has 6 places, one per product"),
+    ("row_yaws = [-135, 90]", "row_yaws = [90]", "box.row_yaws: expected a list of 2 finite numbers"),
     ('arm = "left", at = [0, 0, 0.075]', 'arm = "middle", at = [0, 0, 0.075]', "box.targets[0].arm"),
     ("[table]", "[table", "TOML"),
     ("[pieces.vortex]", "[pieces.whisk]", "pieces: missing the shaker's vortex"),
@@ -119,7 +123,8 @@ def _refused(path: Path, *parts: str) -> str:
 
 @pytest.mark.parametrize(("old", "new", "parts"), [
     ("size = [1.20, 1.70, 0.04]", "size = [1.20, 1.70, 0.80]", ["table.size", "top_height"]),
-    ("wall = 0.005", "wall = 0.09", ["box.wall", "half"]),
+    ("wall = 0.005", "wall = 0.11", ["box.wall", "half"]),
+    ("pitch = [0.095, 0.095]", "pitch = [0.1, 0.095]", ["box.pitch", "do not fit inside the walls"]),
 ])
 def test_sizes_that_mujoco_would_reject_are_refused_naming_the_key(tmp_path: Path, old: str, new: str,
                                                                    parts: list[str]) -> None:
@@ -146,7 +151,7 @@ def test_coordinates_that_are_not_finite_are_refused(tmp_path: Path, old: str, n
 
 @pytest.mark.parametrize(("old", "new", "parts"), [
     ("center = [0.30, 0.33]", "center = [0.52, 0.30]", ["warehouses.glasses", "warehouses.filters", "overlap"]),
-    ("center = [0.215, 0.58]", "center = [0.215, 0.85]", ["box", "table top"]),
+    ("center = [0.15, 0.585]", "center = [0.15, 0.85]", ["box", "table top"]),
     ("base = [0.0, 0.0]", "base = [0.15, 0.0]", ["the robot's base", "overlap"]),
     ("center = [0.40, 0.0]", "center = [0.56, 0.0]", ["caps_support", "warehouses.manuals", "overlap"]),
     ("pitch = [0.09, 0.09]", "pitch = [0.06, 0.09]", ["warehouses.feet.pitch", "foot", "pocket"]),

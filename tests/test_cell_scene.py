@@ -113,7 +113,8 @@ def test_every_element_is_within_the_human_reach(layout) -> None:
     front_edge = layout.table.center[0] + layout.table.size[0] / 2
     nearest_x = front_edge - layout.human_reach_over_edge
     points = [p.pos[0] for p in layout.piece_placements()]
-    points += [layout.caps_support.center[0], layout.box.center[0],
+    # The human never works in the box; it takes the full box away by its near wall.
+    points += [layout.caps_support.center[0], layout.box.center[0] + layout.box.size[0] / 2,
                layout.hand_press.knob_center(layout.table.top_height)[0]]
     assert min(points) >= nearest_x
 

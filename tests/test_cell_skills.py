@@ -302,13 +302,13 @@ def test_a_missing_piece_failure_names_the_piece(missing_small_cap: tuple[Execut
 
 UNREACHABLE_PLACE = """
 [Place_C1]
-result = [{ piece = "small_cap", at = "box.floor" }]
+result = [{ piece = "small_cap", at = "box.slot" }]
 
 [Place_C1.YuMiR]
 steps = [
   { do = "finger_pick", piece = "small_cap" },
   # The box is on the left arm's side of the cell.
-  { do = "place", piece = "small_cap", at = "box.floor" },
+  { do = "place", piece = "small_cap", at = "box.slot" },
 ]
 """
 
