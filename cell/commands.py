@@ -10,6 +10,7 @@ from typing import TYPE_CHECKING
 
 from twin.errors import YumiCellError
 from twin.json_output import json_text
+from twin.parallel import add_ray_argument
 
 if TYPE_CHECKING:
     from cell.layout import Layout
@@ -51,6 +52,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                            help="human durations copied into the table (default: assets/durations/human.toml)")
     calibrate.add_argument("--out", default=None, metavar="TOML", help="write the durations table here")
     calibrate.add_argument("--json", action="store_true", help="print the rows as one JSON object")
+    add_ray_argument(calibrate)
     calibrate.add_argument("--rrd", default=None, metavar="FILE", help="record every run")
     calibrate.set_defaults(func=run_calibrate)
 

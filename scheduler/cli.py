@@ -5,8 +5,10 @@ import os
 import signal
 import sys
 from collections.abc import Sequence
+from contextlib import nullcontext
 
 from twin.errors import YumiCellError
+from twin.parallel import on_ray
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -14,7 +16,7 @@ def build_parser() -> argparse.ArgumentParser:
     # Imported here so that each package owns the sub-commands of its domain.
     from cell import commands as cell_commands
     from scheduler import commands as scheduler_commands
-    from scheduler import play_command
+    from scheduler import adapt_command, play_command
     from twin import commands as twin_commands
 
     parser = argparse.ArgumentParser(
@@ -22,7 +24,7 @@ def build_parser() -> argparse.ArgumentParser:
         description="Simulation and RL scheduling of an ABB YuMi collaborative assembly cell.",
     )
     subparsers = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
-    for module in (twin_commands, scheduler_commands, play_command, cell_commands):
+    for module in (twin_commands, scheduler_commands, adapt_command, play_command, cell_commands):
         module.register(subparsers)
     return parser
 
@@ -40,7 +42,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     previous = signal.signal(signal.SIGTERM, _raise_terminated)
     try:
-        return int(args.func(args) or 0)
+        # Sweeps go to a Ray cluster with --ray (train, adapt, calibrate), to local processes otherwise.
+        with on_ray(args.ray or None) if getattr(args, "ray", None) is not None else nullcontext():
+            return int(args.func(args) or 0)
     except YumiCellError as error:
         print(f"yumi-cell {args.command}: error: {error}", file=sys.stderr)
         return 2

@@ -20,6 +20,7 @@ from twin.errors import YumiCellError
 from twin.commands import add_workflow_arguments, compile_from_args
 from twin.json_output import json_text
 from twin.mdp import AssemblyMDP
+from twin.parallel import add_ray_argument
 
 
 def load_model(args: argparse.Namespace) -> tuple[AssemblyMDP, RewardModel]:
@@ -165,5 +166,6 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     train.add_argument("--jobs", type=int, default=os.cpu_count() or 1, metavar="J",
                        help="parallel processes, at most one per seed and CPU (default: the CPU "
                             "count)")
+    add_ray_argument(train)
     train.add_argument("--rrd", metavar="FILE", help="write the learning curves as a rerun recording")
     train.set_defaults(func=_train)

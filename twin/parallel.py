@@ -1,18 +1,21 @@
-"""Independent runs (learning seeds, calibration runs) over local worker processes, with a progress
-line on stderr: the one executor of the project's sweeps.
+"""Independent runs (learning seeds, calibration runs, adaptation tests) over local worker
+processes, or over a Ray cluster inside `on_ray(address)`, with a progress line on stderr: the one
+executor of the project's sweeps.
 
-Results come back in the order of the items whatever the number of workers, so the same inputs
-give the same numbers with one process or many. An interrupt (Ctrl-C, or SIGTERM turned into one by
-the CLI) drops the queued items and kills the running ones at once.
+Results come back in the order of the items whatever the number of workers or where they run, so
+the same inputs give the same numbers with one process, many, or Ray. An interrupt (Ctrl-C, or
+SIGTERM turned into one by the CLI) drops the queued items and kills the running ones at once.
 """
 
+import argparse
 import os
 import signal
+import socket
 import sys
 from collections.abc import Callable, Iterable, Iterator
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from contextlib import contextmanager
-from typing import TypeVar
+from typing import Any, TypeVar
 
 from twin.errors import YumiCellError
 
@@ -71,17 +74,95 @@ def _worker_pool(workers: int, initializer: Callable[..., None] | None,
     pool.shutdown()
 
 
+def add_ray_argument(parser: argparse.ArgumentParser) -> None:
+    """`--ray [ADDRESS]`: the command's runs on a Ray cluster (on a new local instance without ADDRESS)."""
+    parser.add_argument("--ray", nargs="?", const="", default=None, metavar="ADDRESS",
+                        help="run the runs on a Ray cluster (ray.init(address=ADDRESS)); without ADDRESS, on a "
+                             "new local Ray instance (Ray is the `cluster` extra)")
+
+
+RAY_CONNECT_TIMEOUT_S = 5.0
+# The Ray cluster that parallel_map sends its items to, inside `on_ray` (None: local processes).
+_ray_cluster: dict[str, Any] = {}
+
+
+@contextmanager
+def on_ray(address: str | None) -> Iterator[None]:
+    """Run every parallel_map of the block on a Ray cluster: `ray.init(address=address)`, a local
+    instance when `address` is None. Ray is the optional `cluster` extra."""
+    try:
+        import ray
+    except ImportError:
+        raise YumiCellError("--ray needs Ray: python3 -m pip install -e '.[cluster]'") from None
+    _refuse_unreachable(address)
+    try:
+        ray.init(address=address, include_dashboard=False, log_to_driver=False, configure_logging=False)
+    except (ConnectionError, RuntimeError, ValueError) as error:
+        raise YumiCellError(f"--ray: cannot reach the Ray cluster at {address or 'a new local instance'} "
+                            f"({str(error).splitlines()[0] if str(error) else type(error).__name__})") from None
+    _ray_cluster["ray"] = ray
+    try:
+        yield
+    finally:
+        _ray_cluster.clear()
+        ray.shutdown()
+
+
+def _refuse_unreachable(address: str | None) -> None:
+    """A `host:port` (or `ray://host:port`) where nothing listens is refused at once: Ray itself
+    retries for minutes before it gives up."""
+    if not address or address == "auto":
+        return
+    host, _, port = address.removeprefix("ray://").rpartition(":")
+    if not port.isdigit():
+        raise YumiCellError(f"--ray: expected an address like host:port or ray://host:port, got {address!r}")
+    try:
+        socket.create_connection((host, int(port)), timeout=RAY_CONNECT_TIMEOUT_S).close()
+    except OSError as error:
+        raise YumiCellError(f"--ray: cannot reach the Ray cluster at {address} "
+                            f"({error.strerror or error})") from None
+
+
+class _RayWorker:
+    """One Ray actor: the initializer once, then items one at a time (a calibration keeps its cell)."""
+
+    def __init__(self, function: Callable, initializer: Callable[..., None] | None, initargs: tuple) -> None:
+        self.function = function
+        if initializer is not None:
+            initializer(*initargs)
+
+    def run(self, item: Any) -> Any:
+        return self.function(item)
+
+
+def _ray_map(ray: Any, function: Callable[[Item], Result], items: list[Item], jobs: int, progress: Progress,
+             initializer: Callable[..., None] | None, initargs: tuple) -> list[Result]:
+    """The items over at most `jobs` Ray actors (no more than the cluster's CPUs), in order."""
+    from ray.util import ActorPool
+
+    workers = max(1, min(jobs, len(items), int(ray.cluster_resources().get("CPU", 1))))
+    actor = ray.remote(num_cpus=1)(_RayWorker)
+    pool = ActorPool([actor.remote(function, initializer, initargs) for _ in range(workers)])
+    results = []
+    for result in pool.map(lambda worker, item: worker.run.remote(item), items):
+        results.append(result)
+        progress.advance()
+    return results
+
+
 def parallel_map(function: Callable[[Item], Result], items: Iterable[Item], jobs: int, label: str,
                  unit: str, initializer: Callable[..., None] | None = None,
                  initargs: tuple = ()) -> list[Result]:
     """`function` of every item over at most `jobs` processes (no more than the items or the CPUs:
-    more would only compete), in this process when that is one; `initializer(*initargs)` first in
-    each process."""
+    more would only compete), in this process when that is one, or over Ray actors inside `on_ray`;
+    `initializer(*initargs)` first in each process."""
     items = list(items)
     workers = min(jobs, len(items), os.cpu_count() or 1)
     progress = Progress(label, len(items), unit)
     results: dict[int, Result] = {}
     try:
+        if "ray" in _ray_cluster:
+            return _ray_map(_ray_cluster["ray"], function, items, jobs, progress, initializer, initargs)
         if workers <= 1:
             if initializer is not None:
                 initializer(*initargs)

@@ -1,0 +1,183 @@
+"""`yumi-cell adapt`: the dynamic assignment of thesis chapter 7 against a tiring human, with the
+figure 7.2 analogue (`--plot`) and the curves as a rerun recording (`--rrd`)."""
+
+import argparse
+import io
+import os
+from pathlib import Path
+
+import numpy as np
+
+from scheduler.adaptation import TECHNIQUES, TechniqueSummary, adapt, summarise
+from scheduler.commands import add_model_arguments
+from twin.atomic import atomic_outputs, validate_output
+from twin.commands import compile_from_args
+from twin.durations import read_durations
+from twin.errors import YumiCellError
+from twin.json_output import json_text
+from twin.parallel import add_ray_argument
+
+# Thesis §7 does not say how much slower its worker became. Every human sub-action 30 % slower
+# changes the reference schedule of the shaker at table 5.1's means (from about 20 % on; the human
+# then gives Place_C1 and Manual_ready to the robot and takes Press_VortexFilter): a step that
+# leaves the optimum where it was would test nothing.
+DEFAULT_FATIGUE = 1.3
+DEFAULT_MEMORIES = (8, 10, 12)
+MAX_PRODUCTS = 1000
+APPLICATION_ID = "yumi_cell_adapt"
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    parser = subparsers.add_parser(
+        "adapt", help="dynamic assignment (thesis chapter 7): re-learn the schedule after every product from "
+                      "memories of a tiring human's durations",
+        description="After every product the twin's human durations become the means of FIFO memories of the "
+                    "durations measured, and the schedule is learned again on it; the human slows down as a step "
+                    "after --fatigue-after products. Policy iteration on the true durations is the reference.")
+    add_model_arguments(parser)
+    parser.add_argument("--algorithm", nargs="+", choices=TECHNIQUES, default=["q-learning", "delayed-q"],
+                        help="techniques that learn on the twin (default: both learners)")
+    parser.add_argument("--memory", nargs="+", type=int, default=list(DEFAULT_MEMORIES), metavar="L",
+                        help="memory lengths (default 8 10 12)")
+    parser.add_argument("--products", type=int, default=20, metavar="N")
+    parser.add_argument("--fatigue-after", type=int, default=4, metavar="K",
+                        help="the human slows down after product K (default 4)")
+    parser.add_argument("--fatigue", type=float, default=DEFAULT_FATIGUE, metavar="F",
+                        help=f"factor on every human mean once tired (default {DEFAULT_FATIGUE})")
+    parser.add_argument("--tests", type=int, default=10, metavar="T", help="tests per technique (default 10)")
+    parser.add_argument("--tolerance", type=float, default=0.3, metavar="S",
+                        help="a mean cycle time within S seconds of the reference is acceptable (default 0.3, §7)")
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--jobs", type=int, default=os.cpu_count() or 1, metavar="J",
+                        help="parallel processes (default: the CPU count)")
+    add_ray_argument(parser)
+    parser.add_argument("--plot", metavar="PNG", help="write the figure 7.2 analogue here")
+    parser.add_argument("--rrd", metavar="FILE", help="write the curves as a rerun recording")
+    parser.set_defaults(func=_adapt)
+
+
+def _check(args: argparse.Namespace) -> None:
+    if not 1 <= args.products <= MAX_PRODUCTS:
+        raise YumiCellError(f"--products must be 1 to {MAX_PRODUCTS}, got {args.products}")
+    if any(length < 1 for length in args.memory):
+        raise YumiCellError(f"--memory lengths must be at least 1, got {' '.join(map(str, args.memory))}")
+    if args.tests < 1 or args.jobs < 1:
+        raise YumiCellError("--tests and --jobs must be at least 1")
+    if not 0 <= args.fatigue_after <= args.products:
+        raise YumiCellError(f"--fatigue-after must be 0 to --products ({args.products}), got {args.fatigue_after}")
+    if not (np.isfinite(args.fatigue) and args.fatigue > 0):
+        raise YumiCellError(f"--fatigue must be a positive factor, got {args.fatigue}")
+    if not (np.isfinite(args.tolerance) and args.tolerance >= 0):
+        raise YumiCellError(f"--tolerance must be >= 0 s, got {args.tolerance}")
+
+
+def _label(summary: TechniqueSummary) -> str:
+    return f"{summary.technique} L={summary.memory}"
+
+
+def plot_figure(path: Path, reference: list[float], summaries: list[TechniqueSummary], tolerance: float,
+                fatigue_after: int, inputs: list) -> None:
+    """Thesis figure 7.2's analogue: a row per technique and the reference, a column per product;
+    circles larger the closer the mean cycle time is to the reference's, red to green by the
+    probability of the reference schedule, boxed when within the tolerance."""
+    try:
+        import matplotlib
+    except ImportError:
+        raise YumiCellError("--plot needs matplotlib: python3 -m pip install -e '.[plots]'") from None
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    products = np.arange(1, len(reference) + 1)
+    rows = [("reference (PI, true durations)", list(reference), [1.0] * len(reference), [True] * len(reference))]
+    rows += [(_label(s), s.mean_cycle_times, s.p_reference, s.within_tolerance) for s in summaries]
+    figure, axes = plt.subplots(figsize=(4.0 + 0.42 * len(products), 1.2 + 0.5 * len(rows)))
+    for row, (_, means, probabilities, within) in enumerate(rows[::-1]):
+        gap = np.abs(np.array(means) - np.array(reference))
+        sizes = 260.0 / (1.0 + gap)  # full size on the reference, half a size 1 s away
+        axes.scatter(products, [row] * len(products), s=sizes, c=probabilities, cmap="RdYlGn", vmin=0, vmax=1,
+                     edgecolors="black", linewidths=0.4, zorder=3)
+        boxed = products[np.array(within)]
+        axes.scatter(boxed, [row] * len(boxed), s=330, marker="s", facecolors="none", edgecolors="black",
+                     linewidths=0.8, zorder=2)
+    axes.axvline(fatigue_after + 0.5, color="grey", linestyle="--", linewidth=0.8)
+    axes.set_yticks(range(len(rows)), [label for label, *_ in rows[::-1]])
+    axes.set_xticks(products)
+    axes.set_xlabel("product")
+    axes.set_ylim(-0.6, len(rows) - 0.4)
+    axes.set_title(f"size: closeness of the mean cycle time to the reference's; colour: P(reference schedule)\n"
+                   f"box: within {tolerance:g} s of the reference; dashed: the human tires", fontsize=9)
+    figure.colorbar(axes.collections[0], ax=axes, label="P(reference schedule)", fraction=0.03)
+    figure.tight_layout()
+    image = io.BytesIO()
+    figure.savefig(image, format="png", dpi=120)
+    plt.close(figure)
+    with atomic_outputs([path], inputs) as (output,):
+        output.write_bytes(image.getvalue())
+
+
+def write_curves(path: str, reference: list[float], summaries: list[TechniqueSummary], inputs: list) -> None:
+    """Reference and every technique's mean cycle time and P(reference) per product, on a `product` timeline."""
+    import rerun as rr
+
+    from twin.rrd import write_recording
+
+    products = np.arange(1, len(reference) + 1)
+
+    def log(recording: "rr.RecordingStream") -> None:
+        series = {"reference/cycle_time": reference}
+        for s in summaries:
+            name = f"{s.technique}_memory_{s.memory}"
+            series[f"{name}/mean_cycle_time"] = s.mean_cycle_times
+            series[f"{name}/p_reference"] = s.p_reference
+        for entity, values in series.items():
+            recording.send_columns(entity, indexes=[rr.TimeColumn("product", sequence=products)],
+                                   columns=rr.Scalars.columns(scalars=np.asarray(values, float)))
+
+    with atomic_outputs([path], inputs) as (output,):
+        write_recording(output, APPLICATION_ID, log)
+
+
+def _adapt(args: argparse.Namespace) -> int:
+    _check(args)
+    inputs = [args.workflow, args.durations]
+    for option in ("plot", "rrd"):
+        if getattr(args, option) is not None:
+            validate_output(getattr(args, option), inputs, f"--{option}")
+    mdp = compile_from_args(args)
+    table = read_durations(args.durations)
+    memories = list(dict.fromkeys(args.memory))
+    techniques = list(dict.fromkeys(args.algorithm))
+    reference, runs = adapt(mdp, table, techniques, memories, args.products, args.fatigue_after, args.fatigue,
+                            args.tests, args.human_var, args.seed, args.jobs)
+    summaries = summarise(runs, reference, args.tolerance)
+    longest_learning = max(max(run.learning_seconds) for run in runs)
+    if args.plot is not None:
+        plot_figure(Path(args.plot), reference, summaries, args.tolerance, args.fatigue_after, inputs)
+    if args.rrd is not None:
+        write_curves(args.rrd, reference, summaries, inputs)
+    if args.json:
+        print(json_text({
+            "reference": [{"product": p, "cycle_time": c} for p, c in enumerate(reference, start=1)],
+            "techniques": [{"algorithm": s.technique, "memory": s.memory, "products": [
+                {"product": p, "mean_cycle_time": m, "p_reference": q, "within_tolerance": w}
+                for p, (m, q, w) in enumerate(zip(s.mean_cycle_times, s.p_reference, s.within_tolerance), start=1)]}
+                for s in summaries],
+            "max_learning_wall_time": longest_learning,
+            "fatigue": args.fatigue, "fatigue_after": args.fatigue_after, "tests": args.tests,
+            "tolerance": args.tolerance, "seed": args.seed,
+        }))
+        return 0
+    print(f"human {args.fatigue:g}x slower after product {args.fatigue_after}; {args.tests} tests per technique; "
+          f"mean true cycle time [s], P(reference), '*' within {args.tolerance:g} s of the reference")
+    header = f"{'product':>7}  {'reference':>9}" + "".join(f"  {_label(s):>22}" for s in summaries)
+    print(header)
+    for index, cycle in enumerate(reference):
+        cells = "".join(f"  {s.mean_cycle_times[index]:>13.2f} {s.p_reference[index]:>4.1f} "
+                        f"{'*' if s.within_tolerance[index] else ' ':>2}" for s in summaries)
+        print(f"{index + 1:>7}  {cycle:>9.2f}{cells}")
+    print(f"longest learning between two products {longest_learning:.2f} s, against a reference cycle of "
+          f"{min(reference):.1f}-{max(reference):.1f} s")
+    for option, what in (("plot", "figure"), ("rrd", "curves")):
+        if getattr(args, option) is not None:
+            print(f"{what} written to {getattr(args, option)}")
+    return 0

@@ -1,0 +1,141 @@
+"""Dynamic assignment (thesis chapter 7, scheduler/adaptation.py) and `yumi-cell adapt`: memories,
+the tiring human, the reference, the summary, the command's JSON, figure and errors."""
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from scheduler.adapt_command import DEFAULT_FATIGUE
+from scheduler.adaptation import Memories, TiringHuman, adapt, reference_cycle_times, summarise
+from scheduler.cli import main
+from scheduler.policy_iteration import reference_optimum
+from twin.durations import read_durations, reward_model
+from twin.mdp import AssemblyMDP, compile_workflow
+
+ASSETS = Path(__file__).resolve().parents[1] / "assets"
+SHAKER = ASSETS / "workflows" / "shaker.drawio"
+THESIS = ASSETS / "durations" / "thesis.toml"
+HUMAN = frozenset({"Human"})
+
+
+@pytest.fixture(scope="module")
+def mdp() -> AssemblyMDP:
+    return compile_workflow(SHAKER)
+
+
+@pytest.fixture(scope="module")
+def table():
+    return read_durations(THESIS)
+
+
+def test_a_memory_starts_as_the_static_assignment_and_forgets_first_in_first_out(table) -> None:
+    memories = Memories(table, HUMAN, 3)
+    key = ("Place_C1", "Human")
+    assert memories.twin_table().entries[key] == table.entries[key]
+    for seconds in (10.0, 20.0, 30.0, 40.0):
+        memories.record(*key, seconds)
+    # Length 3: the table's mean and 10 s are gone.
+    assert memories.twin_table().entries[key].mean == pytest.approx(30.0)
+    assert memories.twin_table().entries[("Place_C1", "YuMiR")] == table.entries[("Place_C1", "YuMiR")]
+
+
+def test_the_human_tires_as_a_step_after_the_given_product(table) -> None:
+    human = TiringHuman(table, HUMAN, after=4, factor=1.5)
+    key, robot = ("Screw_C2", "Human"), ("Place_C1", "YuMiR")
+    assert human.table_at(4).entries[key].mean == table.entries[key].mean
+    assert human.table_at(5).entries[key].mean == pytest.approx(1.5 * table.entries[key].mean)
+    assert human.table_at(5).entries[robot] == table.entries[robot]
+
+
+def test_the_default_fatigue_changes_the_reference_schedule(mdp: AssemblyMDP, table) -> None:
+    """A step that left the optimum where it was would test nothing."""
+    fresh = reference_optimum(mdp, reward_model(mdp, table)).path
+    tired = TiringHuman(table, HUMAN, after=0, factor=DEFAULT_FATIGUE).table_at(1)
+    assert reference_optimum(mdp, reward_model(mdp, tired)).path != fresh
+
+
+def test_policy_iteration_on_memories_follows_the_reference_until_the_human_tires(mdp: AssemblyMDP, table) -> None:
+    # A human without variance: every measurement is its mean, so before the step the twin is the truth.
+    reference, runs = adapt(mdp, table, ["policy-iteration"], [2], products=6, fatigue_after=3, fatigue=1.5,
+                            tests=2, human_var=0.0, seed=0, jobs=1)
+    assert reference[:3] == [reference[0]] * 3 and reference[3] > reference[2] + 5
+    [summary] = summarise(runs, reference, tolerance=0.3)
+    assert summary.p_reference[:3] == [1.0, 1.0, 1.0] and all(summary.within_tolerance[:3])
+    # The first tired product still runs the schedule learned on the fresh human's durations.
+    assert summary.p_reference[3] == 0.0 and summary.mean_cycle_times[3] > reference[3]
+    assert [len(run.cycle_times) for run in runs] == [6, 6]
+
+
+def test_the_reference_is_policy_iteration_on_the_true_durations(mdp: AssemblyMDP, table) -> None:
+    human = TiringHuman(table, HUMAN, after=1, factor=2.0)
+    truth = reference_optimum(mdp, reward_model(mdp, human.table_at(2))).cycle_time
+    assert reference_cycle_times(mdp, human, None, 2) == [pytest.approx(43.57, abs=0.01), truth]
+
+
+def _adapt_json(capsys: pytest.CaptureFixture[str], *options: str) -> dict:
+    assert main(["adapt", str(SHAKER), "--durations", str(THESIS), "--json", *options]) == 0
+    return json.loads(capsys.readouterr().out)
+
+
+SMALL = ("--algorithm", "q-learning", "policy-iteration", "--memory", "2", "--products", "4",
+         "--fatigue-after", "2", "--tests", "2")
+
+
+def test_adapt_json_has_the_reference_and_every_technique_per_product(capsys) -> None:
+    result = _adapt_json(capsys, *SMALL, "--jobs", "1")
+    assert [r["product"] for r in result["reference"]] == [1, 2, 3, 4]
+    assert [(t["algorithm"], t["memory"]) for t in result["techniques"]] == [("q-learning", 2), ("policy-iteration", 2)]
+    for technique in result["techniques"]:
+        assert [p["product"] for p in technique["products"]] == [1, 2, 3, 4]
+        assert set(technique["products"][0]) == {"product", "mean_cycle_time", "p_reference", "within_tolerance"}
+    assert 0 < result["max_learning_wall_time"] < result["reference"][0]["cycle_time"]
+
+
+def test_adapt_gives_the_same_numbers_for_the_same_seed_with_one_process_or_two(capsys) -> None:
+    one = _adapt_json(capsys, *SMALL, "--jobs", "1")
+    two = _adapt_json(capsys, *SMALL, "--jobs", "2")
+    one.pop("max_learning_wall_time"), two.pop("max_learning_wall_time")
+    assert one == two
+    other_seed = _adapt_json(capsys, *SMALL, "--jobs", "2", "--seed", "1")
+    other_seed.pop("max_learning_wall_time")
+    assert other_seed != one
+
+
+def test_adapt_plot_writes_the_figure_as_a_png(tmp_path: Path, capsys) -> None:
+    figure = tmp_path / "figure.png"
+    _adapt_json(capsys, *SMALL, "--plot", str(figure))
+    assert figure.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+@pytest.mark.parametrize(("options", "message"), [
+    (("--fatigue-after", "30"), "--fatigue-after must be 0 to --products (20), got 30"),
+    (("--memory", "8", "0"), "--memory lengths must be at least 1, got 8 0"),
+    (("--fatigue", "-1"), "--fatigue must be a positive factor, got -1.0"),
+])
+def test_adapt_refuses_settings_that_make_no_sense(options: tuple[str, ...], message: str, capsys) -> None:
+    assert main(["adapt", str(SHAKER), "--durations", str(THESIS), *options]) == 2
+    assert capsys.readouterr().err.strip() == f"yumi-cell adapt: error: {message}"
+
+
+def test_memories_are_kept_per_human_sub_action_only(table) -> None:
+    memories = Memories(table, HUMAN, 4)
+    assert all(agent == "Human" for _, agent in memories.memories)
+    assert len(memories.memories) == sum(agent == "Human" for _, agent in table.entries)
+    assert np.all([len(m) == 4 for m in memories.memories.values()])
+
+
+def test_adapt_on_a_local_ray_instance_gives_the_numbers_of_local_processes(capsys) -> None:
+    """`--ray` without an address starts a local Ray instance (a few seconds): the same seed gives
+    the same JSON as local processes."""
+    local = _adapt_json(capsys, *SMALL, "--jobs", "2")
+    on_ray = _adapt_json(capsys, *SMALL, "--jobs", "2", "--ray")
+    local.pop("max_learning_wall_time"), on_ray.pop("max_learning_wall_time")
+    assert on_ray == local
+
+
+def test_ray_at_an_address_where_there_is_none_is_a_clear_error(capsys) -> None:
+    code = main(["adapt", str(SHAKER), "--durations", str(THESIS), *SMALL, "--ray", "127.0.0.1:1"])
+    err = capsys.readouterr().err.strip().splitlines()[-1]
+    assert code == 2 and err.startswith("yumi-cell adapt: error: --ray: cannot reach the Ray cluster at 127.0.0.1:1")
