@@ -1,5 +1,6 @@
 """`yumi-cell plan` and `yumi-cell train`: the optimal schedule by policy iteration, and seeded
-learners (Q-learning, Delayed Q-learning) on the twin's environment (thesis chapter 5)."""
+learners (Q-learning, Delayed Q-learning, the model-based learner) on the twin's environment (thesis
+chapter 5)."""
 
 import argparse
 import os
@@ -144,9 +145,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     plan.set_defaults(func=_plan)
 
     train = subparsers.add_parser(
-        "train", help="seeded Q-learning or Delayed Q-learning runs on the twin",
-        description="K seeded learners (thesis algorithms 1 and 2) on the twin's environment: "
-                    "episodes to the optimal policy, final schedule, learning-phase working time.")
+        "train", help="seeded Q-learning, Delayed Q-learning or model-based runs on the twin",
+        description="K seeded learners (thesis algorithms 1 and 2, or the model-based learner of the "
+                    "sub-action durations) on the twin's environment: episodes to the optimal policy, final "
+                    "schedule, learning-phase working time.")
     add_model_arguments(train)
     train.add_argument("--algorithm", required=True, choices=ALGORITHMS)
     train.add_argument("--strategy", default="B-C", choices=STRATEGIES,
@@ -159,7 +161,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                        help="free actions of thesis §5.2.2: 6, 55 or 326 (the full MDP, default)")
     train.add_argument("--episodes", type=int, metavar="N",
                        help=f"learning episodes per seed (default {DEFAULT_EPISODES['q-learning']} "
-                            f"for Q-learning, {DEFAULT_EPISODES['delayed-q']} for Delayed Q; at most "
+                            f"for Q-learning, {DEFAULT_EPISODES['delayed-q']} for Delayed Q, "
+                            f"{DEFAULT_EPISODES['model-based']} for model-based; at most "
                             f"{MAX_EPISODES})")
     train.add_argument("--seeds", type=int, default=10, metavar="K",
                        help=f"seeds 0..K-1 (default 10, at most {MAX_SEEDS})")

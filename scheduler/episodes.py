@@ -55,6 +55,8 @@ def run_episodes(learner: Learner, env: AssemblyEnv, episodes: int) -> LearningT
     robot_waits = np.zeros(episodes)
     greedy_cycle_times = np.zeros(episodes + 1)
     greedy_cycle_times[0] = expected_cycle_time(greedy_path(mdp, learner.q), rewards)
+    # A learner that models durations sees each sub-action's sampled duration (env.last_durations).
+    observe = getattr(learner, "observe", None)
     for episode in range(episodes):
         learner.begin_episode(episode)
         timestep = env.reset()
@@ -64,6 +66,8 @@ def run_episodes(learner: Learner, env: AssemblyEnv, episodes: int) -> LearningT
         while not timestep.last():
             action = learner.act(state)
             timestep = env.step(action)
+            if observe is not None:
+                observe(action, env.last_durations)
             learner.learn(state, action, timestep.reward, timestep.observation)
             step_durations.append(env.last_durations)
             total += timestep.reward

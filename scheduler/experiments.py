@@ -10,6 +10,7 @@ import numpy as np
 
 from scheduler.delayed_q import DelayedQLearner
 from scheduler.episodes import Learner, LearningTrace, run_episodes
+from scheduler.model_based import ModelBasedLearner
 from scheduler.metrics import episodes_to_optimal, is_optimal, learning_phase_time
 from scheduler.q_learning import QLearner
 from twin.durations import RewardModel
@@ -18,11 +19,11 @@ from twin.errors import YumiCellError
 from twin.mdp import AssemblyMDP
 from twin.parallel import parallel_map
 
-ALGORITHMS = ("q-learning", "delayed-q")
+ALGORITHMS = ("q-learning", "delayed-q", "model-based")
 # Long enough for the thesis' settings to converge in every seed on the full shaker MDP: Q-learning
 # B-C with averaged reward at high variance (the learning phase sets how fast ε decays), Delayed
 # Q-learning with m = 5 at high variance (~1500 episodes, table 5.5).
-DEFAULT_EPISODES = {"q-learning": 1000, "delayed-q": 2000}
+DEFAULT_EPISODES = {"q-learning": 1000, "delayed-q": 2000, "model-based": 200}
 MAX_EPISODES = 1_000_000
 MAX_SEEDS = 1_000
 # What a run keeps per episode and seed: the four float64 series of its LearningTrace, and
@@ -91,6 +92,8 @@ class SeedResult:
 def make_learner(config: TrainingConfig, mdp: AssemblyMDP, rng: np.random.Generator) -> Learner:
     if config.algorithm == "q-learning":
         return QLearner(mdp, config.episodes, rng, config.strategy, config.averaged_reward)
+    if config.algorithm == "model-based":
+        return ModelBasedLearner(mdp)
     return DelayedQLearner(mdp, config.m, config.eps1)
 
 

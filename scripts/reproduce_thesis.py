@@ -20,7 +20,7 @@ from scheduler.adapt_command import DEFAULT_FATIGUE, DEFAULT_MEMORIES, plot_figu
 from scheduler.adaptation import adapt, summarise  # noqa: E402
 from scheduler.experiments import (DEFAULT_EPISODES, SeedResult, TrainingConfig,  # noqa: E402
                                    median_episodes, train_seeds)
-from scheduler.metrics import WaitSplit, schedule_indexes  # noqa: E402
+from scheduler.metrics import WaitSplit, regret, schedule_indexes  # noqa: E402
 from scheduler.policy_iteration import reference_optimum  # noqa: E402
 from scheduler.scenarios import THESIS_SCENARIOS, build_scenario  # noqa: E402
 from scheduler.schedule import format_schedule  # noqa: E402
@@ -171,6 +171,28 @@ def learning_phase_lines(runs: dict[str, list[SeedResult]]) -> list[str]:
                    "episode ratio thesis"], rows)
 
 
+REGRET_EPISODES = 200  # regret compared over the first episodes, which every learner's runs hold
+
+
+def model_based_lines(study: Study, full_mdp_runs: dict[str, list[SeedResult]]) -> list[str]:
+    """The model-based learner beside the thesis' two on the full MDP: episodes to the optimal policy,
+    learning-phase working time, and the regret of eq. 5.9 after REGRET_EPISODES episodes."""
+    config = TrainingConfig("model-based", DEFAULT_EPISODES["model-based"])
+    rows = []
+    for variance in ("low", "high"):
+        optimum = reference_optimum(study.mdp, reward_model(study.mdp, study.table, VARIANCES[variance])).cycle_time
+        learners = {"Q-learning": full_mdp_runs[f"Q-learning {variance}"],
+                    "Delayed Q-learning": full_mdp_runs[f"Delayed Q-learning {variance}"],
+                    "model-based": study.run(config, variance)}
+        for name, results in learners.items():
+            phases = [r.learning_phase_time for r in results if r.learning_phase_time is not None]
+            regrets = [regret(r.trace.greedy_cycle_times[:REGRET_EPISODES], optimum)[-1] for r in results]
+            rows.append([variance, name, _cell(results), f"{np.mean(phases):.0f}" if phases else "-",
+                         f"{np.mean(regrets):.0f}"])
+    return _table(["variance", "learner", "episodes to optimal", "learning-phase working time [s]",
+                   f"regret after {REGRET_EPISODES} episodes [s]"], rows)
+
+
 def optimal_schedule_lines(study: Study) -> list[str]:
     rewards = reward_model(study.mdp, study.table)
     optimum = reference_optimum(study.mdp, rewards)
@@ -278,6 +300,8 @@ def main() -> int:
         *scenarios, NOTES["scenarios"], "",
         "## §5.2.2.3: learning-phase working time on the full MDP (eq. 5.10–5.11)", "",
         *learning_phase_lines(full_mdp_runs), NOTES["phase"], "",
+        "## Beyond the thesis: a model-based learner on the full MDP (beside tables 5.6–5.8)", "",
+        NOTES["model-based-intro"], "", *model_based_lines(study, full_mdp_runs), "", NOTES["model-based"], "",
         "## §5.2.3: the optimal schedule (table 5.9), throughput and OEE", "",
         *optimal_schedule_lines(study), NOTES["optimum"], "",
         f"## §7: dynamic assignment with a tiring human (figure 7.2; every human mean ×{DEFAULT_FATIGUE:g} "
@@ -384,6 +408,21 @@ Differences that run through every table:
 - Wait times: the first table is at the mean durations, where the two sides differ. The thesis'
   9.2 s for both is close to the mean of the sampled wait times at low variance (last table).
 """,
+    "model-based-intro": """`yumi-cell train ... --algorithm model-based` (`scheduler/model_based.py`): an action's duration
+is the longest of its sub-actions', and a sub-action's depends only on who does it, so instead of
+329 Q-values it estimates the few tens of (sub-agent, sub-action) duration distributions from every
+sub-action's duration each step shows (the environment's `last_durations`), and acts greedily on
+policy iteration over optimistic estimates (a pair never tried takes no time, a tried one its
+mean less one standard error), replanning after every step. Same seeds, metrics and cells as
+table 5.8 (`median (converged / seeds)`); the Q-learning and Delayed Q-learning rows are table
+5.8's runs. Regret: eq. 5.9's L_K at K = 200, mean over the seeds.""",
+    "model-based": """- Every seed converges at both variances, in tens of episodes rather than hundreds: each step
+  informs every pair it shows, and optimism tries each schedule that might be faster only until
+  its sub-actions' estimates rule it out.
+- The learning-phase working time and the regret fall with the episodes, an order of magnitude
+  and more below both thesis learners'. The median hides a tail: a few seeds go on switching
+  between schedules whose expected cycle times lie within tenths of a second of each other until
+  their estimates separate them (the slowest seeds in `train --json`'s `episodes_to_optimal`).""",
     "dynamic-intro": """`yumi-cell adapt assets/workflows/shaker.drawio --durations assets/durations/thesis.toml`:
 after every product the twin's human durations become the means of FIFO memories (length L) of the
 human's measured durations, and the schedule is learned again on the twin, from scratch (Q-learning

@@ -1,0 +1,64 @@
+"""A sample-efficient learner: a model of the durations, not of the state-action values.
+
+An action's duration is the longest of its sub-actions', and a sub-action's duration depends only on
+who does it: the shaker's 329 state-action pairs share a few tens of (sub-agent, sub-action)
+distributions, and every step shows the duration of each of its sub-actions (the environment's
+`last_durations`, as a real cell timestamps each one). The learner estimates every distribution from
+every observation and plans on the estimates with policy iteration, optimistic where it is unsure:
+a pair never tried takes no time, a tried one its mean less `confidence` standard errors (a lower
+confidence bound on a duration). It acts greedily on that plan, so it tries what might be faster
+until the data says it is not, and replans after every step.
+"""
+
+import numpy as np
+
+from scheduler.policy_iteration import GAMMA, policy_iteration
+from twin.mdp import AssemblyMDP
+
+# Standard errors below the mean that a duration may still be (optimism), and the spread assumed of a
+# pair seen once (its sample variance is not defined yet): about a human's at high variance (1 s²).
+DEFAULT_CONFIDENCE = 1.0
+PRIOR_STD_S = 1.0
+
+
+class ModelBasedLearner:
+    """Duration estimates per (sub-agent, sub-action) and the optimistic plan on them."""
+
+    def __init__(self, mdp: AssemblyMDP, confidence: float = DEFAULT_CONFIDENCE, gamma: float = GAMMA) -> None:
+        self.mdp, self.confidence, self.gamma = mdp, confidence, gamma
+        shape = (len(mdp.sub_agents), len(mdp.sub_actions))
+        self.count = np.zeros(shape)
+        self.mean = np.zeros(shape)
+        self._squares = np.zeros(shape)  # Welford's sum of squared deviations
+        self._agents = np.arange(len(mdp.sub_agents))
+        self._replan()
+
+    def optimistic_durations(self) -> np.ndarray:
+        """[sub-agent, sub-action] lower confidence bounds (0 where never seen; Wait, index 0, is 0)."""
+        seen = self.count > 0
+        variance = np.where(self.count > 1, self._squares / np.maximum(self.count - 1, 1), PRIOR_STD_S ** 2)
+        bound = self.mean - self.confidence * np.sqrt(variance / np.maximum(self.count, 1))
+        return np.where(seen, np.maximum(bound, 0.0), 0.0)
+
+    def _replan(self) -> None:
+        durations = self.optimistic_durations()[self._agents, self.mdp.action_table]  # [A, K]
+        self.q = policy_iteration(self.mdp, -durations.max(axis=1), self.gamma).q_values
+
+    def begin_episode(self, episode: int) -> None:
+        """Nothing changes per episode: the plan follows the data."""
+
+    def act(self, state: int) -> int:
+        return int(np.argmax(self.q[state]))
+
+    def observe(self, action: int, durations: np.ndarray) -> None:
+        """The sampled duration of each sub-agent's sub-action in one step (Wait excluded)."""
+        for agent, sub_action in enumerate(self.mdp.action_table[action]):
+            if sub_action:
+                self.count[agent, sub_action] += 1
+                delta = durations[agent] - self.mean[agent, sub_action]
+                self.mean[agent, sub_action] += delta / self.count[agent, sub_action]
+                self._squares[agent, sub_action] += delta * (durations[agent] - self.mean[agent, sub_action])
+
+    def learn(self, state: int, action: int, reward: float, next_state: int) -> None:
+        """The reward adds nothing the durations did not say: replan on the new estimates."""
+        self._replan()
