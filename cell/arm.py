@@ -48,7 +48,8 @@ class Arm:
         return cls(
             side=side, model=model,
             qpos_adr=model.jnt_qposadr[joints].copy(), dof_adr=model.jnt_dofadr[joints].copy(),
-            joint_ids=joints, joint_range=model.jnt_range[joints].copy(), actuators=actuators, feed_forward=servo_lead(model, actuators),
+            joint_ids=joints, joint_range=model.jnt_range[joints].copy(), actuators=actuators,
+            feed_forward=servo_lead(model, actuators),
             finger_actuator=model.actuator(f"gripper_{s}").id,
             finger_qpos_adr=int(model.jnt_qposadr[finger_joint]), finger_geoms=finger_geoms,
             vacuum_actuator=model.actuator(f"vacuum_{s}").id,

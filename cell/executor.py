@@ -11,7 +11,7 @@ from cell.agents import AGENT_ARMS, HUMAN
 from cell.human import HumanHand
 from cell.simulation import CellSim
 from cell.skills import ArmSkills, Skill, SkillFailure
-from cell.subactions import SkillBook, SkillsError, SubAction
+from cell.subactions import PieceResult, SkillBook, SkillsError, SubAction
 
 # A sub-action still running after this much simulated time has failed (cause: timeout).
 STEP_TIMEOUT = 60.0
@@ -53,28 +53,38 @@ def pose_error(cell: CellSim, body: int, frame: str, height: float, product: int
     return distance, float(np.degrees(np.arccos(np.clip(alignment, -1.0, 1.0))))
 
 
+def result_problem(cell: CellSim, book: SkillBook, result: PieceResult, product: int, agent: str | None,
+                   place: bool = True) -> tuple[str, str] | None:
+    """(cause, detail) when the simulated state does not show one result of a sub-action, or None;
+    without `place`, only its attachments (a piece assembled and carried on leaves its place)."""
+    body = cell.piece_body(result.piece, product, agent)
+    name = cell.model.body(body).name
+    if place and result.at is not None:
+        distance, tilt = pose_error(cell, body, result.at, result.height, product, agent, result.flipped)
+        if (distance > (result.position_mm or book.position_tolerance_mm)
+                or tilt > (result.tilt_deg or book.tilt_tolerance_deg)):
+            return "misplaced", f"{name} {distance:.1f} mm from {result.at}, tilted {tilt:.1f}°"
+    if result.attached_to is not None:
+        parent = cell.piece_body(result.attached_to, product, agent)
+        if not cell.assembly.is_attached(body, parent):
+            return "not attached", f"{name} is not attached to {cell.model.body(parent).name}"
+    if result.screwed_on is not None:
+        carrier = cell.thread_name(result.screwed_on, product)
+        progress = cell.assembly.thread_progress(carrier, cell.data)
+        if not cell.assembly.is_home(carrier, cell.data):
+            return "thread not engaged", f"{name} screwed {100 * progress:.0f} % of the thread"
+    return None
+
+
 def check_results(cell: CellSim, book: SkillBook, sub_action: SubAction, product: int, agent: str,
                   before: dict[int, np.ndarray]) -> tuple[str, str] | None:
     """(cause, detail) of the first result the simulated state does not show, or None when all hold."""
     handled = set()
     for result in sub_action.results:
-        body = cell.piece_body(result.piece, product, agent)
-        name = cell.model.body(body).name
-        handled |= cell.assembly.group(body)
-        if result.at is not None:
-            distance, tilt = pose_error(cell, body, result.at, result.height, product, agent, result.flipped)
-            if (distance > (result.position_mm or book.position_tolerance_mm)
-                    or tilt > (result.tilt_deg or book.tilt_tolerance_deg)):
-                return "misplaced", f"{name} {distance:.1f} mm from {result.at}, tilted {tilt:.1f}°"
-        if result.attached_to is not None:
-            parent = cell.piece_body(result.attached_to, product, agent)
-            if not cell.assembly.is_attached(body, parent):
-                return "not attached", f"{name} is not attached to {cell.model.body(parent).name}"
-        if result.screwed_on is not None:
-            carrier = cell.thread_name(result.screwed_on, product)
-            progress = cell.assembly.thread_progress(carrier, cell.data)
-            if not cell.assembly.is_home(carrier, cell.data):
-                return "thread not engaged", f"{name} screwed {100 * progress:.0f} % of the thread"
+        handled |= cell.assembly.group(cell.piece_body(result.piece, product, agent))
+        problem = result_problem(cell, book, result, product, agent)
+        if problem is not None:
+            return problem
     # A loose piece in or on a handled one (the manual in a glass) goes where that one goes.
     resting_on_handled = set()
     for _, other in cell.contacts_with(frozenset(handled)):
@@ -170,7 +180,8 @@ def _watch(cell: CellSim, runs: dict, watched: dict, active: dict, deadline: flo
     """Per physics step: unwanted contacts of the working arms, joint limits, stability, time."""
     data = cell.data
     # One reduction per step; which joint it was only once it happened (NaN counts as too fast).
-    fast = [] if np.abs(data.qvel).max() < MAX_SPEED else np.flatnonzero(~(np.abs(data.qvel) < MAX_SPEED))
+    speeds = np.abs(data.qvel)
+    fast = [] if speeds.max() < MAX_SPEED else np.flatnonzero(~(speeds < MAX_SPEED))
     for agent in list(active):
         execution = runs[agent][0]
         if len(fast):

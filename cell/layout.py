@@ -133,17 +133,17 @@ class Warehouse:
 
     def cell_centers(self) -> list[np.ndarray]:
         """Centres of the pockets (xy), numbered row by row from the robot's side."""
-        return grid_centers(self.center, self.grid, self.pitch)
+        return [xy for _, xy in grid_places(self.center, self.grid, self.pitch)]
 
 
-def grid_centers(center: np.ndarray, grid: tuple[int, int], pitch: np.ndarray) -> list[np.ndarray]:
-    """Centres (xy) of grid[0] x grid[1] places `pitch` apart around `center`, numbered row by row
-    from the robot's side (along x first)."""
-    centers = []
+def grid_places(center: np.ndarray, grid: tuple[int, int], pitch: np.ndarray) -> list[tuple[int, np.ndarray]]:
+    """(row, centre xy) of grid[0] x grid[1] places `pitch` apart around `center`, numbered row by
+    row from the robot's side (along x first; the row is the index along y)."""
+    places = []
     for i in range(grid[0]):
         for j in range(grid[1]):
-            centers.append(center + (np.array([i, j]) - (np.array(grid) - 1) / 2) * pitch)
-    return centers
+            places.append((j, center + (np.array([i, j]) - (np.array(grid) - 1) / 2) * pitch))
+    return places
 
 
 @dataclass(frozen=True)
@@ -189,15 +189,18 @@ class Box:
     row_yaws_deg: tuple[float, ...]
     targets: tuple[Target, ...]
 
+    def _slots(self) -> list[tuple[int, np.ndarray]]:
+        """(row, centre) of each slot, numbered from the corner farthest from the robot: the left arm
+        lowers each shaker in beside the ones boxed before, never reaching over them."""
+        return grid_places(self.center, self.grid, self.pitch)[::-1]
+
     def slot_centers(self) -> list[np.ndarray]:
-        """Centres of the slots (xy, world), numbered from the corner farthest from the robot: the
-        left arm lowers each shaker in beside the ones boxed before, never reaching over them."""
-        return grid_centers(self.center, self.grid, self.pitch)[::-1]
+        """Centres of the slots (xy, world), product k's k-th."""
+        return [xy for _, xy in self._slots()]
 
     def slot_yaws_deg(self) -> list[float]:
-        """Yaw of each slot's frame (degrees from world x): its row's (rows along x, from the robot's side)."""
-        rows = [j for _ in range(self.grid[0]) for j in range(self.grid[1])][::-1]
-        return [self.row_yaws_deg[j] for j in rows]
+        """Yaw of each slot's frame (degrees from world x): its row's."""
+        return [self.row_yaws_deg[row] for row, _ in self._slots()]
 
 
 @dataclass(frozen=True)

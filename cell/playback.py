@@ -13,7 +13,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from cell.executor import Execution, execute_step, pose_error
+from cell.executor import Execution, execute_step, result_problem
 from cell.recorder import PoseRecorder
 from cell.simulation import CellSim
 from cell.subactions import SkillBook
@@ -53,6 +53,10 @@ class PlayedProduct:
     def ok(self) -> bool:
         return self.complete and self.in_box and all(e.ok for step in self.steps for e in step)
 
+    @property
+    def verdict(self) -> str:
+        return "complete, in the box" if self.ok else "; ".join(self.problems) or "a step failed"
+
     def wait_times(self, agents: list[str]) -> dict[str, float]:
         """Per sub-agent, the part of the cycle it was not doing a sub-action of its own."""
         busy = {agent: 0.0 for agent in agents}
@@ -71,29 +75,23 @@ def _product_check(cell: CellSim, book: SkillBook, product: PlayedProduct) -> No
     anchor = None
     for name, agent in dict.fromkeys(done):
         for result in book.sub_action(name).results:
-            body = cell.piece_body(result.piece, number, agent)
-            if result.attached_to is not None:
-                parent = cell.piece_body(result.attached_to, number, agent)
-                if not cell.assembly.is_attached(body, parent):
-                    product.problems.append(f"{cell.model.body(body).name} came off "
-                                            f"{cell.model.body(parent).name}")
-            if result.screwed_on is not None and not cell.assembly.is_home(
-                    cell.thread_name(result.screwed_on, number), cell.data):
-                product.problems.append(f"{cell.model.body(body).name} is no longer screwed home")
+            problem = result_problem(cell, book, result, number, agent, place=False)
+            if problem is not None:
+                product.problems.append(problem[1])
             if result.at == BOX_FRAME:
-                anchor = (body, result)
+                anchor = (result, agent)
     product.complete = not product.problems and len(done) == sum(len(step) for step in product.steps)
     if anchor is None:
         product.problems.append(f"no sub-action put it at {BOX_FRAME}")
         return
-    body, result = anchor
-    distance, tilt = pose_error(cell, body, BOX_FRAME, result.height, number, None, result.flipped)
-    if distance > (result.position_mm or book.position_tolerance_mm) or tilt > (result.tilt_deg or book.tilt_tolerance_deg):
-        product.problems.append(f"{cell.model.body(body).name} {distance:.1f} mm from its slot, tilted {tilt:.1f}°")
+    result, agent = anchor
+    problem = result_problem(cell, book, result, number, agent)
+    if problem is not None:
+        product.problems.append(problem[1])
         return
     box = cell.layout.box
     low, high = box.center - box.size[:2] / 2 + box.wall, box.center + box.size[:2] / 2 - box.wall
-    for part in sorted(cell.assembly.group(body)):
+    for part in sorted(cell.assembly.group(cell.piece_body(result.piece, number, agent))):
         xy = cell.data.xpos[part][:2]
         if np.any(xy < low) or np.any(xy > high):
             product.problems.append(f"{cell.model.body(part).name} is outside the box")
@@ -142,9 +140,8 @@ def play(cell: CellSim, book: SkillBook, steps: list[PlannedStep], products: lis
                 recorder.log_scalar("products/cycle_time", product.cycle_time, product.end)
                 for agent, wait in product.wait_times(agents).items():
                     recorder.log_scalar(f"products/wait/{agent}", wait, product.end)
-                verdict = "complete, in the box" if product.ok else "; ".join(product.problems) or "a step failed"
-                recorder.annotate("products", f"product {product_number}: {product.cycle_time:.2f} s, {verdict}",
-                                  product.end)
+                recorder.annotate("products", f"product {product_number}: {product.cycle_time:.2f} s, "
+                                              f"{product.verdict}", product.end)
             played.append(product)
     finally:
         cell.recorder = None

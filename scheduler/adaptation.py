@@ -17,13 +17,11 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from scheduler.episodes import run_episodes
-from scheduler.experiments import DEFAULT_EPISODES, TrainingConfig, make_learner
+from scheduler.experiments import DEFAULT_EPISODES, TrainingConfig, learn
 from scheduler.metrics import is_optimal
 from scheduler.policy_iteration import reference_optimum
 from scheduler.schedule import expected_cycle_time
 from twin.durations import Duration, DurationTable, RewardModel, human_agents, reward_model
-from twin.env import AssemblyEnv
 from twin.errors import YumiCellError
 from twin.mdp import WAIT, AssemblyMDP
 from twin.parallel import parallel_map
@@ -92,10 +90,7 @@ def learn_schedule(mdp: AssemblyMDP, rewards: RewardModel, technique: str, seed:
     greedy path after its episodes (a fresh learner each time)."""
     if technique == "policy-iteration":
         return reference_optimum(mdp, rewards).path
-    config = LEARNER_CONFIGS[technique]
-    env_seed, learner_seed = np.random.SeedSequence(seed).generate_state(2)
-    learner = make_learner(config, mdp, np.random.default_rng(int(learner_seed)))
-    return run_episodes(learner, AssemblyEnv(mdp, rewards, int(env_seed)), config.episodes).final_path
+    return learn(mdp, rewards, LEARNER_CONFIGS[technique], seed).final_path
 
 
 def adapt_run(mdp: AssemblyMDP, human: TiringHuman, human_var: float | None, technique: str, memory: int,

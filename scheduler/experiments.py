@@ -97,12 +97,17 @@ def make_learner(config: TrainingConfig, mdp: AssemblyMDP, rng: np.random.Genera
     return DelayedQLearner(mdp, config.m, config.eps1)
 
 
-def train_seed(mdp: AssemblyMDP, rewards: RewardModel, config: TrainingConfig, seed: int,
-               optimal_cycle_time: float) -> SeedResult:
+def learn(mdp: AssemblyMDP, rewards: RewardModel, config: TrainingConfig, seed: int) -> LearningTrace:
     """One learner from scratch on a fresh environment for `config.episodes` episodes."""
     env_seed, learner_seed = np.random.SeedSequence(seed).generate_state(2)
     learner = make_learner(config, mdp, np.random.default_rng(int(learner_seed)))
-    trace = run_episodes(learner, AssemblyEnv(mdp, rewards, int(env_seed)), config.episodes)
+    return run_episodes(learner, AssemblyEnv(mdp, rewards, int(env_seed)), config.episodes)
+
+
+def train_seed(mdp: AssemblyMDP, rewards: RewardModel, config: TrainingConfig, seed: int,
+               optimal_cycle_time: float) -> SeedResult:
+    """`learn`, and the §5.2 metrics of its run against the optimal cycle time."""
+    trace = learn(mdp, rewards, config, seed)
     converged_at = episodes_to_optimal(trace.greedy_cycle_times[1:], optimal_cycle_time)
     final_cycle_time = float(trace.greedy_cycle_times[-1])
     return SeedResult(seed=seed, trace=trace, episodes_to_optimal=converged_at,

@@ -15,7 +15,7 @@ import numpy as np
 
 from scheduler.commands import add_model_arguments, load_model
 from scheduler.policy_iteration import reference_optimum
-from scheduler.schedule import format_schedule
+from scheduler.schedule import expected_cycle_time, format_schedule
 from twin.atomic import atomic_outputs, validate_output
 from twin.durations import RewardModel, human_agents
 from twin.errors import YumiCellError
@@ -112,7 +112,7 @@ def _play(args: argparse.Namespace) -> int:
     inputs = [p for p in (args.workflow, args.durations, args.schedule, args.layout, args.skills) if p is not None]
     validate_output(args.rrd, inputs, "--rrd")
     steps = planned_steps(mdp, rewards, path, args.products, args.seed)
-    planned_cycle = float(sum(step.planned for step in steps))
+    planned_cycle = expected_cycle_time(path, rewards)
     if not args.json:
         print(format_schedule(mdp, path, rewards))
         print(f"\nplanned cycle time {planned_cycle:.2f} s; playing {args.products} product(s) in the cell")
@@ -148,9 +148,8 @@ def _play(args: argparse.Namespace) -> int:
               + "  result")
         for p in played:
             waits = p.wait_times(list(mdp.sub_agents))
-            verdict = "complete, in the box" if p.ok else "; ".join(p.problems) or "a step failed"
             print(f"{p.product:<9}{p.cycle_time:>9.2f}{planned_cycle:>11.2f}  "
-                  + "".join(f"{waits[a]:>15.2f}" for a in mdp.sub_agents) + f"  {verdict}")
+                  + "".join(f"{waits[a]:>15.2f}" for a in mdp.sub_agents) + f"  {p.verdict}")
         for record in records:
             if not record["ok"]:
                 print(f"    product {record['product']} step {record['step']} {record['agent']} "

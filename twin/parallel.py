@@ -82,7 +82,7 @@ def add_ray_argument(parser: argparse.ArgumentParser) -> None:
 
 
 RAY_CONNECT_TIMEOUT_S = 5.0
-# The Ray cluster that parallel_map sends its items to, inside `on_ray` (None: local processes).
+# Inside `on_ray`, the ray module under "ray": parallel_map sends its items there (empty: local processes).
 _ray_cluster: dict[str, Any] = {}
 
 
