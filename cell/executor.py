@@ -1,9 +1,10 @@
-"""Executes one step of a schedule in the simulated cell: every sub-agent's sub-action at once (the
-arms in physics, concurrently; the human kinematically), watched while it runs and checked from the
-simulated state when it ends. A failure names the sub-action, the product and the cause; it ends
-only its own sub-action."""
+"""Executes sub-actions in the simulated cell: each starts the physics step the sub-actions it waits
+for have ended and its sub-agents are free (the arms in physics, concurrently; the human
+kinematically), is watched while it runs and is checked from the simulated state when it ends. A
+failure names the sub-action, the product and the cause; it ends only its own sub-action, and what
+waits for it never starts. One step of the synchronous schedule is the case where all start at once."""
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -14,7 +15,7 @@ from cell.skills import ArmSkills, Skill, SkillFailure
 from cell.subactions import PieceResult, SkillBook, SkillsError, SubAction
 
 # A sub-action still running after this much simulated time has failed (cause: timeout).
-STEP_TIMEOUT = 60.0
+SUB_ACTION_TIMEOUT = 60.0
 # Joints may sit this far (rad) past a limit inside MuJoCo's soft limit before it counts as a violation.
 JOINT_LIMIT_TOLERANCE = 0.01
 MAX_SPEED = 200.0  # rad/s or m/s: beyond this the simulation has gone unstable (a light piece yanked
@@ -118,78 +119,173 @@ def _allowed_bodies(cell: CellSim, sub_action: SubAction, product: int, agent: s
     return allowed
 
 
+@dataclass(frozen=True)
+class Job:
+    """One sub-action of a schedule: the sub-agents that execute it together (both arms, for a
+    bimanual one), the jobs (indices) that must have ended well before it starts, and the human's
+    duration when a human executes it."""
+
+    sub_action: str
+    agents: tuple[str, ...]
+    after: tuple[int, ...] = ()
+    human_seconds: float | None = None
+
+
+@dataclass
+class _Running:
+    """A started job: its executions, what the product looked like when it started, and the jobs
+    that ran beside it (whose pieces may move without being its failure)."""
+
+    executions: list[Execution]
+    before: dict[int, np.ndarray]
+    beside: set[int] = field(default_factory=set)
+
+
 def execute_step(cell: CellSim, book: SkillBook, assignment: dict[str, str], product: int,
                  human_durations: dict[str, float] | None = None,
-                 timeout: float = STEP_TIMEOUT) -> list[Execution]:
-    """Run one MDP step: every (agent → sub-action) of `assignment` starts now; returns when all end."""
-    start = cell.data.time
-    before = {body: cell.data.xpos[body].copy() for body in cell.product_bodies(product)}
-    runs: dict[str, tuple[Execution, Skill]] = {}
-    watched: dict[str, tuple[frozenset[int], set[int]]] = {}
+                 timeout: float = SUB_ACTION_TIMEOUT) -> list[Execution]:
+    """Run one MDP step: every (agent → sub-action) of `assignment` starts now (an arm pair given one
+    sub-action does it together); returns, one execution per agent, when all have ended."""
+    agents_of: dict[str, list[str]] = {}
     for agent, name in assignment.items():
-        sub_action = book.sub_action(name)
-        execution = Execution(agent, name, product, start)
+        agents_of.setdefault(name, []).append(agent)
+    jobs = [Job(name, tuple(agents), human_seconds=next(
+        ((human_durations or {}).get(a) for a in agents if a == HUMAN), None))
+        for name, agents in agents_of.items()]
+    executions = execute_jobs(cell, book, jobs, product, timeout)
+    order = {agent: k for k, agent in enumerate(assignment)}
+    return sorted((e for job in executions for e in job), key=lambda e: order[e.agent])
+
+
+def execute_jobs(cell: CellSim, book: SkillBook, jobs: list[Job], product: int,
+                 timeout: float = SUB_ACTION_TIMEOUT) -> list[list[Execution]]:
+    """Run `jobs` on one product, each as soon as the jobs it waits for have ended well (and its
+    sub-agents are free: the jobs of one sub-agent must wait for each other); returns each job's
+    executions (none for a job that never started) once nothing runs any more."""
+    results: list[list[Execution]] = [[] for _ in jobs]
+    finished: set[int] = set()  # ended well
+    pending = set(range(len(jobs)))
+    running: dict[int, _Running] = {}
+    active: dict[str, tuple[Execution, Skill, int]] = {}  # by sub-agent: what it is doing now
+    watched: dict[str, tuple[frozenset[int], set[int]]] = {}
+    while True:
+        ticked: set[tuple[str, int]] = set()  # (sub-agent, job) ticked in this physics step
+        while True:  # a job starts in the physics step its last predecessor ends
+            for index in sorted(pending):
+                job = jobs[index]
+                if finished.issuperset(job.after) and not any(a in active for a in job.agents):
+                    pending.discard(index)
+                    run = _start(cell, book, job, product, index, active, watched)
+                    for other in running:
+                        running[other].beside.add(index)
+                        run.beside.add(other)
+                    running[index] = run
+                    results[index] = run.executions
+            _tick(cell, active, ticked)
+            ended = _finish_ended(cell, book, jobs, running, active, finished, product)
+            if not ended or not any(finished.issuperset(jobs[i].after) for i in pending):
+                break
+        if not active:
+            break
+        cell.step()
+        _watch(cell, active, watched, timeout)
+        _finish_ended(cell, book, jobs, running, active, finished, product)
+    return results
+
+
+def _start(cell: CellSim, book: SkillBook, job: Job, product: int, index: int,
+           active: dict, watched: dict) -> _Running:
+    sub_action = book.sub_action(job.sub_action)
+    start = cell.data.time
+    executions = []
+    for agent in job.agents:
+        execution = Execution(agent, job.sub_action, product, start)
         if agent in AGENT_ARMS:
             if agent not in sub_action.arms:
-                raise SkillsError(book.source, f"no steps for {agent}, whom the schedule gives it", f"[{name}]")
+                raise SkillsError(book.source, f"no steps for {agent}, whom the schedule gives it",
+                                  f"[{job.sub_action}]")
             arm = cell.arms[AGENT_ARMS[agent]]
             handled = tuple(cell.piece_body(piece, product, agent) for piece in sub_action.pieces)
             skill = ArmSkills(cell, arm, product, agent, handled).run(sub_action.arms[agent])
             watched[agent] = (arm.bodies, _allowed_bodies(cell, sub_action, product, agent))
         elif agent == HUMAN:
-            duration = (human_durations or {}).get(agent)
-            if duration is None:
-                raise KeyError(f"no human duration for {name}")
-            skill = HumanHand(cell).perform(sub_action, product, duration)
+            if job.human_seconds is None:
+                raise KeyError(f"no human duration for {job.sub_action}")
+            skill = HumanHand(cell).perform(sub_action, product, job.human_seconds)
         else:
             raise KeyError(f"unknown sub-agent {agent}")
-        runs[agent] = (execution, skill)
-    active = dict(runs)
-    while active:
-        for agent, (execution, skill) in list(active.items()):
-            try:
-                next(skill)
-            except StopIteration:
-                execution.end, execution.ok = cell.data.time, True
-                del active[agent]
-            except SkillFailure as failure:
-                execution.fail(failure.cause, failure.detail, cell.data.time)
-                del active[agent]
-        if not active:  # the step ends when its last sub-action does
-            break
-        cell.step()
-        _watch(cell, runs, watched, active, start + timeout)
-        _stop_partners_of_failed(cell, runs, active)
-    _check_all(cell, book, runs, product, before)
-    return [execution for execution, _ in runs.values()]
+        executions.append(execution)
+        active[agent] = (execution, skill, index)
+    before = {body: cell.data.xpos[body].copy() for body in cell.product_bodies(product)}
+    return _Running(executions, before)
 
 
-def _stop_partners_of_failed(cell: CellSim, runs: dict, active: dict) -> None:
-    """A bimanual sub-action fails as one: the other arm stops where it is (it would wait forever
-    for a hand-off that cannot come)."""
-    failed = {e.sub_action: e for e, _ in runs.values() if e.cause is not None}
-    for agent in list(active):
-        execution = runs[agent][0]
-        partner = failed.get(execution.sub_action)
-        if partner is not None:
-            execution.fail(partner.cause, f"{partner.agent}: {partner.detail}", cell.data.time)
+def _tick(cell: CellSim, active: dict, ticked: set[tuple[str, int]]) -> None:
+    """One control tick of every running skill not yet ticked in this physics step (a sub-agent's
+    next job, started in the step its last one ended, ticks in that step too)."""
+    for agent, (execution, skill, index) in list(active.items()):
+        if (agent, index) in ticked:
+            continue
+        ticked.add((agent, index))
+        try:
+            next(skill)
+        except StopIteration:
+            execution.end, execution.ok = cell.data.time, True
+            del active[agent]
+        except SkillFailure as failure:
+            execution.fail(failure.cause, failure.detail, cell.data.time)
             del active[agent]
 
 
-def _watch(cell: CellSim, runs: dict, watched: dict, active: dict, deadline: float) -> None:
+def _finish_ended(cell: CellSim, book: SkillBook, jobs: list[Job], running: dict[int, _Running],
+                  active: dict, finished: set[int], product: int) -> bool:
+    """Check every job whose sub-agents have all ended; a bimanual one fails as one (the other arm
+    stops where it is: it would wait forever for a hand-off that cannot come). True if any ended."""
+    ended = False
+    for index, run in list(running.items()):
+        failed = next((e for e in run.executions if e.cause is not None), None)
+        if failed is not None:
+            for execution in run.executions:
+                if execution is not failed:
+                    if execution.agent in active and active[execution.agent][2] == index:
+                        del active[execution.agent]
+                    execution.fail(failed.cause, f"{failed.agent}: {failed.detail}",
+                                   cell.data.time if execution.end is None else execution.end)
+        if any(e.agent in active and active[e.agent][2] == index for e in run.executions):
+            continue
+        del running[index]
+        ended = True
+        if failed is None:
+            # Pieces handled by the jobs that ran beside it may move too.
+            moved = set()
+            for other in run.beside:
+                moved |= _moved_bodies(cell, book.sub_action(jobs[other].sub_action), product,
+                                       jobs[other].agents[0])
+            problem = check_results(cell, book, book.sub_action(jobs[index].sub_action), product,
+                                    jobs[index].agents[0],
+                                    {b: p for b, p in run.before.items() if b not in moved})
+            if problem is None:
+                finished.add(index)
+            else:
+                for execution in run.executions:
+                    execution.ok = False
+                    execution.cause, execution.detail = problem
+    return ended
+
+
+def _watch(cell: CellSim, active: dict, watched: dict, timeout: float) -> None:
     """Per physics step: unwanted contacts of the working arms, joint limits, stability, time."""
     data = cell.data
     # One reduction per step; which joint it was only once it happened (NaN counts as too fast).
     speeds = np.abs(data.qvel)
     fast = [] if speeds.max() < MAX_SPEED else np.flatnonzero(~(speeds < MAX_SPEED))
-    for agent in list(active):
-        execution = runs[agent][0]
+    for agent, (execution, _, _) in list(active.items()):
         if len(fast):
             joint = cell.model.joint(int(cell.model.dof_jntid[fast[0]])).name
             execution.fail("instability", f"the simulation diverged ({joint} at "
                                           f"{abs(data.qvel[fast[0]]):.0f} per s)", data.time)
-        elif data.time > deadline:
-            execution.fail("timeout", f"still running after {deadline - execution.start:.0f} s", data.time)
+        elif data.time > execution.start + timeout:
+            execution.fail("timeout", f"still running after {timeout:.0f} s", data.time)
         elif agent in watched:
             bodies, allowed = watched[agent]
             arm = cell.arms[AGENT_ARMS[agent]]
@@ -206,27 +302,3 @@ def _watch(cell: CellSim, runs: dict, watched: dict, active: dict, deadline: flo
                 execution.fail("joint limit", f"{agent} past a joint limit", data.time)
         if execution.cause is not None:
             del active[agent]
-
-
-def _check_all(cell: CellSim, book: SkillBook, runs: dict, product: int, before: dict) -> None:
-    """The success check of each sub-action once every agent has ended (a bimanual one once)."""
-    by_sub_action: dict[str, list[Execution]] = {}
-    for execution, _ in runs.values():
-        by_sub_action.setdefault(execution.sub_action, []).append(execution)
-    for name, executions in by_sub_action.items():
-        if any(not e.ok for e in executions):
-            failed = next(e for e in executions if not e.ok)
-            for e in executions:
-                e.fail(failed.cause, failed.detail, cell.data.time)
-            continue
-        # Pieces handled by the other sub-actions of this step may move too.
-        handled = set()
-        for other, other_runs in by_sub_action.items():
-            if other != name:
-                handled |= _moved_bodies(cell, book.sub_action(other), product, other_runs[0].agent)
-        problem = check_results(cell, book, book.sub_action(name), product, executions[0].agent,
-                                {b: p for b, p in before.items() if b not in handled})
-        if problem is not None:
-            for e in executions:
-                e.ok = False
-                e.cause, e.detail = problem

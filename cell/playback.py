@@ -1,10 +1,11 @@
-"""Playback of a schedule in the simulated cell: product after product, each step's sub-actions
-started at once (the robot's in physics, the two arms concurrently; the human's kinematically) and
-the next step started when all have ended (the thesis' synchronous model, §4.4). Every sub-action is
-checked as in calibration; at the end of each cycle the product must be assembled and in the box.
+"""Playback of a schedule in the simulated cell: product after product, each sub-action started as
+soon as the sub-actions it waits for have ended (the robot's in physics, the two arms concurrently;
+the human's kinematically). A synchronous schedule (thesis §4.4) waits for the whole previous step;
+an event-driven one, for what completed its inputs and for its sub-agents' previous sub-action.
+Every sub-action is checked as in calibration; at the end of each cycle the product must be
+assembled and in the box.
 
-The schedule comes as plain data (one mapping sub-agent → sub-action per step): the cell never
-knows how it was chosen.
+The schedule comes as plain data: the cell never knows how it was chosen.
 """
 
 import sys
@@ -13,7 +14,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from cell.executor import Execution, execute_step, result_problem
+from cell.executor import Execution, Job, execute_jobs, result_problem
 from cell.recorder import PoseRecorder
 from cell.simulation import CellSim
 from cell.subactions import SkillBook
@@ -24,26 +25,67 @@ BOX_FRAME = "box.slot"
 
 
 @dataclass(frozen=True)
+class PlannedJob:
+    """One sub-action of the schedule: who does it, the jobs (indices) it waits for, where the plan
+    puts it (start and end in the cycle, s), how it is named in the recording, and the human's drawn
+    duration for each product (product number → seconds): a human has no physics."""
+
+    sub_action: str
+    agents: tuple[str, ...]
+    after: tuple[int, ...]
+    planned_start: float
+    planned_end: float
+    label: str
+    human_seconds: dict[int, float] = field(default_factory=dict)
+
+
+@dataclass(frozen=True)
 class PlannedStep:
-    """One step of the schedule: who does what, how long the plan expects, and the human sub-agents'
-    drawn durations for each product (product number → sub-agent → seconds): a human has no physics."""
+    """One synchronous step: who does what, how long the plan expects, and the human sub-agents'
+    drawn durations for each product (product number → sub-agent → seconds)."""
 
     assignment: dict[str, str]
     planned: float
     human_seconds: dict[int, dict[str, float]] = field(default_factory=dict)
 
 
+def jobs_of_steps(steps: list[PlannedStep]) -> list[PlannedJob]:
+    """Synchronous steps as jobs: each of a step's sub-actions (an arm pair given one sub-action does
+    it together) waits for every sub-action of the step before."""
+    jobs: list[PlannedJob] = []
+    previous: tuple[int, ...] = ()
+    start = 0.0
+    for number, step in enumerate(steps, start=1):
+        agents_of: dict[str, list[str]] = {}
+        for agent, name in step.assignment.items():
+            agents_of.setdefault(name, []).append(agent)
+        first = len(jobs)
+        for name, agents in agents_of.items():
+            seconds = {product: next((by_agent[a] for a in agents if a in by_agent), None)
+                       for product, by_agent in step.human_seconds.items()}
+            jobs.append(PlannedJob(name, tuple(agents), previous, start, start + step.planned, f"step {number}",
+                                   {p: s for p, s in seconds.items() if s is not None}))
+        previous = tuple(range(first, len(jobs)))
+        start += step.planned
+    return jobs
+
+
 @dataclass
 class PlayedProduct:
-    """One product's cycle: its steps' executions, when it started and ended, and its checks."""
+    """One product's cycle: each job's executions (none for a job that never started: what it
+    waited for failed), when it started and ended, and its checks."""
 
     product: int
     start: float
     end: float = 0.0
-    steps: list[list[Execution]] = field(default_factory=list)
+    jobs: list[list[Execution]] = field(default_factory=list)
     complete: bool = False
     in_box: bool = False
     problems: list[str] = field(default_factory=list)
+
+    @property
+    def executions(self) -> list[Execution]:
+        return [e for job in self.jobs for e in job]
 
     @property
     def cycle_time(self) -> float:
@@ -51,7 +93,7 @@ class PlayedProduct:
 
     @property
     def ok(self) -> bool:
-        return self.complete and self.in_box and all(e.ok for step in self.steps for e in step)
+        return self.complete and self.in_box and all(job and all(e.ok for e in job) for job in self.jobs)
 
     @property
     def verdict(self) -> str:
@@ -60,10 +102,9 @@ class PlayedProduct:
     def wait_times(self, agents: list[str]) -> dict[str, float]:
         """Per sub-agent, the part of the cycle it was not doing a sub-action of its own."""
         busy = {agent: 0.0 for agent in agents}
-        for step in self.steps:
-            for execution in step:
-                if execution.duration is not None:
-                    busy[execution.agent] = busy.get(execution.agent, 0.0) + execution.duration
+        for execution in self.executions:
+            if execution.duration is not None:
+                busy[execution.agent] = busy.get(execution.agent, 0.0) + execution.duration
         return {agent: self.cycle_time - seconds for agent, seconds in busy.items()}
 
 
@@ -71,7 +112,7 @@ def _product_check(cell: CellSim, book: SkillBook, product: PlayedProduct) -> No
     """Whether every attachment the cycle's sub-actions made still holds (complete) and the product
     stands in its slot with all its pieces inside the box's walls (in the box)."""
     number = product.product
-    done = [(e.sub_action, e.agent) for step in product.steps for e in step if e.ok]
+    done = [(e.sub_action, e.agent) for e in product.executions if e.ok]
     anchor = None
     for name, agent in dict.fromkeys(done):
         for result in book.sub_action(name).results:
@@ -80,7 +121,7 @@ def _product_check(cell: CellSim, book: SkillBook, product: PlayedProduct) -> No
                 product.problems.append(problem[1])
             if result.at == BOX_FRAME:
                 anchor = (result, agent)
-    product.complete = not product.problems and len(done) == sum(len(step) for step in product.steps)
+    product.complete = not product.problems and all(job and all(e.ok for e in job) for job in product.jobs)
     if anchor is None:
         product.problems.append(f"no sub-action put it at {BOX_FRAME}")
         return
@@ -98,46 +139,46 @@ def _product_check(cell: CellSim, book: SkillBook, product: PlayedProduct) -> No
     product.in_box = not product.problems
 
 
-def _annotate(recorder: PoseRecorder, execution: Execution, step: int, planned: float) -> None:
+def _annotate(recorder: PoseRecorder, execution: Execution, job: PlannedJob) -> None:
     """Each sub-agent's timeline: what it starts, and how it ended."""
     entity = f"agents/{execution.agent}"
-    recorder.annotate(entity, f"product {execution.product} step {step}: {execution.sub_action}", execution.start)
+    recorder.annotate(entity, f"product {execution.product} {job.label}: {execution.sub_action}", execution.start)
     verdict = "done" if execution.ok else f"FAILED ({execution.cause}: {execution.detail})"
     recorder.annotate(entity, f"{execution.sub_action} {verdict} after {execution.duration or 0.0:.2f} s "
-                              f"(planned step {planned:.2f} s)", execution.end if execution.end is not None
-                      else execution.start)
+                              f"(planned {job.planned_end - job.planned_start:.2f} s)",
+                      execution.end if execution.end is not None else execution.start)
 
 
-def play(cell: CellSim, book: SkillBook, steps: list[PlannedStep], products: list[int],
+def play(cell: CellSim, book: SkillBook, jobs: list[PlannedJob], products: list[int],
          agents: list[str], recorder: PoseRecorder | None = None,
          progress: bool = True) -> list[PlayedProduct]:
-    """Play the schedule once per product (product k from warehouse cells k); a failed step ends
-    its product's cycle (what follows would start from a WIP that is not there)."""
+    """Play the schedule once per product (product k from warehouse cells k); a failed sub-action
+    ends what waits for it, and the cycle ends when nothing runs any more."""
     cell.recorder = recorder
     played = []
     started = time.perf_counter()
     try:
         for product_number in products:
+            if progress:
+                print(f"\rplay: product {product_number} of {len(products)} (simulated {cell.data.time:.1f} s, "
+                      f"wall {time.perf_counter() - started:.0f} s)", end="", file=sys.stderr, flush=True)
             product = PlayedProduct(product_number, cell.data.time)
-            for index, step in enumerate(steps, start=1):
-                if progress:
-                    print(f"\rplay: product {product_number} step {index}/{len(steps)} "
-                          f"(simulated {cell.data.time:.1f} s, wall {time.perf_counter() - started:.0f} s)",
-                          end="", file=sys.stderr, flush=True)
-                executions = execute_step(cell, book, step.assignment, product_number,
-                                          step.human_seconds.get(product_number))
-                product.steps.append(executions)
-                if recorder is not None:
-                    for execution in executions:
-                        _annotate(recorder, execution, index, step.planned)
-                    recorder.log_scalar("steps/planned", step.planned, cell.data.time)
-                    recorder.log_scalar("steps/executed", max(e.duration or 0.0 for e in executions), cell.data.time)
-                if not all(e.ok for e in executions):
-                    break
+            product.jobs = execute_jobs(cell, book, [
+                Job(job.sub_action, job.agents, job.after, job.human_seconds.get(product_number))
+                for job in jobs], product_number)
             product.end = cell.data.time
             _product_check(cell, book, product)
             if recorder is not None:
+                for job, executions in zip(jobs, product.jobs):
+                    for execution in executions:
+                        _annotate(recorder, execution, job)
+                    if executions and executions[0].end is not None:
+                        recorder.log_scalar("sub_actions/planned", job.planned_end - job.planned_start,
+                                            executions[0].end)
+                        recorder.log_scalar("sub_actions/executed", max(e.duration or 0.0 for e in executions),
+                                            executions[0].end)
                 recorder.log_scalar("products/cycle_time", product.cycle_time, product.end)
+                recorder.log_scalar("products/planned_cycle_time", max(j.planned_end for j in jobs), product.end)
                 for agent, wait in product.wait_times(agents).items():
                     recorder.log_scalar(f"products/wait/{agent}", wait, product.end)
                 recorder.annotate("products", f"product {product_number}: {product.cycle_time:.2f} s, "

@@ -13,15 +13,19 @@ from scheduler.metrics import WaitSplit, schedule_indexes
 from scheduler.policy_iteration import GAMMA, reference_optimum
 from scheduler.recording import write_learning_curves
 from scheduler.scenarios import THESIS_SCENARIOS, build_scenario
-from scheduler.schedule import format_schedule, schedule_steps
+from scheduler.schedule import format_event_schedule, format_schedule, schedule_steps
 from scheduler.strategies import STRATEGIES
 from twin.atomic import validate_output
 from twin.durations import RewardModel, duration_value, read_durations, reward_model
 from twin.errors import YumiCellError
 from twin.commands import add_workflow_arguments, compile_from_args
+from twin.events import DEFAULT_MAX_SEARCH_STATES, EventTwin
 from twin.json_output import json_text
 from twin.mdp import AssemblyMDP
 from twin.parallel import add_ray_argument
+
+
+DISPATCHES = ("steps", "event")
 
 
 def load_model(args: argparse.Namespace) -> tuple[AssemblyMDP, RewardModel]:
@@ -37,10 +41,12 @@ def _rate(value: float | None, decimals: int, unit: str = "") -> str:
 def _plan(args: argparse.Namespace) -> int:
     mdp, rewards = load_model(args)
     optimum = reference_optimum(mdp, rewards)
+    if args.dispatch == "event":
+        return _plan_events(args, mdp, rewards, optimum.cycle_time)
     indexes = schedule_indexes(WaitSplit.of(mdp), rewards.mean[optimum.path])
     if args.json:
         print(json_text({
-            "workflow": mdp.source, "durations": args.durations, "gamma": GAMMA,
+            "dispatch": "steps", "workflow": mdp.source, "durations": args.durations, "gamma": GAMMA,
             "cycle_time": optimum.cycle_time,
             "schedule": schedule_steps(mdp, optimum.path),
             "policy_iteration_iterations": optimum.solution.iterations,
@@ -57,6 +63,27 @@ def _plan(args: argparse.Namespace) -> int:
           f"robot {_rate(indexes.robot_efficiency, 4)}")
     print(f"OEE                   with the human's wait {_rate(indexes.human_oee, 4)}, "
           f"with the robot's wait {_rate(indexes.robot_oee, 4)} (utilisation 0.95, quality 0.98)")
+    return 0
+
+
+def _plan_events(args: argparse.Namespace, mdp: AssemblyMDP, rewards: RewardModel,
+                 synchronous: float) -> int:
+    """The exact optimum when each sub-agent starts as soon as it is free (twin/events.py)."""
+    schedule = EventTwin(mdp, rewards).optimal_schedule(args.max_search_states)
+    waits = schedule.wait_times(mdp.sub_agents)
+    if args.json:
+        print(json_text({
+            "dispatch": "event", "workflow": mdp.source, "durations": args.durations,
+            "cycle_time": schedule.cycle_time, "synchronous_cycle_time": synchronous,
+            "schedule": schedule.to_json(), "wait_times": waits, "states_searched": schedule.states_searched,
+        }))
+        return 0
+    print(format_event_schedule(mdp.sub_agents, schedule))
+    print()
+    gain = 100 * (schedule.cycle_time / synchronous - 1) if synchronous > 0 else 0.0
+    print(f"expected cycle time   {schedule.cycle_time:.4f} s event-driven (exact, "
+          f"{schedule.states_searched:,} states searched); synchronous {synchronous:.4f} s ({gain:+.1f} %)")
+    print("wait time             " + ", ".join(f"{agent} {seconds:.4f} s" for agent, seconds in waits.items()))
     return 0
 
 
@@ -135,13 +162,24 @@ def add_model_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--json", action="store_true", help="print one JSON object")
 
 
+def add_dispatch_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--dispatch", choices=DISPATCHES, default="steps",
+                        help="steps: the thesis' synchronous steps (a step lasts as long as its slowest "
+                             "sub-action; default); event: each sub-agent starts as soon as it is free")
+    parser.add_argument("--max-search-states", type=int, default=DEFAULT_MAX_SEARCH_STATES, metavar="N",
+                        help=f"--dispatch event: refuse a search of more than N states "
+                             f"(default {DEFAULT_MAX_SEARCH_STATES:,})")
+
+
 def register(subparsers: argparse._SubParsersAction) -> None:
     """Add the scheduler's sub-commands."""
     plan = subparsers.add_parser(
         "plan", help="optimal schedule by policy iteration at the expected durations",
         description="Policy iteration (thesis algorithm 13) at the expected durations: the optimal "
-                    "schedule, its expected cycle time, wait times, throughput and OEE.")
+                    "schedule, its expected cycle time, wait times, throughput and OEE; with --dispatch "
+                    "event, the exact optimum when every sub-agent starts as soon as it is free.")
     add_model_arguments(plan)
+    add_dispatch_arguments(plan)
     plan.set_defaults(func=_plan)
 
     train = subparsers.add_parser(

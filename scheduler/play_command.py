@@ -1,8 +1,9 @@
-"""`yumi-cell play`: the optimal schedule (policy iteration, or one that `plan --json` wrote) played
-product after product in the physics cell and recorded with rerun.
+"""`yumi-cell play`: the optimal schedule (policy iteration, the event-driven search, or one that
+`plan --json` wrote) played product after product in the physics cell and recorded with rerun.
 
 Planning and playing meet here, at the command level: the cell receives the schedule as plain data
-(per step, sub-agent → sub-action, the planned duration and the human's drawn durations).
+(per sub-action, who does it, what it waits for, where the plan puts it and the human's drawn
+durations).
 """
 
 import argparse
@@ -13,17 +14,18 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from scheduler.commands import add_model_arguments, load_model
+from scheduler.commands import add_dispatch_arguments, add_model_arguments, load_model
 from scheduler.policy_iteration import reference_optimum
-from scheduler.schedule import expected_cycle_time, format_schedule
+from scheduler.schedule import expected_cycle_time, format_event_schedule, format_schedule
 from twin.atomic import atomic_outputs, validate_output
-from twin.durations import RewardModel, human_agents
+from twin.durations import RewardModel, human_agents, truncated_normal
 from twin.errors import YumiCellError
+from twin.events import EventSchedule, EventTwin
 from twin.json_output import json_text
 from twin.mdp import WAIT, AssemblyMDP
 
 if TYPE_CHECKING:
-    from cell.playback import PlannedStep
+    from cell.playback import PlannedJob
 
 # Product k takes its pieces from warehouse cell k; the warehouses hold six (thesis §4.3), and a
 # seventh product is refused rather than refilled: refilling is not a sub-action of the workflow.
@@ -34,11 +36,13 @@ PLAYBACK_APPLICATION_ID = "yumi_cell_playback"
 def register(subparsers: argparse._SubParsersAction) -> None:
     play = subparsers.add_parser(
         "play", help="play the optimal schedule in the physics cell, product after product, recorded with rerun",
-        description="Plan the optimal schedule with policy iteration (or read one that `plan --json` wrote) and "
-                    "execute it in the simulated cell: each step's sub-actions at once, the arms in physics, "
+        description="Plan the optimal schedule with policy iteration, or the event-driven one with --dispatch event "
+                    "(or read one that `plan --json` wrote), and execute it in the simulated cell: each sub-action "
+                    "as soon as what it waits for has ended (a synchronous step: the whole step before), the arms in physics, "
                     "the human kinematically with durations drawn from the table; every sub-action checked, "
                     "every product checked assembled and in the box; the whole run written to a rerun recording.")
     add_model_arguments(play)
+    add_dispatch_arguments(play)
     play.add_argument("--schedule", type=Path, metavar="FILE", help="the JSON that `plan --json` wrote")
     play.add_argument("--products", type=int, default=1, metavar="N",
                       help=f"products to assemble, 1 to {MAX_PRODUCTS} (product k from warehouse cells k; default 1)")
@@ -50,18 +54,30 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     play.set_defaults(func=_play)
 
 
-def read_schedule(path: Path, mdp: AssemblyMDP) -> list[int]:
-    """The actions of a schedule file (`plan --json`'s object, or its `schedule` list alone), each
-    step checked admissible where the steps before it lead."""
+def _read_json(path: Path) -> object:
     try:
-        raw = json.loads(path.read_text(encoding="utf-8"))
+        return json.loads(path.read_text(encoding="utf-8"))
     except (OSError, UnicodeDecodeError) as error:
         raise YumiCellError(f"{path}: cannot be read ({getattr(error, 'strerror', None) or error})") from None
     except json.JSONDecodeError as error:
         raise YumiCellError(f"{path}: not JSON ({error})") from None
+
+
+def _schedule_list(raw: object, path: Path, dispatch: str) -> list:
+    """The `schedule` list of a `plan --json` object (or the list alone), of the dispatch asked for."""
+    if isinstance(raw, dict) and raw.get("dispatch", "steps") != dispatch:
+        raise YumiCellError(f"{path}: a schedule of --dispatch {raw.get('dispatch')}, played with --dispatch "
+                            f"{dispatch}; pass the same --dispatch as the plan")
     steps = raw.get("schedule") if isinstance(raw, dict) else raw
     if not isinstance(steps, list) or not steps:
-        raise YumiCellError(f"{path}: expected a non-empty `schedule` list of steps, as `plan --json` writes")
+        raise YumiCellError(f"{path}: expected a non-empty `schedule` list, as `plan --json` writes")
+    return steps
+
+
+def read_schedule(path: Path, mdp: AssemblyMDP) -> list[int]:
+    """The actions of a synchronous schedule file, each step checked admissible where the steps
+    before it lead."""
+    steps = _schedule_list(_read_json(path), path, "steps")
     actions = {mdp.action_vector(a): a for a in range(mdp.n_actions)}
     path_actions, state = [], mdp.initial_state
     for number, step in enumerate(steps, start=1):
@@ -82,11 +98,29 @@ def read_schedule(path: Path, mdp: AssemblyMDP) -> list[int]:
     return path_actions
 
 
+def read_event_schedule(path: Path, twin: EventTwin) -> EventSchedule:
+    """An event-driven schedule file (`plan --dispatch event --json`): its entries (one per sub-agent;
+    a bimanual sub-action's arms at the same start) checked against the workflow by the twin."""
+    together: dict[tuple[str, float], list[str]] = {}
+    for number, entry in enumerate(_schedule_list(_read_json(path), path, "event"), start=1):
+        if (not isinstance(entry, dict) or not {"agent", "sub_action", "start"} <= set(entry)
+                or not isinstance(entry["start"], (int, float)) or isinstance(entry["start"], bool)):
+            raise YumiCellError(f"{path}: schedule entry {number}: expected {{\"agent\", \"sub_action\", "
+                                f"\"start\", \"end\"}} with a start in seconds")
+        together.setdefault((str(entry["sub_action"]), float(entry["start"])), []).append(str(entry["agent"]))
+    return twin.replay([(name, tuple(agents), start) for (name, start), agents in together.items()], str(path))
+
+
+def _draw(mean: float, std: float, rng: np.random.Generator) -> float:
+    return float(truncated_normal(np.array([mean]), np.array([std]), rng)[0])
+
+
 def planned_steps(mdp: AssemblyMDP, rewards: RewardModel, path: list[int], products: int,
-                  seed: int) -> list["PlannedStep"]:
-    """The schedule as the cell plays it: per step, who does what, the expected duration, and the
-    human's durations drawn from the table for each product (one stream per seed)."""
-    from cell.playback import PlannedStep
+                  seed: int) -> list["PlannedJob"]:
+    """A synchronous schedule as the cell plays it: each step's sub-actions waiting for the step
+    before, the expected durations, and the human's durations drawn from the table for each product
+    (one stream per seed)."""
+    from cell.playback import PlannedStep, jobs_of_steps
 
     rng = np.random.default_rng(seed)
     humans = sorted(human_agents(mdp))
@@ -99,7 +133,23 @@ def planned_steps(mdp: AssemblyMDP, rewards: RewardModel, path: list[int], produ
         human_seconds = {product: {agent: float(draws[product][index][mdp.sub_agents.index(agent)])
                                    for agent in humans if agent in assignment} for product in draws}
         steps.append(PlannedStep(assignment, float(rewards.expected_duration[action]), human_seconds))
-    return steps
+    return jobs_of_steps(steps)
+
+
+def planned_events(mdp: AssemblyMDP, rewards: RewardModel, schedule: EventSchedule, products: int,
+                   seed: int) -> list["PlannedJob"]:
+    """An event-driven schedule as the cell plays it: each sub-action waiting for those that complete
+    its inputs and for its sub-agents' previous ones, and the human's drawn durations per product."""
+    from cell.playback import PlannedJob
+
+    rng = np.random.default_rng(seed)
+    spread = rewards.per_sub_action(mdp)
+    humans = human_agents(mdp)
+    draws = {product: [next((_draw(*spread[(e.sub_action, a)], rng) for a in e.agents if a in humans), None)
+                       for e in schedule.entries] for product in range(1, products + 1)}
+    return [PlannedJob(e.sub_action, e.agents, e.after, e.start, e.end, f"sub-action {index + 1}",
+                       {p: d[index] for p, d in draws.items() if d[index] is not None})
+            for index, e in enumerate(schedule.entries)]
 
 
 def _play(args: argparse.Namespace) -> int:
@@ -108,14 +158,23 @@ def _play(args: argparse.Namespace) -> int:
         raise YumiCellError(f"--products: the warehouses hold {MAX_PRODUCTS} products (product k from cell k, "
                             f"thesis §4.3), got {args.products}")
     mdp, rewards = load_model(args)
-    path = read_schedule(args.schedule, mdp) if args.schedule is not None else reference_optimum(mdp, rewards).path
     inputs = [p for p in (args.workflow, args.durations, args.schedule, args.layout, args.skills) if p is not None]
-    validate_output(args.rrd, inputs, "--rrd")
-    steps = planned_steps(mdp, rewards, path, args.products, args.seed)
-    planned_cycle = expected_cycle_time(path, rewards)
+    if args.dispatch == "event":
+        twin = EventTwin(mdp, rewards)
+        schedule = (read_event_schedule(args.schedule, twin) if args.schedule is not None
+                    else twin.optimal_schedule(args.max_search_states))
+        validate_output(args.rrd, inputs, "--rrd")
+        jobs = planned_events(mdp, rewards, schedule, args.products, args.seed)
+        planned_cycle, table = schedule.cycle_time, format_event_schedule(mdp.sub_agents, schedule)
+    else:
+        path = read_schedule(args.schedule, mdp) if args.schedule is not None else reference_optimum(mdp, rewards).path
+        validate_output(args.rrd, inputs, "--rrd")
+        jobs = planned_steps(mdp, rewards, path, args.products, args.seed)
+        planned_cycle, table = expected_cycle_time(path, rewards), format_schedule(mdp, path, rewards)
     if not args.json:
-        print(format_schedule(mdp, path, rewards))
-        print(f"\nplanned cycle time {planned_cycle:.2f} s; playing {args.products} product(s) in the cell")
+        print(table)
+        print(f"\nplanned cycle time {planned_cycle:.2f} s ({args.dispatch} dispatch); "
+              f"playing {args.products} product(s) in the cell")
 
     from cell.layout import DEFAULT_LAYOUT, load_layout
     from cell.playback import play
@@ -129,18 +188,21 @@ def _play(args: argparse.Namespace) -> int:
     started = time.perf_counter()
     with atomic_outputs([args.rrd], inputs) as (output,):
         played = write_recording(output, PLAYBACK_APPLICATION_ID, lambda recording: play(
-            cell, book, steps, list(range(1, args.products + 1)), list(mdp.sub_agents),
+            cell, book, jobs, list(range(1, args.products + 1)), list(mdp.sub_agents),
             PoseRecorder(cell.model, cell.data, recording)))
     wall_time = time.perf_counter() - started
-    records = [{"product": p.product, "step": index, "agent": e.agent, "sub_action": e.sub_action,
-                "start": e.start, "end": e.end, "ok": e.ok, "cause": e.cause, "detail": e.detail}
-               for p in played for index, step in enumerate(p.steps, start=1) for e in step]
+    records = [{"product": p.product, "label": job.label, "agent": e.agent, "sub_action": e.sub_action,
+                "start": e.start, "end": e.end, "planned_start": job.planned_start, "planned_end": job.planned_end,
+                "ok": e.ok, "cause": e.cause, "detail": e.detail}
+               for p in played for job, executions in zip(jobs, p.jobs) for e in executions]
+    never = [{"product": p.product, "label": job.label, "sub_action": job.sub_action, "agents": list(job.agents)}
+             for p in played for job, executions in zip(jobs, p.jobs) if not executions]
     if args.json:
         print(json_text({
-            "products": args.products, "completed": sum(p.complete for p in played),
+            "dispatch": args.dispatch, "products": args.products, "completed": sum(p.complete for p in played),
             "in_box": sum(p.in_box for p in played), "cycle_times": [p.cycle_time for p in played],
             "planned_cycle_time": planned_cycle, "sim_time": float(cell.data.time), "wall_time": wall_time,
-            "steps": records,
+            "steps": records, "never_started": never,
             "problems": [{"product": p.product, "problems": p.problems} for p in played if p.problems],
         }))
     else:
@@ -152,8 +214,11 @@ def _play(args: argparse.Namespace) -> int:
                   + "".join(f"{waits[a]:>15.2f}" for a in mdp.sub_agents) + f"  {p.verdict}")
         for record in records:
             if not record["ok"]:
-                print(f"    product {record['product']} step {record['step']} {record['agent']} "
+                print(f"    product {record['product']} {record['label']} {record['agent']} "
                       f"{record['sub_action']}: {record['cause']}: {record['detail']}")
+        for job in never:
+            print(f"    product {job['product']} {job['label']} {' + '.join(job['agents'])} {job['sub_action']}: "
+                  "never started (what it waits for failed)")
         print(f"simulated {cell.data.time:.1f} s in {wall_time:.1f} s wall "
               f"({cell.data.time / wall_time:.1f}x real time)")
         print(f"recording written to {args.rrd}: open it with `rerun {args.rrd}`")

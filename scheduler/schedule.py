@@ -8,6 +8,7 @@ ties, until the absorbing state.
 import numpy as np
 
 from twin.durations import RewardModel
+from twin.events import EventSchedule
 from twin.mdp import AssemblyMDP
 
 
@@ -36,12 +37,24 @@ def schedule_steps(mdp: AssemblyMDP, path: list[int]) -> list[dict[str, str]]:
     return [dict(zip(mdp.sub_agents, mdp.action_vector(action))) for action in path]
 
 
-def format_schedule(mdp: AssemblyMDP, path: list[int], rewards: RewardModel) -> str:
-    """The schedule as a text table in the layout of thesis table 5.9, with each step's duration."""
-    header = ["Order", *mdp.sub_agents, "Expected [s]"]
-    rows = [[f"{step}", *mdp.action_vector(action), f"{rewards.expected_duration[action]:.4f}"]
-            for step, action in enumerate(path, start=1)]
+def _table(header: list[str], rows: list[list[str]]) -> str:
     widths = [max(len(row[col]) for row in [header, *rows]) for col in range(len(header))]
     lines = ["  ".join(cell.ljust(width) for cell, width in zip(row, widths)).rstrip()
              for row in [header, *rows]]
     return "\n".join(lines)
+
+
+def format_schedule(mdp: AssemblyMDP, path: list[int], rewards: RewardModel) -> str:
+    """The schedule as a text table in the layout of thesis table 5.9, with each step's duration."""
+    return _table(["Order", *mdp.sub_agents, "Expected [s]"],
+                  [[f"{step}", *mdp.action_vector(action), f"{rewards.expected_duration[action]:.4f}"]
+                   for step, action in enumerate(path, start=1)])
+
+
+def format_event_schedule(agents: tuple[str, ...], schedule: EventSchedule) -> str:
+    """An event-driven schedule as a Gantt-like table: each sub-agent's sub-actions in turn, with
+    their start and end at the expected durations (a bimanual one under both arms)."""
+    rows = [[agent, entry.sub_action, f"{entry.start:.4f}", f"{entry.end:.4f}",
+             " + ".join(a for a in entry.agents if a != agent)]
+            for agent in agents for entry in schedule.entries if agent in entry.agents]
+    return _table(["Sub-agent", "Sub-action", "Start [s]", "End [s]", "Together with"], rows)

@@ -1,7 +1,8 @@
 """Reproduce thesis chapters 5 and 7 on the compiled shaker MDP: tables 5.2–5.8 (median over seeds of
 the minimum number of episodes to the optimal policy), the learning-phase working times of §5.2.2.3
 (eq. 5.10–5.11), the throughput and OEE of §5.2.3 and the dynamic assignment of §7 (figure 7.2's
-analogue in docs/adapt.png); write them beside the thesis' numbers to docs/results.md.
+analogue in docs/adapt.png), with the model-based learner and the event-driven schedules beside
+them; write them beside the thesis' numbers to docs/results.md.
 
     PYTHONPATH=. python scripts/reproduce_thesis.py [--seeds 10] [--jobs 2] [--out docs/results.md]
 """
@@ -23,14 +24,16 @@ from scheduler.experiments import (DEFAULT_EPISODES, SeedResult, TrainingConfig,
 from scheduler.metrics import WaitSplit, regret, schedule_indexes  # noqa: E402
 from scheduler.policy_iteration import reference_optimum  # noqa: E402
 from scheduler.scenarios import THESIS_SCENARIOS, build_scenario  # noqa: E402
-from scheduler.schedule import format_schedule  # noqa: E402
+from scheduler.schedule import format_event_schedule, format_schedule  # noqa: E402
 from scheduler.strategies import ALPHA_TRENDS, EPSILON_TRENDS, EXPONENTIAL_RATE  # noqa: E402
 from twin.atomic import validate_output, write_text_atomic  # noqa: E402
-from twin.durations import read_durations, reward_model  # noqa: E402
+from twin.durations import read_durations, reward_model, truncated_normal  # noqa: E402
+from twin.events import EventTwin  # noqa: E402
 from twin.mdp import compile_workflow  # noqa: E402
 
 SHAKER = ROOT / "assets/workflows/shaker.drawio"
 DURATIONS = ROOT / "assets/durations/thesis.toml"
+CALIBRATED = ROOT / "assets/durations/calibrated.toml"
 VARIANCES = {"zero": 0.0, "low": 0.25, "high": 1.0}  # human variance, thesis §5.2
 
 # The thesis' numbers (chapter 5), "/" where it reports a sub-optimal convergence.
@@ -235,6 +238,42 @@ def _sampled_indexes(study: Study, path: list[int]) -> dict[str, tuple[float, fl
     return means
 
 
+def event_driven_lines(study: Study) -> list[str]:
+    """The event-driven optimum beside the synchronous one at table 5.1's means and the calibrated
+    ones, its schedule, and both schedules executed with sampled durations."""
+    rows = []
+    for name, path in (("table 5.1 (thesis.toml)", DURATIONS), ("calibrated in the cell (calibrated.toml)", CALIBRATED)):
+        rewards = reward_model(study.mdp, read_durations(path))
+        synchronous = reference_optimum(study.mdp, rewards).cycle_time
+        schedule = EventTwin(study.mdp, rewards).optimal_schedule()
+        rows.append([name, f"{synchronous:.2f}", f"{schedule.cycle_time:.2f}",
+                     f"{100 * (schedule.cycle_time / synchronous - 1):+.1f} %", f"{schedule.states_searched}"])
+    rewards = reward_model(study.mdp, study.table)
+    schedule = EventTwin(study.mdp, rewards).optimal_schedule()
+    waits = schedule.wait_times(study.mdp.sub_agents)
+    sampled = _sampled_indexes(study, reference_optimum(study.mdp, rewards).path)
+    sampled_rows = []
+    for variance in ("low", "high"):
+        spread = reward_model(study.mdp, study.table, VARIANCES[variance]).per_sub_action(study.mdp)
+        rng = np.random.default_rng(0)
+        cycles = []
+        for _ in range(SAMPLED_PRODUCTS):
+            durations = [max(truncated_normal(np.array([spread[(e.sub_action, a)][0]]),
+                                              np.array([spread[(e.sub_action, a)][1]]), rng)[0] for a in e.agents)
+                         for e in schedule.entries]
+            cycles.append(schedule.dispatched_cycle_time(durations))
+        sampled_rows.append([variance, f"{sampled[variance][0]:.3f}", f"{np.mean(cycles):.3f}"])
+    return [*_table(["durations", "synchronous optimum [s]", "event-driven optimum [s]", "gain", "states searched"],
+                    rows),
+            "The event-driven optimum at table 5.1's means (`yumi-cell plan ... --dispatch event`):", "",
+            "```", format_event_schedule(study.mdp.sub_agents, schedule), "```", "",
+            "Wait at the means: " + ", ".join(f"{agent} {seconds:.2f} s" for agent, seconds in waits.items())
+            + ".", "",
+            f"Mean over {SAMPLED_PRODUCTS} sampled executions (seed 0) of each optimal schedule, every sub-action "
+            "started once what it waits for has ended:", "",
+            *_table(["human variance", "synchronous (table 5.9) [s]", "event-driven [s]"], sampled_rows)]
+
+
 # §7's test: 20 products, the human tired after the 4th, 10 tests, a 0.3 s tolerance.
 DYNAMIC = {"products": 20, "fatigue_after": 4, "tests": 10, "tolerance": 0.3}
 STEADY_PRODUCTS = 5  # the last products, over which P(reference) at steady state is averaged
@@ -304,6 +343,8 @@ def main() -> int:
         NOTES["model-based-intro"], "", *model_based_lines(study, full_mdp_runs), "", NOTES["model-based"], "",
         "## §5.2.3: the optimal schedule (table 5.9), throughput and OEE", "",
         *optimal_schedule_lines(study), NOTES["optimum"], "",
+        "## Beyond the thesis: event-driven schedules (no synchronous steps, §4.4)", "",
+        NOTES["event-intro"], "", *event_driven_lines(study), NOTES["event"], "",
         f"## §7: dynamic assignment with a tiring human (figure 7.2; every human mean ×{DEFAULT_FATIGUE:g} "
         f"after product {DYNAMIC['fatigue_after']})", "",
         NOTES["dynamic-intro"], "",
@@ -416,6 +457,25 @@ policy iteration over optimistic estimates (a pair never tried takes no time, a 
 mean less one standard error), replanning after every step. Same seeds, metrics and cells as
 table 5.8 (`median (converged / seeds)`); the Q-learning and Delayed Q-learning rows are table
 5.8's runs. Regret: eq. 5.9's L_K at K = 200, mean over the seeds.""",
+    "event-intro": """The thesis' MDP is synchronous: a step lasts as long as its slowest sub-action and whoever
+finished early waits (§4.4). `twin/events.py` compiles the same graph into an event-driven model: a
+sub-agent starts its next sub-action as soon as it is free and the precedences allow (the same
+rules: a robot's arms together for a bimanual sub-action, alternatives, joins; a join may run
+while other branches work). `yumi-cell plan --dispatch event` searches its states (WIP, sub-actions
+in progress and their remaining time) for the exact optimum; the tests check it against an
+independent CP-SAT model of the workflow (OR-Tools), on the shaker and on generated workflows.""",
+    "event": """- The gain is the waiting that steps impose. In a step a branch advances by one sub-action, so a
+  sub-agent's two short sub-actions in a row take two steps: with the calibrated durations the
+  event-driven optimum keeps the synchronous one's assignment, and the right arm's Place_C2 and
+  Press_Leash both fit beside the human's Press_Glass; synchronously Press_Leash takes a step of its
+  own (step 3), in which the human waits.
+  At table 5.1's means the event-driven optimum also assigns differently (the human places the
+  manual, the left arm's time going to the bimanual sub-actions).
+- Sampled durations favour event-driven dispatch further: a step waits for the longest of its
+  draws, an event-driven schedule only where a sub-action needs another's result or its sub-agent.
+- In the cell (`python3 scripts/bench_playback.py`: 6 products each, the same seed), both
+  schedules play complete and boxed; the event-driven cycle is the shorter one.
+""",
     "model-based": """- Every seed converges at both variances, in tens of episodes rather than hundreds: each step
   informs every pair it shows, and optimism tries each schedule that might be faster only until
   its sub-actions' estimates rule it out.

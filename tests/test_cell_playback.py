@@ -1,7 +1,9 @@
 """Playback of a schedule in the physics cell (cell/playback.py) and `yumi-cell play`
 (scheduler/play_command.py): steps played and checked, arms that meet reported, each product checked
-assembled and in the box, the recording read back."""
+assembled and in the box, the recording read back; the event-driven schedule played the same way."""
 
+import contextlib
+import io
 import json
 import subprocess
 import sys
@@ -12,7 +14,7 @@ import pytest
 import rerun as rr
 
 from cell.layout import load_layout
-from cell.playback import PlannedStep, play
+from cell.playback import PlannedStep, jobs_of_steps, play
 from cell.simulation import CellSim
 from cell.subactions import load_skills
 from scheduler.cli import main
@@ -79,34 +81,38 @@ def test_a_two_step_schedule_plays_and_completes_in_the_box(cell: CellSim, book)
     cell.reset()
     steps = [PlannedStep({"YuMiR": "Place_C1", "Human": "Place_Glass"}, 5.0, {2: {"Human": 4.0}}),
              PlannedStep({"YuMiL": "Box_Cap"}, 6.0)]
-    [product] = play(cell, book, steps, [2], AGENTS, progress=False)
-    assert [[(e.agent, e.ok) for e in step] for step in product.steps] == [
-        [("YuMiR", True), ("Human", True)], [("YuMiL", True)]]
+    [product] = play(cell, book, jobs_of_steps(steps), [2], AGENTS, progress=False)
+    assert [[(e.agent, e.ok) for e in job] for job in product.jobs] == [
+        [("YuMiR", True)], [("Human", True)], [("YuMiL", True)]]
     assert product.complete and product.in_box and product.ok, product.problems
     # Product 2 is boxed in slot 2; the human took product 2's glass, on its own time.
     cap = cell.piece_body("small_cap", 2, "YuMiL")
     slot, _ = cell.frame("box.slot", 2)
     assert np.linalg.norm(cell.data.xpos[cap][:2] - slot[:2]) < 0.004
-    human = product.steps[0][1]
+    [robot], [human], [boxing] = product.jobs
     assert human.duration == pytest.approx(4.0, abs=0.01)
-    # A step lasts as long as its slowest sub-action; the cycle, as long as its steps.
-    step_ends = [max(e.end for e in step) for step in product.steps]
-    assert product.cycle_time == pytest.approx(step_ends[-1] - product.start)
-    assert product.wait_times(AGENTS)["YuMiL"] == pytest.approx(step_ends[0] - product.start)
+    # A step lasts as long as its slowest sub-action: the next starts when both have ended.
+    first_step_end = max(robot.end, human.end)
+    assert boxing.start == pytest.approx(first_step_end)
+    assert product.cycle_time == pytest.approx(boxing.end - product.start)
+    assert product.wait_times(AGENTS)["YuMiL"] == pytest.approx(first_step_end - product.start)
 
 
 def test_a_product_left_out_of_the_box_is_not_in_the_box(cell: CellSim, book) -> None:
     cell.reset()
-    [product] = play(cell, book, [PlannedStep({"YuMiR": "Place_C1"}, 5.0)], [1], AGENTS, progress=False)
-    assert product.steps[0][0].ok and not product.in_box and not product.ok
+    [product] = play(cell, book, jobs_of_steps([PlannedStep({"YuMiR": "Place_C1"}, 5.0)]), [1], AGENTS,
+                     progress=False)
+    assert product.jobs[0][0].ok and not product.in_box and not product.ok
     assert product.problems == ["no sub-action put it at box.slot"]
 
 
 def test_arms_that_meet_fail_their_step_as_an_arm_contact(cell: CellSim, book) -> None:
     cell.reset()
     steps = [PlannedStep({"YuMiR": "Press_Right", "YuMiL": "Press_Left"}, 3.0), PlannedStep({"YuMiL": "Box_Cap"}, 6.0)]
-    [product] = play(cell, book, steps, [1], AGENTS, progress=False)
-    [executions] = product.steps  # the failed step ends the product's cycle
+    [product] = play(cell, book, jobs_of_steps(steps), [1], AGENTS, progress=False)
+    [right], [left], boxing = product.jobs
+    assert boxing == []  # the failed step ends the product's cycle
+    executions = [right, left]
     causes = {e.agent: e.cause for e in executions}
     assert "arm contact" in causes.values(), causes
     contact = next(e for e in executions if e.cause == "arm contact")
@@ -155,11 +161,22 @@ def _recording(path: Path) -> tuple[dict[str, list], dict[str, list[str]]]:
     return translations, texts
 
 
-def test_play_assembles_one_shaker_in_the_cell_and_records_it(tmp_path: Path, capsys) -> None:
+def _play_quietly(folder: Path, *args: str) -> tuple[int, dict, Path]:
+    recording = folder / "assembly.rrd"
+    out, err = io.StringIO(), io.StringIO()
+    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+        code = main(["play", str(SHAKER), "--durations", str(CALIBRATED), "--rrd", str(recording), "--json", *args])
+    return code, json.loads(out.getvalue()), recording
+
+
+@pytest.fixture(scope="module")
+def main_job(tmp_path_factory: pytest.TempPathFactory) -> tuple[int, dict, Path]:
     """The README's main job: the calibrated plan, one product played, the recording written."""
-    recording = tmp_path / "assembly.rrd"
-    code, out, _ = _play(capsys, "--rrd", str(recording), "--json")
-    result = json.loads(out)
+    return _play_quietly(tmp_path_factory.mktemp("steps"))
+
+
+def test_play_assembles_one_shaker_in_the_cell_and_records_it(main_job) -> None:
+    code, result, recording = main_job
     assert code == 0, result
     assert (result["products"], result["completed"], result["in_box"]) == (1, 1, 1)
     assert all(step["ok"] for step in result["steps"])
@@ -181,3 +198,33 @@ def test_play_assembles_one_shaker_in_the_cell_and_records_it(tmp_path: Path, ca
     for agent in AGENTS:
         assert any("product 1 step" in text for text in texts[f"/agents/{agent}"])
     assert any("complete, in the box" in text for text in texts["/products"])
+
+
+def test_the_event_driven_schedule_plays_faster_than_the_synchronous_one(main_job, tmp_path: Path) -> None:
+    code, result, recording = _play_quietly(tmp_path, "--dispatch", "event")
+    assert code == 0, result
+    assert (result["dispatch"], result["completed"], result["in_box"]) == ("event", 1, 1)
+    assert all(record["ok"] for record in result["steps"]) and not result["never_started"]
+    synchronous = main_job[1]
+    assert result["planned_cycle_time"] < synchronous["planned_cycle_time"]
+    assert result["cycle_times"][0] < synchronous["cycle_times"][0]
+    # No step boundaries: some sub-action starts while another sub-agent's is still running.
+    records = result["steps"]
+    assert any(a["agent"] != b["agent"] and a["start"] < b["start"] < a["end"] - 0.5
+               and a["sub_action"] != b["sub_action"] for a in records for b in records)
+    verified = subprocess.run([sys.executable, "-m", "rerun", "rrd", "verify", str(recording)],
+                              capture_output=True, text=True)
+    assert verified.returncode == 0, verified.stderr
+    _, texts = _recording(recording)
+    assert "product 1 sub-action 2: Place_Glass" in texts["/agents/Human"]
+
+
+def test_a_synchronous_schedule_file_played_event_driven_is_refused(tmp_path: Path, capsys) -> None:
+    assert main(["plan", str(SHAKER), "--durations", str(CALIBRATED), "--json"]) == 0
+    schedule = tmp_path / "steps.json"
+    schedule.write_text(capsys.readouterr().out, encoding="utf-8")
+    code, _, err = _play(capsys, "--dispatch", "event", "--schedule", str(schedule), "--rrd", str(tmp_path / "out.rrd"))
+    assert code == 2
+    assert err.strip() == (f"yumi-cell play: error: {schedule}: a schedule of --dispatch steps, played with "
+                           "--dispatch event; pass the same --dispatch as the plan")
+    assert not (tmp_path / "out.rrd").exists()

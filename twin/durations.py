@@ -126,13 +126,22 @@ class RewardModel:
 
     def sample_durations(self, action: int, rng: np.random.Generator) -> np.ndarray:
         """One draw of every sub-agent's duration for `action`, truncated at zero by resampling."""
-        mean, std = self.mean[action], self.std[action]
-        draw = mean + std * rng.standard_normal(mean.shape[0])
+        return truncated_normal(self.mean[action], self.std[action], rng)
+
+    def per_sub_action(self, mdp: AssemblyMDP) -> dict[tuple[str, str], tuple[float, float]]:
+        """(mean, standard deviation) of each (sub-action, sub-agent), read back from the actions."""
+        return {(mdp.sub_actions[index], mdp.sub_agents[k]): (float(self.mean[a, k]), float(self.std[a, k]))
+                for (a, k), index in np.ndenumerate(mdp.action_table) if index}
+
+
+def truncated_normal(mean: np.ndarray, std: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+    """One draw per entry of a Gaussian truncated at zero (by resampling the negative ones)."""
+    draw = mean + std * rng.standard_normal(mean.shape[0])
+    negative = draw < 0
+    while negative.any():
+        draw[negative] = mean[negative] + std[negative] * rng.standard_normal(int(negative.sum()))
         negative = draw < 0
-        while negative.any():
-            draw[negative] = mean[negative] + std[negative] * rng.standard_normal(int(negative.sum()))
-            negative = draw < 0
-        return draw
+    return draw
 
     def sample_reward(self, action: int, rng: np.random.Generator) -> float:
         return -float(self.sample_durations(action, rng).max())

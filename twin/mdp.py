@@ -10,7 +10,7 @@ Transitions are deterministic; the null WIP is the initial state and the finishe
 import re
 from collections import deque
 from collections.abc import Iterator
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 from functools import cached_property
 from pathlib import Path
 from typing import Any
@@ -70,6 +70,8 @@ class AssemblyMDP:
     source: str
     page: str = "1"  # the page of the drawing it was compiled from
     ignored_pages: tuple[str, ...] = ()  # the drawing's other pages, when none was asked for
+    # The graph it was compiled from: the event-driven twin (twin/events.py) starts from it.
+    graph: WorkflowGraph | None = field(default=None, repr=False, compare=False)
 
     @cached_property
     def successor(self) -> np.ndarray:
@@ -142,20 +144,30 @@ class AssemblyMDP:
 
 
 @dataclass(frozen=True)
-class _Option:
-    """One sub-action that can start from a WIP: the panel, its executors and the WIP it leads to."""
+class Option:
+    """One sub-action that can start from a WIP: the panel, its executors, the branches it holds
+    while it runs (its own, or the branches a join ends) and the position it completes."""
 
     panel: Panel
     group: tuple[str, ...]
-    frontier: dict[int, int]
+    holds: tuple[int, ...]
+    branch: int
+    position: int
+
+    def apply(self, frontier: dict[int, int]) -> dict[int, int]:
+        """The WIP once this sub-action has ended."""
+        after = {b: g for b, g in frontier.items() if b not in self.holds}
+        after[self.branch] = self.position
+        return after
 
 
-def _step_options(graph: WorkflowGraph, frontier: dict[int, int], arms: dict[str, str]
-                  ) -> tuple[dict[int, list[_Option]], list[_Option]]:
-    """Per open branch, the sub-actions that may start in it; and the joins that may fire (alone)."""
+def step_options(graph: WorkflowGraph, frontier: dict[int, int], arms: dict[str, str]
+                 ) -> tuple[dict[int, list[Option]], list[Option]]:
+    """Per branch of `frontier`, the sub-actions that may start in it; and the joins that may start
+    (all their inputs' positions in `frontier`). A branch left out of `frontier` starts nothing."""
     gstates = graph.gstates
-    per_branch: dict[int, list[_Option]] = {}
-    joins: list[_Option] = []
+    per_branch: dict[int, list[Option]] = {}
+    joins: list[Option] = []
     fired: set[int] = set()
     for branch, position in frontier.items():
         here = gstates[position]
@@ -166,22 +178,21 @@ def _step_options(graph: WorkflowGraph, frontier: dict[int, int], arms: dict[str
                 ready = all(frontier.get(gstates[p].branch) == p for p in nxt.inputs)
                 if ready and nxt_id not in fired:
                     fired.add(nxt_id)
-                    after = {b: g for b, g in frontier.items()
-                             if b not in {gstates[p].branch for p in nxt.inputs}}
-                    after[nxt.branch] = nxt_id
+                    holds = tuple(sorted({gstates[p].branch for p in nxt.inputs}))
                     panel = nxt.panels[0]
-                    joins.extend(_Option(panel, group, after) for group in executor_groups(panel, arms))
+                    joins.extend(Option(panel, group, holds, nxt.branch, nxt_id)
+                                 for group in executor_groups(panel, arms))
                 continue
             for panel in nxt.panels:
                 needs = nxt.panel_inputs[panel.id]
                 if position in needs or (here.is_object and not needs):
-                    after = {**frontier, branch: nxt_id}
-                    options.extend(_Option(panel, group, after) for group in executor_groups(panel, arms))
+                    options.extend(Option(panel, group, (branch,), branch, nxt_id)
+                                   for group in executor_groups(panel, arms))
     return per_branch, joins
 
 
-def _combinations(options: list[list[_Option]], used: frozenset[str] = frozenset()
-                  ) -> Iterator[tuple[_Option, ...]]:
+def _combinations(options: list[list[Option]], used: frozenset[str] = frozenset()
+                  ) -> Iterator[tuple[Option, ...]]:
     """Every choice of at most one option per branch whose executors are disjoint. Pruned as it
     goes, so that the work follows the (few) valid choices, not the product over branches."""
     if not options:
@@ -197,8 +208,9 @@ def _combinations(options: list[list[_Option]], used: frozenset[str] = frozenset
 
 def _actions_from(graph: WorkflowGraph, frontier: dict[int, int], arms: dict[str, str],
                   agent_index: dict[str, int]) -> list[tuple[tuple[str, ...], dict[int, int]]]:
-    per_branch, joins = _step_options(graph, frontier, arms)
-    combos: list[tuple[_Option, ...]] = [(join,) for join in joins]
+    per_branch, joins = step_options(graph, frontier, arms)
+    # A join starts alone (thesis §6.2); sub-actions in different branches move each its own branch.
+    combos: list[tuple[Option, ...]] = [(join,) for join in joins]
     combos += [chosen for chosen in _combinations([o for o in per_branch.values() if o]) if chosen]
     results = []
     for chosen in combos:
@@ -206,12 +218,9 @@ def _actions_from(graph: WorkflowGraph, frontier: dict[int, int], arms: dict[str
         for option in chosen:
             for agent in option.group:
                 vector[agent_index[agent]] = option.panel.name
-        if len(chosen) == 1:
-            after = chosen[0].frontier
-        else:  # sub-actions in different branches: each moves its own branch
-            after = dict(frontier)
-            for option in chosen:
-                after.update({b: g for b, g in option.frontier.items() if frontier[b] != g})
+        after = frontier
+        for option in chosen:
+            after = option.apply(after)
         results.append((tuple(vector), after))
     return results
 
@@ -273,7 +282,7 @@ def build_mdp(graph: WorkflowGraph, max_states: int = DEFAULT_MAX_STATES) -> Ass
         sub_agents=workflow.sub_agents, sub_actions=sub_actions, action_table=action_table,
         transitions=transitions, initial_state=0, absorbing_state=index[final],
         state_labels=tuple(_label(graph, f) for f in order), branches=len(graph.leaf_branches),
-        source=workflow.path, page=workflow.page, ignored_pages=workflow.ignored_pages,
+        source=workflow.path, page=workflow.page, ignored_pages=workflow.ignored_pages, graph=graph,
     )
 
 
