@@ -181,15 +181,15 @@ def execute_jobs(cell: CellSim, book: SkillBook, jobs: list[Job], product: int,
                         run.beside.add(other)
                     running[index] = run
                     results[index] = run.executions
-            _tick(cell, active, ticked)
-            ended = _finish_ended(cell, book, jobs, running, active, finished, product)
+            ended = _tick(cell, active, ticked) and _finish_ended(cell, book, jobs, running, active, finished,
+                                                                  product)
             if not ended or not any(finished.issuperset(jobs[i].after) for i in pending):
                 break
         if not active:
             break
         cell.step()
-        _watch(cell, active, watched, timeout)
-        _finish_ended(cell, book, jobs, running, active, finished, product)
+        if _watch(cell, active, watched, timeout):
+            _finish_ended(cell, book, jobs, running, active, finished, product)
     return results
 
 
@@ -220,9 +220,10 @@ def _start(cell: CellSim, book: SkillBook, job: Job, product: int, index: int,
     return _Running(executions, before)
 
 
-def _tick(cell: CellSim, active: dict, ticked: set[tuple[str, int]]) -> None:
+def _tick(cell: CellSim, active: dict, ticked: set[tuple[str, int]]) -> bool:
     """One control tick of every running skill not yet ticked in this physics step (a sub-agent's
-    next job, started in the step its last one ended, ticks in that step too)."""
+    next job, started in the step its last one ended, ticks in that step too); True if one ended."""
+    ended = False
     for agent, (execution, skill, index) in list(active.items()):
         if (agent, index) in ticked:
             continue
@@ -232,9 +233,12 @@ def _tick(cell: CellSim, active: dict, ticked: set[tuple[str, int]]) -> None:
         except StopIteration:
             execution.end, execution.ok = cell.data.time, True
             del active[agent]
+            ended = True
         except SkillFailure as failure:
             execution.fail(failure.cause, failure.detail, cell.data.time)
             del active[agent]
+            ended = True
+    return ended
 
 
 def _finish_ended(cell: CellSim, book: SkillBook, jobs: list[Job], running: dict[int, _Running],
@@ -273,8 +277,10 @@ def _finish_ended(cell: CellSim, book: SkillBook, jobs: list[Job], running: dict
     return ended
 
 
-def _watch(cell: CellSim, active: dict, watched: dict, timeout: float) -> None:
-    """Per physics step: unwanted contacts of the working arms, joint limits, stability, time."""
+def _watch(cell: CellSim, active: dict, watched: dict, timeout: float) -> bool:
+    """Per physics step: unwanted contacts of the working arms, joint limits, stability, time; True
+    if a sub-agent failed."""
+    failed = False
     data = cell.data
     # One reduction per step; which joint it was only once it happened (NaN counts as too fast).
     speeds = np.abs(data.qvel)
@@ -302,3 +308,5 @@ def _watch(cell: CellSim, active: dict, watched: dict, timeout: float) -> None:
                 execution.fail("joint limit", f"{agent} past a joint limit", data.time)
         if execution.cause is not None:
             del active[agent]
+            failed = True
+    return failed

@@ -37,9 +37,11 @@ def schedule_steps(mdp: AssemblyMDP, path: list[int]) -> list[dict[str, str]]:
     return [dict(zip(mdp.sub_agents, mdp.action_vector(action))) for action in path]
 
 
-def _table(header: list[str], rows: list[list[str]]) -> str:
+def _table(header: list[str], rows: list[list[str]], numbers: tuple[int, ...] = ()) -> str:
+    """Columns padded to their widest cell; the `numbers` columns right-aligned."""
     widths = [max(len(row[col]) for row in [header, *rows]) for col in range(len(header))]
-    lines = ["  ".join(cell.ljust(width) for cell, width in zip(row, widths)).rstrip()
+    lines = ["  ".join(cell.rjust(width) if col in numbers else cell.ljust(width)
+                       for col, (cell, width) in enumerate(zip(row, widths))).rstrip()
              for row in [header, *rows]]
     return "\n".join(lines)
 
@@ -57,4 +59,4 @@ def format_event_schedule(agents: tuple[str, ...], schedule: EventSchedule) -> s
     rows = [[agent, entry.sub_action, f"{entry.start:.4f}", f"{entry.end:.4f}",
              " + ".join(a for a in entry.agents if a != agent)]
             for agent in agents for entry in schedule.entries if agent in entry.agents]
-    return _table(["Sub-agent", "Sub-action", "Start [s]", "End [s]", "Together with"], rows)
+    return _table(["Sub-agent", "Sub-action", "Start [s]", "End [s]", "Together with"], rows, numbers=(2, 3))

@@ -4,12 +4,18 @@ calibration simulates at least 20 times faster than real time), and the per-row 
 
     PYTHONPATH=. python3 scripts/bench_calibration.py                 # cells 1-6, 1 run each, 2 jobs
     PYTHONPATH=. python3 scripts/bench_calibration.py --cells 1 --jobs 1 --runs-per-cell 2
+    PYTHONPATH=. python3 scripts/bench_calibration.py --breakdown     # one process: where the time goes
 
 Progress is printed by `run_calibration` on stderr.
 """
 
 import argparse
 import os
+import time
+from collections.abc import Callable
+
+import mink
+import mujoco
 
 from cell.calibration import (DEFAULT_WORKFLOW, RunResult, calibration_tasks, run_calibration, summarise,
                               thesis_means)
@@ -28,12 +34,50 @@ def bench(cells: list[int], runs_per_cell: int, jobs: int) -> tuple[list[RunResu
     return run_calibration(load_layout(DEFAULT_LAYOUT), book, tasks, jobs)
 
 
+def _timed(function: Callable, spent: dict[str, float], key: str) -> Callable:
+    def timed(*args: object, **kwargs: object) -> object:
+        started = time.perf_counter()
+        try:
+            return function(*args, **kwargs)
+        finally:
+            spent[key] += time.perf_counter() - started
+    return timed
+
+
+def breakdown(cells: list[int], runs_per_cell: int) -> None:
+    """One process: its wall time split into MuJoCo's steps (the timed parts, the setup and the
+    settling), mink's IK (the skills' planning) and the rest (control at the physics rate, the
+    checks, the press fits and threads, the human), beside the most that a 20x calibration on the
+    machine's CPUs leaves to each process."""
+    spent = {"physics": 0.0, "ik": 0.0}
+    # Wrapped where the cell calls them: `mujoco.mj_step` and `mink.solve_ik` are looked up per call.
+    mujoco.mj_step = _timed(mujoco.mj_step, spent, "physics")
+    mink.solve_ik = _timed(mink.solve_ik, spent, "ik")
+    results, wall_time = bench(cells, runs_per_cell, 1)
+    sim_time = sum(r.sim_time for r in results)
+    rest = wall_time - spent["physics"] - spent["ik"]
+    cpus = os.cpu_count() or 1
+    budget = sim_time / TARGET_RATIO * cpus
+    print(f"one process, {len(results)} runs: {sim_time:.1f} s of timed simulation in {wall_time:.1f} s wall "
+          f"({sim_time / wall_time:.1f}x)")
+    for name, seconds in (("MuJoCo steps (timed, setup and settling)", spent["physics"]),
+                          ("mink IK (planning the moves and lines)", spent["ik"]), ("everything else", rest)):
+        print(f"  {name:<42}{seconds:>8.1f} s  {100 * seconds / wall_time:>5.1f} %")
+    print(f"a {TARGET_RATIO:.0f}x calibration on {cpus} CPUs leaves each process {budget:.1f} s for this work "
+          f"(perfect parallelism); MuJoCo and mink alone take {spent['physics'] + spent['ik']:.1f} s")
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--cells", type=_cell_list, default=list(range(1, 7)), metavar="LIST")
     parser.add_argument("--runs-per-cell", type=int, default=1, metavar="N")
     parser.add_argument("--jobs", type=int, default=2)
+    parser.add_argument("--breakdown", action="store_true",
+                        help="one process, with its wall time split into physics, IK and the rest")
     args = parser.parse_args()
+    if args.breakdown:
+        breakdown(args.cells, args.runs_per_cell)
+        return
     results, wall_time = bench(args.cells, args.runs_per_cell, args.jobs)
     # Only the timed executions count: the untimed human setup and settling are extra work.
     sim_time = sum(r.sim_time for r in results)

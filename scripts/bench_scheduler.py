@@ -1,7 +1,9 @@
 """Wall time of the scheduler on the full compiled shaker MDP (n = 326 scenario of thesis §5.2.2.3).
 
 Targets: policy iteration under 20 ms; one seed of a learner, run for its default number of
-episodes (enough to converge), under 1 s. Prints the median of a few repeats of each.
+episodes (enough to converge), under 1 s. Prints the median of a few repeats of each, then the
+event-driven search (`plan --dispatch event`) on the shaker and on generated chains of panels in 2
+and 3 independent branches, with the states it searched.
 
     PYTHONPATH=. python scripts/bench_scheduler.py [--repeats R]
 
@@ -14,6 +16,7 @@ episodes 0.678 s.
 import argparse
 import statistics
 import sys
+import tempfile
 import time
 from pathlib import Path
 
@@ -22,7 +25,10 @@ sys.path.insert(0, str(ROOT))
 
 from scheduler.experiments import DEFAULT_EPISODES, TrainingConfig, train_seed  # noqa: E402
 from scheduler.policy_iteration import reference_optimum  # noqa: E402
-from twin.durations import read_durations, reward_model  # noqa: E402
+from scripts.bench_compile import branches_of_chains  # noqa: E402
+from twin.drawing import drawio_file  # noqa: E402
+from twin.durations import Duration, DurationTable, read_durations, reward_model  # noqa: E402
+from twin.events import EventTwin  # noqa: E402
 from twin.mdp import compile_workflow  # noqa: E402
 
 SHAKER = ROOT / "assets/workflows/shaker.drawio"
@@ -65,7 +71,29 @@ def main() -> int:
         converged = outcome[-1].episodes_to_optimal
         print(f"{name:<50} {seconds:8.3f} s   target < 1 s  ({config.episodes} episodes, "
               f"seed 0 optimal from episode {converged if converged else 'never'})", flush=True)
+    _bench_event_search(mdp, rewards, "the shaker, table 5.1")
+    with tempfile.TemporaryDirectory(prefix="yumi-cell-bench-") as folder:
+        for branches, panels in ((2, 6), (3, 4), (3, 6)):
+            path = Path(folder) / f"chains_{branches}x{panels}.drawio"
+            path.write_text(drawio_file(branches_of_chains(branches, panels).spec()), encoding="utf-8")
+            chains = compile_workflow(path)
+            # Durations 1-9 s spread over the (sub-action, sub-agent) pairs, the same every run.
+            pairs = sorted({(chains.sub_actions[i], agent) for row in chains.action_table
+                            for i, agent in zip(row, chains.sub_agents) if i})
+            table = DurationTable(str(path), {pair: Duration(float(1 + (7 * n) % 9), 0.0)
+                                              for n, pair in enumerate(pairs)})
+            _bench_event_search(chains, reward_model(chains, table), f"{branches} branches x {panels} panels")
     return 0
+
+
+def _bench_event_search(mdp, rewards, name: str) -> None:
+    started = time.perf_counter()
+    schedule = EventTwin(mdp, rewards).optimal_schedule()
+    seconds = time.perf_counter() - started
+    synchronous = reference_optimum(mdp, rewards).cycle_time
+    print(f"event-driven search, {name:<28} {seconds:8.3f} s   {schedule.states_searched:,} states; "
+          f"cycle {schedule.cycle_time:.2f} s against {synchronous:.2f} s synchronous ({mdp.n_states} WIPs)",
+          flush=True)
 
 
 if __name__ == "__main__":

@@ -25,11 +25,13 @@ from twin.errors import YumiCellError
 from twin.graph import WorkflowGraph
 from twin.mdp import AssemblyMDP, Option, robot_arms, step_options
 
-# Beyond this many states the search no longer answers in seconds; the synchronous MDP still does.
+# The search visits about 10,000 states a second (3 branches of 6 panels: 9,881 states in 1 s on a
+# 2-core machine): the default stops it after a few minutes; the synchronous MDP still answers.
 DEFAULT_MAX_SEARCH_STATES = 2_000_000
 # Remaining times are rounded to this (s) in a state's key: sums of floats that should be equal
 # (3.2 + 2.1 against 5.3) must meet in one state.
-_TIME_RESOLUTION = 1e-9
+_TIME_DIGITS = 9
+_TIME_RESOLUTION = 10.0 ** -_TIME_DIGITS
 
 Running = tuple[tuple[Option, float], ...]  # (sub-action in progress, remaining s), in a fixed order
 State = tuple[tuple[tuple[int, int], ...], Running]  # (completed positions by branch, running)
@@ -67,7 +69,9 @@ class EventSchedule:
 
     def to_json(self) -> list[dict[str, Any]]:
         """One entry per sub-agent and sub-action (a bimanual sub-action: one per arm), by start."""
-        return [{"agent": agent, "sub_action": entry.sub_action, "start": entry.start, "end": entry.end}
+        # Sums of durations: rounded to the search's time resolution, not printed with their float noise.
+        return [{"agent": agent, "sub_action": entry.sub_action, "start": round(entry.start, _TIME_DIGITS),
+                 "end": round(entry.end, _TIME_DIGITS)}
                 for entry in sorted(self.entries, key=lambda e: e.start) for agent in entry.agents]
 
     def wait_times(self, agents: tuple[str, ...]) -> dict[str, float]:
@@ -133,7 +137,7 @@ class EventTwin:
         frontier = dict(positions)
         for option in ended:
             frontier = option.apply(frontier)
-        still = tuple(sorted(((option, round(remaining - step, 9)) for option, remaining in now
+        still = tuple(sorted(((option, round(remaining - step, _TIME_DIGITS)) for option, remaining in now
                               if option not in ended), key=_option_key))
         return (tuple(sorted(frontier.items())), still), step
 
@@ -228,7 +232,7 @@ class EventTwin:
             clock += step
         if state[1] and until != float("inf"):
             positions, running = state
-            state = (positions, tuple((o, round(r - (until - clock), 9)) for o, r in running))
+            state = (positions, tuple((o, round(r - (until - clock), _TIME_DIGITS)) for o, r in running))
             clock = until
         elif not state[1] and until != float("inf"):
             clock = max(clock, until)
