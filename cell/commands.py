@@ -8,6 +8,7 @@ import sys
 from pathlib import Path
 from typing import TYPE_CHECKING
 
+from twin.commands import add_seed_argument
 from twin.errors import YumiCellError
 from twin.json_output import json_text
 from twin.parallel import add_ray_argument
@@ -46,7 +47,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     calibrate.add_argument("--runs-per-cell", type=_positive_int, default=1, metavar="N")
     calibrate.add_argument("--perturb", type=float, nargs=2, default=(0.0, 0.0), metavar=("MM", "DEG"),
                            help="move each piece up to MM in the table plane and turn it up to DEG in its cell")
-    calibrate.add_argument("--seed", type=int, default=0, help="seed of the perturbations")
+    add_seed_argument(calibrate, "the perturbations")
     calibrate.add_argument("--jobs", type=_positive_int, default=1, help="worker processes")
     calibrate.add_argument("--human", type=Path, default=None,
                            help="human durations copied into the table (default: assets/durations/human.toml)")

@@ -79,7 +79,8 @@ def result_problem(cell: CellSim, book: SkillBook, result: PieceResult, product:
 
 def check_results(cell: CellSim, book: SkillBook, sub_action: SubAction, product: int, agent: str,
                   before: dict[int, np.ndarray]) -> tuple[str, str] | None:
-    """(cause, detail) of the first result the simulated state does not show, or None when all hold."""
+    """(cause, detail) of the first result the simulated state does not show, or None when all hold;
+    `before` holds where pieces were when it started (any piece moved without being handled fails it)."""
     handled = set()
     for result in sub_action.results:
         handled |= cell.assembly.group(cell.piece_body(result.piece, product, agent))
@@ -90,9 +91,12 @@ def check_results(cell: CellSim, book: SkillBook, sub_action: SubAction, product
     resting_on_handled = set()
     for _, other in cell.contacts_with(frozenset(handled)):
         resting_on_handled |= cell.assembly.group(other)
+    own = set(cell.product_bodies(product))
     for body, position in before.items():
         moved = float(np.linalg.norm(cell.data.xpos[body] - position)) * 1e3
         if body not in handled | resting_on_handled and moved > book.position_tolerance_mm:
+            if body not in own:  # a shaker boxed before, a piece waiting in another cell
+                return "collision", f"{cell.model.body(body).name}, of another product, moved {moved:.1f} mm"
             return "dropped", f"{cell.model.body(body).name} moved {moved:.1f} mm without being handled"
     return None
 
@@ -216,7 +220,8 @@ def _start(cell: CellSim, book: SkillBook, job: Job, product: int, index: int,
             raise KeyError(f"unknown sub-agent {agent}")
         executions.append(execution)
         active[agent] = (execution, skill, index)
-    before = {body: cell.data.xpos[body].copy() for body in cell.product_bodies(product)}
+    # Every piece, not only this product's: knocking a boxed shaker or a waiting piece is a failure too.
+    before = {body: cell.data.xpos[body].copy() for body in cell.piece_bodies()}
     return _Running(executions, before)
 
 

@@ -190,9 +190,12 @@ class Box:
     targets: tuple[Target, ...]
 
     def _slots(self) -> list[tuple[int, np.ndarray]]:
-        """(row, centre) of each slot, numbered from the corner farthest from the robot: the left arm
-        lowers each shaker in beside the ones boxed before, never reaching over them."""
-        return grid_places(self.center, self.grid, self.pitch)[::-1]
+        """(row, centre) of each slot, numbered from the corner farthest from the robot, the far row
+        first: the left arm lowers each shaker in beside the ones boxed before, never reaching over
+        them, and the near row, beside the glasses warehouse, fills last (a large cap screwed on in
+        the warehouse turns its leash through 87 mm around it: it swept a shaker boxed in the near
+        row off its slot)."""
+        return sorted(grid_places(self.center, self.grid, self.pitch), key=lambda place: (-place[0], -place[1][0]))
 
     def slot_centers(self) -> list[np.ndarray]:
         """Centres of the slots (xy, world), product k's k-th."""

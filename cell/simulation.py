@@ -213,6 +213,10 @@ class CellSim:
         """Every piece body of one product (both label warehouses included)."""
         return [self.model.body(p.body).id for p in self.placements if p.cell == product]
 
+    def piece_bodies(self) -> list[int]:
+        """Every piece body of every product."""
+        return [self.model.body(p.body).id for p in self.placements]
+
     def piece_height(self, kind: str) -> float:
         return self.layout.pieces[kind].height
 

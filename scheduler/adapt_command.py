@@ -11,7 +11,7 @@ import numpy as np
 from scheduler.adaptation import TECHNIQUES, TechniqueSummary, adapt, summarise
 from scheduler.commands import add_model_arguments
 from twin.atomic import atomic_outputs, validate_output
-from twin.commands import compile_from_args
+from twin.commands import add_seed_argument, compile_from_args
 from twin.durations import read_durations
 from twin.errors import YumiCellError
 from twin.json_output import json_text
@@ -47,7 +47,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--tests", type=int, default=10, metavar="T", help="tests per technique (default 10)")
     parser.add_argument("--tolerance", type=float, default=0.3, metavar="S",
                         help="a mean cycle time within S seconds of the reference is acceptable (default 0.3, §7)")
-    parser.add_argument("--seed", type=int, default=0)
+    add_seed_argument(parser, "the human's drawn durations and the learners")
     parser.add_argument("--jobs", type=int, default=os.cpu_count() or 1, metavar="J",
                         help="parallel processes (default: the CPU count)")
     add_ray_argument(parser)

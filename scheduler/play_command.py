@@ -9,6 +9,7 @@ durations).
 import argparse
 import json
 import time
+from dataclasses import replace
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -18,6 +19,7 @@ from scheduler.commands import add_dispatch_arguments, add_model_arguments, load
 from scheduler.policy_iteration import reference_optimum
 from scheduler.schedule import expected_cycle_time, format_event_schedule, format_schedule
 from twin.atomic import atomic_outputs, validate_output
+from twin.commands import add_seed_argument
 from twin.durations import RewardModel, human_agents, truncated_normal
 from twin.errors import YumiCellError
 from twin.events import EventSchedule, EventTwin
@@ -46,7 +48,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     play.add_argument("--schedule", type=Path, metavar="FILE", help="the JSON that `plan --json` wrote")
     play.add_argument("--products", type=int, default=1, metavar="N",
                       help=f"products to assemble, 1 to {MAX_PRODUCTS} (product k from warehouse cells k; default 1)")
-    play.add_argument("--seed", type=int, default=0, help="seed of the human's drawn durations")
+    add_seed_argument(play, "the human's drawn durations")
     play.add_argument("--layout", type=Path, default=None, help="cell layout file (default: assets/cell/layout.toml)")
     play.add_argument("--skills", type=Path, default=None,
                       help="sub-actions as data (default: assets/skills/shaker.toml)")
@@ -111,45 +113,51 @@ def read_event_schedule(path: Path, twin: EventTwin) -> EventSchedule:
     return twin.replay([(name, tuple(agents), start) for (name, start), agents in together.items()], str(path))
 
 
-def _draw(mean: float, std: float, rng: np.random.Generator) -> float:
-    return float(truncated_normal(np.array([mean]), np.array([std]), rng)[0])
+def human_draws(mdp: AssemblyMDP, rewards: RewardModel, sub_actions: list[tuple[str, tuple[str, ...]]],
+                products: int, seed: int) -> list[dict[int, float]]:
+    """For each listed (sub-action, sub-agents) that a human executes, the human's duration in each
+    product (1..`products`), drawn from the table by a generator of its own keyed by (seed,
+    product, sub-action, occurrence): any schedule doing that sub-action in that product draws the
+    same duration, so that schedules are compared on common random numbers."""
+    spread = rewards.per_sub_action(mdp)
+    humans = human_agents(mdp)
+    number = {name: k for k, name in enumerate(mdp.sub_actions)}
+    seen: dict[str, int] = {}
+    draws = []
+    for name, agents in sub_actions:
+        occurrence = seen[name] = seen.get(name, -1) + 1
+        human = next((agent for agent in agents if agent in humans), None)
+        if human is None:
+            draws.append({})
+            continue
+        mean, std = (np.array([value]) for value in spread[(name, human)])
+        draws.append({product: float(truncated_normal(mean, std, np.random.default_rng(
+            [seed, product, number[name], occurrence]))[0]) for product in range(1, products + 1)})
+    return draws
 
 
 def planned_steps(mdp: AssemblyMDP, rewards: RewardModel, path: list[int], products: int,
                   seed: int) -> list["PlannedJob"]:
     """A synchronous schedule as the cell plays it: each step's sub-actions waiting for the step
-    before, the expected durations, and the human's durations drawn from the table for each product
-    (one stream per seed)."""
+    before, at the expected durations, with the human's drawn durations (`human_draws`)."""
     from cell.playback import PlannedStep, jobs_of_steps
 
-    rng = np.random.default_rng(seed)
-    humans = sorted(human_agents(mdp))
-    draws = {product: [rewards.sample_durations(action, rng) for action in path]
-             for product in range(1, products + 1)}
-    steps = []
-    for index, action in enumerate(path):
-        vector = mdp.action_vector(action)
-        assignment = {agent: name for agent, name in zip(mdp.sub_agents, vector) if name != WAIT}
-        human_seconds = {product: {agent: float(draws[product][index][mdp.sub_agents.index(agent)])
-                                   for agent in humans if agent in assignment} for product in draws}
-        steps.append(PlannedStep(assignment, float(rewards.expected_duration[action]), human_seconds))
-    return jobs_of_steps(steps)
+    steps = [PlannedStep({agent: name for agent, name in zip(mdp.sub_agents, mdp.action_vector(action))
+                          if name != WAIT}, float(rewards.expected_duration[action])) for action in path]
+    jobs = jobs_of_steps(steps)
+    draws = human_draws(mdp, rewards, [(job.sub_action, job.agents) for job in jobs], products, seed)
+    return [replace(job, human_seconds=seconds) for job, seconds in zip(jobs, draws)]
 
 
 def planned_events(mdp: AssemblyMDP, rewards: RewardModel, schedule: EventSchedule, products: int,
                    seed: int) -> list["PlannedJob"]:
     """An event-driven schedule as the cell plays it: each sub-action waiting for those that complete
-    its inputs and for its sub-agents' previous ones, and the human's drawn durations per product."""
+    its inputs and for its sub-agents' previous ones, with the human's drawn durations."""
     from cell.playback import PlannedJob
 
-    rng = np.random.default_rng(seed)
-    spread = rewards.per_sub_action(mdp)
-    humans = human_agents(mdp)
-    draws = {product: [next((_draw(*spread[(e.sub_action, a)], rng) for a in e.agents if a in humans), None)
-                       for e in schedule.entries] for product in range(1, products + 1)}
-    return [PlannedJob(e.sub_action, e.agents, e.after, e.start, e.end, f"sub-action {index + 1}",
-                       {p: d[index] for p, d in draws.items() if d[index] is not None})
-            for index, e in enumerate(schedule.entries)]
+    draws = human_draws(mdp, rewards, [(e.sub_action, e.agents) for e in schedule.entries], products, seed)
+    return [PlannedJob(e.sub_action, e.agents, e.after, e.start, e.end, f"sub-action {index + 1}", seconds)
+            for index, (e, seconds) in enumerate(zip(schedule.entries, draws))]
 
 
 def _play(args: argparse.Namespace) -> int:

@@ -18,6 +18,11 @@ from cell.playback import PlannedStep, jobs_of_steps, play
 from cell.simulation import CellSim
 from cell.subactions import load_skills
 from scheduler.cli import main
+from scheduler.play_command import planned_events, planned_steps
+from scheduler.policy_iteration import reference_optimum
+from twin.durations import read_durations, reward_model
+from twin.events import EventTwin
+from twin.mdp import compile_workflow
 
 SHAKER = Path(__file__).resolve().parents[1] / "assets" / "workflows" / "shaker.drawio"
 CALIBRATED = SHAKER.parents[1] / "durations" / "calibrated.toml"
@@ -79,15 +84,15 @@ def cell() -> CellSim:
 
 def test_a_two_step_schedule_plays_and_completes_in_the_box(cell: CellSim, book) -> None:
     cell.reset()
-    steps = [PlannedStep({"YuMiR": "Place_C1", "Human": "Place_Glass"}, 5.0, {2: {"Human": 4.0}}),
+    steps = [PlannedStep({"YuMiR": "Place_C1", "Human": "Place_Glass"}, 5.0, {4: {"Human": 4.0}}),
              PlannedStep({"YuMiL": "Box_Cap"}, 6.0)]
-    [product] = play(cell, book, jobs_of_steps(steps), [2], AGENTS, progress=False)
+    [product] = play(cell, book, jobs_of_steps(steps), [4], AGENTS, progress=False)
     assert [[(e.agent, e.ok) for e in job] for job in product.jobs] == [
         [("YuMiR", True)], [("Human", True)], [("YuMiL", True)]]
     assert product.complete and product.in_box and product.ok, product.problems
-    # Product 2 is boxed in slot 2; the human took product 2's glass, on its own time.
-    cap = cell.piece_body("small_cap", 2, "YuMiL")
-    slot, _ = cell.frame("box.slot", 2)
+    # Product 4 is boxed in slot 4 (the near row's first); the human took product 4's glass, on its own time.
+    cap = cell.piece_body("small_cap", 4, "YuMiL")
+    slot, _ = cell.frame("box.slot", 4)
     assert np.linalg.norm(cell.data.xpos[cap][:2] - slot[:2]) < 0.004
     [robot], [human], [boxing] = product.jobs
     assert human.duration == pytest.approx(4.0, abs=0.01)
@@ -228,3 +233,27 @@ def test_a_synchronous_schedule_file_played_event_driven_is_refused(tmp_path: Pa
     assert err.strip() == (f"yumi-cell play: error: {schedule}: a schedule of --dispatch steps, played with "
                            "--dispatch event; pass the same --dispatch as the plan")
     assert not (tmp_path / "out.rrd").exists()
+
+
+@pytest.mark.parametrize("command", ["play", "adapt", "calibrate"])
+def test_a_negative_seed_is_an_error_about_the_option(command: str, tmp_path: Path, capsys) -> None:
+    args = {"play": [str(SHAKER), "--durations", str(CALIBRATED), "--rrd", str(tmp_path / "out.rrd")],
+            "adapt": [str(SHAKER), "--durations", str(CALIBRATED)], "calibrate": []}[command]
+    with pytest.raises(SystemExit) as exit_:
+        main([command, *args, "--seed", "-1"])
+    assert exit_.value.code == 2
+    assert "argument --seed: a seed is a non-negative whole number, got -1" in capsys.readouterr().err
+    assert not (tmp_path / "out.rrd").exists()
+
+
+def test_both_dispatches_draw_the_same_human_durations_for_the_same_sub_action() -> None:
+    mdp = compile_workflow(SHAKER)
+    rewards = reward_model(mdp, read_durations(CALIBRATED))
+    steps = planned_steps(mdp, rewards, reference_optimum(mdp, rewards).path, 3, seed=7)
+    events = planned_events(mdp, rewards, EventTwin(mdp, rewards).optimal_schedule(), 3, seed=7)
+    human = {job.sub_action: job.human_seconds for job in steps if "Human" in job.agents}
+    assert human == {job.sub_action: job.human_seconds for job in events if "Human" in job.agents}
+    assert set(human) == {"Place_Glass", "Press_Glass", "Press_VortexFilter", "Screw_C1", "Screw_C2"}
+    assert len({human["Screw_C2"][p] for p in (1, 2, 3)}) == 3  # each product its own draw
+    again = planned_steps(mdp, rewards, reference_optimum(mdp, rewards).path, 3, seed=8)
+    assert {j.sub_action: j.human_seconds for j in again if "Human" in j.agents} != human

@@ -6,7 +6,7 @@ import mujoco
 import numpy as np
 import pytest
 
-from cell.layout import ROBOT_FOOTPRINT_OFFSET, ROBOT_FOOTPRINT_SIZE, SHAKER_PIECES, load_layout
+from cell.layout import ROBOT_FOOTPRINT_OFFSET, ROBOT_FOOTPRINT_SIZE, SHAKER_PIECES, grid_places, load_layout
 from cell.scene import compile_scene
 
 HOLD_SECONDS = 10.0
@@ -70,6 +70,22 @@ def test_warehouses_are_on_the_side_of_the_arm_that_uses_them(layout) -> None:
     assert human[1] < 0 and human[0] > layout.human_area_center[0] - layout.human_area_size[0] / 2
     # The caps support stands in front of the robot, between the arms.
     assert layout.caps_support.center[0] > 0 and abs(layout.caps_support.center[1]) < 0.05
+
+
+def test_the_box_fills_its_far_row_first_beyond_a_leash_from_the_glasses(layout) -> None:
+    """Product k goes to slot k: the far row (from the robot's far end) first, so a large cap turned
+    on in a glasses cell (its rigid leash reaching 87 mm) never meets a shaker boxed before it."""
+    slots = [np.asarray(xy) for xy in layout.box.slot_centers()]
+    far, near = slots[:3], slots[3:]
+    assert all(f[1] > n[1] for f in far for n in near)
+    assert [s[0] for s in far] == sorted((s[0] for s in far), reverse=True)
+    glasses = layout.warehouses["glasses"]
+    cells = [np.asarray(xy) for _, xy in grid_places(glasses.center, glasses.grid, glasses.pitch)]
+    leash, cap_radius = 0.087, 0.042
+    for k, slot in enumerate(slots, start=1):
+        # Products k+1..6 are assembled in glasses cells k+1..6 after product k is boxed.
+        for cell in cells[k:]:
+            assert np.linalg.norm(slot - cell) > leash + cap_radius, (k, slot, cell)
 
 
 def test_each_warehouse_holds_six_pieces_within_the_payload(model: mujoco.MjModel, layout) -> None:

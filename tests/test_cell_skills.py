@@ -335,6 +335,26 @@ def test_an_obstacle_on_the_seat_fails_with_cause_collision(cell: CellSim, book:
     assert cell.model.body(obstacle).name in execution.detail
 
 
+def test_a_piece_of_another_product_knocked_during_a_sub_action_fails_it(cell: CellSim, book: SkillBook,
+                                                                          monkeypatch: pytest.MonkeyPatch) -> None:
+    """A shaker boxed before or a piece waiting in another cell must stay where it is: here the
+    other product's vortex is knocked 20 mm aside while the human places product 1's glass."""
+    knocked = cell.piece_body("vortex", 2)
+    step, steps = cell.step, []
+
+    def step_and_knock() -> None:
+        step()
+        steps.append(None)
+        if len(steps) == 100:
+            position = cell.data.xpos[knocked].copy()
+            put_piece(cell, knocked, position + [0.02, 0.0, 0.0])
+
+    monkeypatch.setattr(cell, "step", step_and_knock)
+    [execution] = execute_step(cell, book, {HUMAN: "Place_Glass"}, PRODUCT, {HUMAN: HUMAN_SECONDS})
+    assert (execution.ok, execution.cause) == (False, "collision")
+    assert execution.detail.startswith(f"{cell.model.body(knocked).name}, of another product, moved 2")
+
+
 # ---- the skills file's user errors ---------------------------------------------------------------
 
 PLACE_C1_RESULT = '[Place_C1]\nresult = [{ piece = "small_cap", at = "caps_support.small_cap_seat" }]\n'

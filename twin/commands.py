@@ -19,6 +19,21 @@ def add_workflow_arguments(parser: argparse.ArgumentParser) -> None:
                              f"(default {DEFAULT_MAX_STATES:,})")
 
 
+def add_seed_argument(parser: argparse.ArgumentParser, what: str) -> None:
+    """`--seed S`: numpy's generators take a non-negative integer; anything else is refused here."""
+    parser.add_argument("--seed", type=_seed, default=0, metavar="S", help=f"seed of {what} (default 0)")
+
+
+def _seed(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a whole number, got {text!r}") from None
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"a seed is a non-negative whole number, got {value}")
+    return value
+
+
 def compile_from_args(args: argparse.Namespace) -> AssemblyMDP:
     """Compile the workflow the arguments name; say on stderr which pages were left unread."""
     mdp = compile_workflow(args.workflow, page=args.page, max_states=args.max_states)
