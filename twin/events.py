@@ -205,7 +205,7 @@ class EventTwin:
     def replay(self, planned: list[tuple[str, tuple[str, ...], float]], where: str) -> EventSchedule:
         """A schedule given as (sub-action, sub-agents, start) checked against the workflow: each
         must be able to start at its time, the sub-actions before it lasting their expected
-        durations, and together they must finish the product. A step that cannot is a YumiCellError
+        durations, and together they must finish the product. An entry that cannot is a YumiCellError
         naming `where` and the entry."""
         state = self.initial
         clock = 0.0
