@@ -145,17 +145,23 @@ class _Running:
     beside: set[int] = field(default_factory=set)
 
 
-def execute_step(cell: CellSim, book: SkillBook, assignment: dict[str, str], product: int,
-                 human_durations: dict[str, float] | None = None,
-                 timeout: float = SUB_ACTION_TIMEOUT) -> list[Execution]:
-    """Run one MDP step: every (agent → sub-action) of `assignment` starts now (an arm pair given one
-    sub-action does it together); returns, one execution per agent, when all have ended."""
+def sub_action_groups(assignment: dict[str, str]) -> dict[str, tuple[str, ...]]:
+    """One step's sub-actions and who executes each (an arm pair given one sub-action does it
+    together), in the order of the assignment."""
     agents_of: dict[str, list[str]] = {}
     for agent, name in assignment.items():
         agents_of.setdefault(name, []).append(agent)
-    jobs = [Job(name, tuple(agents), human_seconds=next(
+    return {name: tuple(agents) for name, agents in agents_of.items()}
+
+
+def execute_step(cell: CellSim, book: SkillBook, assignment: dict[str, str], product: int,
+                 human_durations: dict[str, float] | None = None,
+                 timeout: float = SUB_ACTION_TIMEOUT) -> list[Execution]:
+    """Run one MDP step: every (agent → sub-action) of `assignment` starts now; returns, one
+    execution per agent, when all have ended."""
+    jobs = [Job(name, agents, human_seconds=next(
         ((human_durations or {}).get(a) for a in agents if a == HUMAN), None))
-        for name, agents in agents_of.items()]
+        for name, agents in sub_action_groups(assignment).items()]
     executions = execute_jobs(cell, book, jobs, product, timeout)
     order = {agent: k for k, agent in enumerate(assignment)}
     return sorted((e for job in executions for e in job), key=lambda e: order[e.agent])

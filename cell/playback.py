@@ -14,7 +14,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from cell.executor import Execution, Job, execute_jobs, result_problem
+from cell.executor import Execution, Job, execute_jobs, result_problem, sub_action_groups
 from cell.recorder import PoseRecorder
 from cell.simulation import CellSim
 from cell.subactions import SkillBook
@@ -56,14 +56,11 @@ def jobs_of_steps(steps: list[PlannedStep]) -> list[PlannedJob]:
     previous: tuple[int, ...] = ()
     start = 0.0
     for number, step in enumerate(steps, start=1):
-        agents_of: dict[str, list[str]] = {}
-        for agent, name in step.assignment.items():
-            agents_of.setdefault(name, []).append(agent)
         first = len(jobs)
-        for name, agents in agents_of.items():
+        for name, agents in sub_action_groups(step.assignment).items():
             seconds = {product: next((by_agent[a] for a in agents if a in by_agent), None)
                        for product, by_agent in step.human_seconds.items()}
-            jobs.append(PlannedJob(name, tuple(agents), previous, start, start + step.planned, f"step {number}",
+            jobs.append(PlannedJob(name, agents, previous, start, start + step.planned, f"step {number}",
                                    {p: s for p, s in seconds.items() if s is not None}))
         previous = tuple(range(first, len(jobs)))
         start += step.planned
@@ -92,8 +89,13 @@ class PlayedProduct:
         return self.end - self.start
 
     @property
+    def every_job_done(self) -> bool:
+        """Every sub-action of the schedule started and ended well."""
+        return all(job and all(e.ok for e in job) for job in self.jobs)
+
+    @property
     def ok(self) -> bool:
-        return self.complete and self.in_box and all(job and all(e.ok for e in job) for job in self.jobs)
+        return self.complete and self.in_box and self.every_job_done
 
     @property
     def verdict(self) -> str:
@@ -121,7 +123,7 @@ def _product_check(cell: CellSim, book: SkillBook, product: PlayedProduct) -> No
                 product.problems.append(problem[1])
             if result.at == BOX_FRAME:
                 anchor = (result, agent)
-    product.complete = not product.problems and all(job and all(e.ok for e in job) for job in product.jobs)
+    product.complete = not product.problems and product.every_job_done
     if anchor is None:
         product.problems.append(f"no sub-action put it at {BOX_FRAME}")
         return

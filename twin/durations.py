@@ -143,9 +143,6 @@ def truncated_normal(mean: np.ndarray, std: np.ndarray, rng: np.random.Generator
         negative = draw < 0
     return draw
 
-    def sample_reward(self, action: int, rng: np.random.Generator) -> float:
-        return -float(self.sample_durations(action, rng).max())
-
 
 def _executors(mdp: AssemblyMDP) -> dict[str, list[str]]:
     """The sub-agents that `mdp` lets execute each sub-action, in the workflow's order."""
