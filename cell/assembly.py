@@ -1,19 +1,20 @@
-"""The runtime of the assembly: switches press fits, threads and leashes on when the physics says so.
+"""The runtime of the assembly: switches press fits, threads and tethers on when the physics says so.
 
-The scene (cell/scene.py) holds, per product, inactive weld equalities (`snap_*` press fits,
-`screw_*` thread engagements) and slack leash tendons. `Assembly.update(data)`, called by the
-executor every physics step (or every few), looks at the contact forces and the poses and:
+The scene (cell/scene.py) holds, per product, the attachments the product file declares: inactive
+weld equalities (press fits, thread engagements) and slack tether tendons (`scene_attachments`).
+`Assembly.update(data)`, called by the executor every physics step, looks at the contact forces and
+the poses and:
 
 - a press fit snaps (its weld switches on, holding the pose of that instant) when the normal contact
-  force between child and parent exceeds the fit's snap force and the child is coaxial with the
-  parent and not tilted;
+  force between child and parent exceeds the fit's force and the child's origin is on the axis of
+  the parent's site, not tilted from it;
 - a thread engages (the piece is welded to the parent's thread carrier, whose hinge and slide are
   coupled by the pitch) when the piece sits coaxially at the thread's start and is turned in the
   screwing sense; turning it further drives the slide to the end of its travel;
-- a leash tethers the small cap (its tendon's range shrinks to its length) when the large cap's
-  leash is pressed on it.
+- a tether fixes (its tendon's upper range becomes its length plus its slack) when its two pieces
+  are pressed together with more than its force.
 
-Attachments are never undone: an assembled shaker stays assembled.
+Attachments are never undone: an assembled product stays assembled.
 """
 
 from dataclasses import dataclass
@@ -21,12 +22,9 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
-# Snap force of a polypropylene press fit (an assumption: no datasheet for the shaker; a few tens
-# of newtons is typical of small PP snap fits, and the arm's 20 N-class press of physics.md reaches it).
-SNAP_FORCE_N = 15.0
-# A label's pressure-sensitive adhesive holds once pressed; assumed 5 N over its 6 cm².
-LABEL_FORCE_N = 5.0
-# Alignment for a fit or a thread: the child's axis within 3 mm of the parent's, tilted under 5°.
+from cell.scene import Attachments
+
+# Alignment for a thread: the child's axis within 3 mm of the thread's, tilted under 5°.
 COAXIAL_TOLERANCE_M = 3e-3
 TILT_TOLERANCE_RAD = np.radians(5.0)
 # A thread catches when the piece's mating face is this close to the thread's start (along the
@@ -38,25 +36,11 @@ THREAD_CATCH_SPEED_RAD_S = 0.5
 THREAD_HOME = 0.9
 # Threads are only looked at when the piece is this near the carrier.
 THREAD_NEAR_M = 0.05
-# A leash is pressed on when the contact force between it and the small cap exceeds this.
-LEASH_FORCE_N = SNAP_FORCE_N
-# How much further the tethered small cap may go. The leash is a flexible strap; its shape is not
-# modelled, so the tether only keeps the caps together (the cell's motions never pull it taut:
-# the large cap is turned over 0.4 m above the support in Screw_C1 with the small cap on its seat).
-LEASH_SLACK_M = 0.6
-# Where the screwed piece's mating face is, in its frame, and whether its z runs along the
-# carrier's z (into the thread) or against it: the small cap's bottom face meets the spout with
-# its z against the carrier's; the large cap's rim (top of its 6 mm ring wall on its 3 mm floor,
-# layout.toml) meets the glass's mouth with the cap turned over, z along the carrier's.
-THREAD_MATING = {
-    "small_caps": (np.zeros(3), -1.0),
-    "large_caps": (np.array([0.0, 0.0, 0.009]), 1.0),
-}
 
 
 @dataclass(frozen=True)
 class AssemblyState:
-    """What the attachments are at one instant: the welds' and leashes' parameters the assembly
+    """What the attachments are at one instant: the welds' and tethers' parameters the assembly
     writes into the model, and what it has switched on."""
 
     eq_data: np.ndarray
@@ -69,7 +53,7 @@ class AssemblyState:
 
 @dataclass(frozen=True)
 class Event:
-    """One attachment switched on at simulated `time`: kind is snap, screw or leash."""
+    """One attachment switched on at simulated `time`: kind is snap, screw or tether."""
 
     time: float
     kind: str
@@ -80,15 +64,15 @@ def _pose(data: mujoco.MjData, body: int) -> tuple[np.ndarray, np.ndarray]:
     return data.xpos[body].copy(), data.xmat[body].reshape(3, 3).copy()
 
 
-def _aligned(data: mujoco.MjData, child: int, parent: int, child_point: np.ndarray, axis_sign: float,
+def _aligned(child_pos: np.ndarray, child_rot: np.ndarray, axis_pos: np.ndarray, axis_rot: np.ndarray,
+             child_point: np.ndarray, axis_sign: float, coaxial: float, tilt_limit: float,
              axial_tolerance: float | None) -> bool:
-    """Is `child_point` (child frame) on the parent's z axis and the child's z along sign * parent z?
-    With axial_tolerance, also within that distance of the parent's origin along the axis."""
-    parent_pos, parent_rot = _pose(data, parent)
-    child_pos, child_rot = _pose(data, child)
-    local = parent_rot.T @ (child_pos + child_rot @ child_point - parent_pos)
-    tilt = np.arccos(np.clip(axis_sign * child_rot[:, 2] @ parent_rot[:, 2], -1.0, 1.0))
-    if np.hypot(local[0], local[1]) > COAXIAL_TOLERANCE_M or tilt > TILT_TOLERANCE_RAD:
+    """Is `child_point` (child frame) within `coaxial` of the z axis of a frame (an attachment's
+    site or a thread's carrier) and the child's z within `tilt_limit` of sign * that axis? With
+    axial_tolerance, also within that distance of the frame's origin along the axis."""
+    local = axis_rot.T @ (child_pos + child_rot @ child_point - axis_pos)
+    tilt = np.arccos(np.clip(axis_sign * child_rot[:, 2] @ axis_rot[:, 2], -1.0, 1.0))
+    if np.hypot(local[0], local[1]) > coaxial or tilt > tilt_limit:
         return False
     return axial_tolerance is None or abs(local[2]) <= axial_tolerance
 
@@ -115,11 +99,10 @@ def weld_now(model: mujoco.MjModel, data: mujoco.MjData, eq: int, body2: int | N
 
 @dataclass(frozen=True)
 class Thread:
-    """One thread: the weld that engages `child` on `carrier` (a body of `parent`), and the
-    carrier's coupled hinge and slide."""
+    """One thread's carrier (a body of the threaded piece `parent`), its coupled hinge and slide, and
+    the welds that engage a piece on it (by the piece's body); the pieces meet it with the point
+    `mating_point` of their frame, their z along (`axis_sign` +1) or against the carrier's."""
 
-    eq: int
-    child: int
     carrier: int
     parent: int
     mating_point: np.ndarray
@@ -128,6 +111,7 @@ class Thread:
     advance_qpos: int
     travel: float
     turns: float  # the hinge's range (rad)
+    welds: dict[int, int]  # child body -> weld equality
 
     @property
     def pitch(self) -> float:
@@ -135,54 +119,67 @@ class Thread:
         return self.travel * 2 * np.pi / self.turns
 
 
-class Assembly:
-    """Watches one model's attachments. It writes the welds' relpose and the leashes' range into
-    `model` when they switch on (and restores them on `reset`), so use one Assembly per model."""
+@dataclass(frozen=True)
+class _Fit:
+    eq: int
+    child: int
+    parent: int
+    site: int
+    force: float
+    coaxial: float
+    tilt: float
 
-    def __init__(self, model: mujoco.MjModel) -> None:
+
+@dataclass(frozen=True)
+class _Tether:
+    tendon: int
+    source: int
+    target: int
+    force: float
+    slack: float
+
+
+class Assembly:
+    """Watches one model's attachments (those the scene built from the layout: `scene_attachments`).
+    It writes the welds' relpose and the tethers' range into `model` when they switch on (and
+    restores them on `reset`), so use one Assembly per model."""
+
+    def __init__(self, model: mujoco.MjModel, attachments: Attachments) -> None:
         self.model = model
         self.events: list[Event] = []
         self._initial = AssemblyState(model.eq_data.copy(), model.eq_obj2id.copy(), model.tendon_range.copy())
-        self._snaps: list[tuple[int, int, int, float]] = []
+        body, eq = (lambda name: model.body(name).id), (lambda name: model.equality(name).id)
+        self._fits = [_Fit(eq(f.eq), body(f.child), body(f.parent), model.site(f.site).id, f.force, f.position_m,
+                           f.tilt_rad) for f in attachments.fits]
         self.threads: dict[str, Thread] = {}
-        self._leashes: list[tuple[int, int, int]] = []
-        for eq in range(model.neq):
-            name = model.equality(eq).name
-            if model.eq_type[eq] != mujoco.mjtEq.mjEQ_WELD or not name.startswith(("snap_", "screw_")):
-                continue
-            child, parent = int(model.eq_obj1id[eq]), int(model.eq_obj2id[eq])
-            if name.startswith("snap_"):
-                force = LABEL_FORCE_N if model.body(child).name.endswith("_label") else SNAP_FORCE_N
-                self._snaps.append((eq, child, parent, force))
-            else:
-                point, sign = THREAD_MATING[_child_warehouse(name)]
-                carrier_name = model.body(parent).name
-                turn = model.joint(f"{carrier_name}_turn").id
-                advance = model.joint(f"{carrier_name}_advance").id
-                self.threads[carrier_name] = Thread(
-                    eq, child, parent, int(model.body_parentid[parent]), point, sign,
+        for weld in attachments.threads:
+            if weld.carrier not in self.threads:
+                carrier = body(weld.carrier)
+                turn, advance = model.joint(f"{weld.carrier}_turn").id, model.joint(f"{weld.carrier}_advance").id
+                self.threads[weld.carrier] = Thread(
+                    carrier, int(model.body_parentid[carrier]), weld.mating_point, weld.axis_sign,
                     int(model.jnt_qposadr[turn]), int(model.jnt_qposadr[advance]),
-                    float(model.jnt_range[advance, 1]), float(model.jnt_range[turn, 1]))
-        for tendon in range(model.ntendon):
-            if model.tendon(tendon).name.startswith("leash_"):
-                small = model.site_bodyid[model.wrap_objid[model.tendon_adr[tendon]]]
-                large = model.site_bodyid[model.wrap_objid[model.tendon_adr[tendon] + 1]]
-                self._leashes.append((tendon, int(small), int(large)))
-        # Body pairs whose contact force matters, as keys low * nbody + high, for a fast filter.
-        pairs = [(c, p) for _, c, p, _ in self._snaps] + [(s, l) for _, s, l in self._leashes]
+                    float(model.jnt_range[advance, 1]), float(model.jnt_range[turn, 1]), {})
+            self.threads[weld.carrier].welds[body(weld.child)] = eq(weld.eq)
+        self._tether_specs = [_Tether(model.tendon(t.tendon).id, body(t.source), body(t.target), t.force, t.slack)
+                              for t in attachments.tethers]
+        # Body pairs whose contact force matters, for a fast filter of the contacts.
+        pairs = [(f.child, f.parent) for f in self._fits] + [(t.source, t.target) for t in self._tether_specs]
         self._watched = np.zeros((model.nbody, model.nbody), dtype=bool)
         for a, b in pairs:
             self._watched[a, b] = self._watched[b, a] = True
-        # Rigid attachments (press fits, threads) and leash tethers, as (child, parent) pieces: a
-        # leashed pair may be screwed together too.
+        # Rigid attachments (press fits, threads) and tethers, as (child, parent) pieces: a tethered
+        # pair may be screwed together too.
         self._links: list[tuple[int, int]] = []
         self._tethers: list[tuple[int, int]] = []
-        self._snaps_by_pair: dict[tuple[int, int], list[tuple[int, int, int, float]]] = {}
-        for snap in self._snaps:
-            self._snaps_by_pair.setdefault((min(snap[1], snap[2]), max(snap[1], snap[2])), []).append(snap)
-        self._thread_list = list(self.threads.values())
-        self._thread_children = np.array([t.child for t in self._thread_list], dtype=int)
-        self._thread_carriers = np.array([t.carrier for t in self._thread_list], dtype=int)
+        self._fits_by_pair: dict[tuple[int, int], list[_Fit]] = {}
+        for fit in self._fits:
+            self._fits_by_pair.setdefault((min(fit.child, fit.parent), max(fit.child, fit.parent)), []).append(fit)
+        # Every (thread, child, weld), and their bodies as arrays for the per-step distance test.
+        self._thread_welds = [(thread, child, weld) for thread in self.threads.values()
+                              for child, weld in thread.welds.items()]
+        self._thread_children = np.array([child for _, child, _ in self._thread_welds], dtype=int)
+        self._thread_carriers = np.array([thread.carrier for thread, _, _ in self._thread_welds], dtype=int)
 
     def reset(self) -> None:
         """Forget every attachment (for a simulation reset to its keyframe)."""
@@ -200,13 +197,13 @@ class Assembly:
 
     # -- queries ------------------------------------------------------------------------------
     def is_attached(self, child: int, parent: int) -> bool:
-        """Is body `child` snapped onto, screwed on the thread of, or leashed to body `parent`?"""
+        """Is body `child` snapped onto, screwed on the thread of, or tethered to body `parent`?"""
         return (child, parent) in self._links or (child, parent) in self._tethers
 
-    def group(self, body: int, leashed: bool = True) -> set[int]:
-        """The body and every piece attached to it, directly or through others; without `leashed`,
-        only the rigid attachments (press fits and threads), not the leash's tether."""
-        links = self._links + self._tethers if leashed else self._links
+    def group(self, body: int, tethered: bool = True) -> set[int]:
+        """The body and every piece attached to it, directly or through others; without `tethered`,
+        only the rigid attachments (press fits and threads), not the tethers."""
+        links = self._links + self._tethers if tethered else self._links
         group, frontier = {body}, [body]
         while frontier:
             current = frontier.pop()
@@ -226,7 +223,7 @@ class Assembly:
         return self.thread_progress(carrier, data) >= THREAD_HOME
 
     def is_engaged(self, carrier: str, data: mujoco.MjData) -> bool:
-        return bool(data.eq_active[self.threads[carrier].eq])
+        return any(data.eq_active[weld] for weld in self.threads[carrier].welds.values())
 
     def thread_start_pose(self, carrier: str, data: mujoco.MjData) -> tuple[np.ndarray, np.ndarray]:
         """Where the screwed piece's origin and rotation must be for its mating face to sit where the
@@ -240,43 +237,45 @@ class Assembly:
 
     # -- switching on -------------------------------------------------------------------------
     def attach(self, data: mujoco.MjData, child: int, parent: int) -> None:
-        """Make an attachment as a person would (the human's sub-actions): the pair's press fit or leash."""
-        for eq, c, p, _ in self._snaps:
-            if (c, p) == (child, parent):
-                self.events.append(self._weld(data, eq, c, p, "snap"))
+        """Make an attachment as a person would (the human's sub-actions): the pair's press fit or tether."""
+        for fit in self._fits:
+            if (fit.child, fit.parent) == (child, parent):
+                self.events.append(self._weld(data, fit.eq, child, parent, "snap"))
                 return
-        for tendon, small, large in self._leashes:
-            if (small, large) == (child, parent):
-                self.events.append(self._tether(data, tendon, small, large))
+        for tether in self._tether_specs:
+            if (tether.source, tether.target) == (child, parent):
+                self.events.append(self._tether(data, tether))
                 return
         raise KeyError(f"no attachment of {self.model.body(child).name} to {self.model.body(parent).name}")
 
-    def engage(self, data: mujoco.MjData, carrier: str) -> None:
+    def engage(self, data: mujoco.MjData, carrier: str, child: int) -> None:
         """Engage a thread as a person would: the piece is welded to the carrier where it is."""
-        thread = self.threads[carrier]
-        self.events.append(self._catch(data, thread))
+        self.events.append(self._catch(data, self.threads[carrier], child))
 
     def update(self, data: mujoco.MjData) -> list[Event]:
         """Switch on whatever the current state warrants; returns the new events."""
         forces = self._contact_forces(data)
         new = []
         for pair in forces:  # usually none: no watched pair is in contact
-            for eq, child, parent, threshold in self._snaps_by_pair.get(pair, ()):
-                if (not data.eq_active[eq] and forces[pair] > threshold
-                        and _aligned(data, child, parent, np.zeros(3), 1.0, None)):
-                    new.append(self._weld(data, eq, child, parent, "snap"))
+            for fit in self._fits_by_pair.get(pair, ()):
+                if (not data.eq_active[fit.eq] and forces[pair] > fit.force
+                        and _aligned(data.xpos[fit.child], data.xmat[fit.child].reshape(3, 3),
+                                     data.site_xpos[fit.site], data.site_xmat[fit.site].reshape(3, 3),
+                                     np.zeros(3), 1.0, fit.coaxial, fit.tilt, None)):
+                    new.append(self._weld(data, fit.eq, fit.child, fit.parent, "snap"))
         offsets = data.xpos[self._thread_children] - data.xpos[self._thread_carriers]
         for index in np.flatnonzero(np.einsum("ij,ij->i", offsets, offsets) < THREAD_NEAR_M ** 2):
-            thread = self._thread_list[index]
-            if (not data.eq_active[thread.eq]
-                    and self._turning_in(data, thread.child, thread.carrier)
-                    and _aligned(data, thread.child, thread.carrier, thread.mating_point, thread.axis_sign,
-                                 THREAD_START_TOLERANCE_M)):
-                new.append(self._catch(data, thread))
-        for tendon, small, large in self._leashes if forces else ():
-            if ((small, large) not in self._tethers
-                    and forces.get((min(small, large), max(small, large)), 0.0) > LEASH_FORCE_N):
-                new.append(self._tether(data, tendon, small, large))
+            thread, child, weld = self._thread_welds[index]
+            if (not data.eq_active[weld]
+                    and self._turning_in(data, child, thread.carrier)
+                    and _aligned(data.xpos[child], data.xmat[child].reshape(3, 3), data.xpos[thread.carrier],
+                                 data.xmat[thread.carrier].reshape(3, 3), thread.mating_point, thread.axis_sign,
+                                 COAXIAL_TOLERANCE_M, TILT_TOLERANCE_RAD, THREAD_START_TOLERANCE_M)):
+                new.append(self._catch(data, thread, child))
+        for tether in self._tether_specs if forces else ():
+            pair = (min(tether.source, tether.target), max(tether.source, tether.target))
+            if (tether.source, tether.target) not in self._tethers and forces.get(pair, 0.0) > tether.force:
+                new.append(self._tether(data, tether))
         self.events.extend(new)
         return new
 
@@ -302,13 +301,14 @@ class Assembly:
         relative = data.cvel[child, :3] - data.cvel[carrier, :3]
         return float(relative @ data.xmat[carrier].reshape(3, 3)[:, 2]) > THREAD_CATCH_SPEED_RAD_S
 
-    def _catch(self, data: mujoco.MjData, thread: Thread) -> Event:
+    def _catch(self, data: mujoco.MjData, thread: Thread, child: int) -> Event:
         """Engage a thread: the piece held on the carrier with its mating point at the thread's
         start, on its axis. A thread draws what it catches onto itself (the catch allows
         THREAD_START_TOLERANCE_M along the axis and COAXIAL_TOLERANCE_M off it), so its end, where the
         piece meets its face, is the end of the travel whatever the catch."""
-        event = self._weld(data, thread.eq, thread.child, thread.carrier, "screw")
-        self.model.eq_data[thread.eq, 3:6] = thread.mating_point  # the carrier's origin in the child's frame
+        weld = thread.welds[child]
+        event = self._weld(data, weld, child, thread.carrier, "screw")
+        self.model.eq_data[weld, 3:6] = thread.mating_point  # the carrier's origin in the child's frame
         return event
 
     def _weld(self, data: mujoco.MjData, eq: int, child: int, parent: int, kind: str) -> Event:
@@ -318,15 +318,9 @@ class Assembly:
         self._links.append((child, int(self.model.body_parentid[parent]) if kind == "screw" else parent))
         return Event(float(data.time), kind, self.model.equality(eq).name)
 
-    def _tether(self, data: mujoco.MjData, tendon: int, small: int, large: int) -> Event:
-        # The leash's end is now fixed on the small cap; the strap folds, so the cap may move away
-        # from where it was pressed (onto the spout, for Screw_C1).
-        self.model.tendon_range[tendon, 1] = float(data.ten_length[tendon]) + LEASH_SLACK_M
-        self._tethers.append((small, large))
-        return Event(float(data.time), "leash", self.model.tendon(tendon).name)
-
-
-def _child_warehouse(screw_name: str) -> str:
-    """`screw_<cell>_<child warehouse>_<parent warehouse>` → the child warehouse."""
-    body = screw_name.split("_", 2)[2]
-    return next(w for w in THREAD_MATING if body.startswith(f"{w}_"))
+    def _tether(self, data: mujoco.MjData, tether: _Tether) -> Event:
+        # The tether's end is now fixed on the source piece; a strap folds, so the piece may move away
+        # from where it was pressed (the small cap onto the spout, for the shaker's Screw_C1).
+        self.model.tendon_range[tether.tendon, 1] = float(data.ten_length[tether.tendon]) + tether.slack
+        self._tethers.append((tether.source, tether.target))
+        return Event(float(data.time), "tether", self.model.tendon(tether.tendon).name)

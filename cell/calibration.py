@@ -17,20 +17,15 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
+from cell.agents import CellAgents
 from cell.executor import Execution, execute_step
 from cell.layout import Layout
-from cell.agents import HUMAN
 from cell.simulation import CellSim, CellState
 from cell.subactions import SkillBook
 from twin.durations import DurationTable, read_durations
 from twin.mdp import WAIT, AssemblyMDP
 from twin.parallel import parallel_map
 from twin.rrd import record_in_memory
-
-ASSETS = Path(__file__).resolve().parents[1] / "assets"
-DEFAULT_WORKFLOW = ASSETS / "workflows" / "shaker.drawio"
-DEFAULT_HUMAN = ASSETS / "durations" / "human.toml"
-THESIS_DURATIONS = ASSETS / "durations" / "thesis.toml"
 # Each piece the setup carries takes this long: fast, since the setup is not timed.
 SETUP_SECONDS_PER_SUB_ACTION = 1.5
 SETTLE_SECONDS = 0.3
@@ -161,7 +156,8 @@ def run_task(cell: CellSim, book: SkillBook, task: RunTask,
         simulated_from = cell.data.time
     for steps, step in enumerate(task.setup[built_steps:], start=built_steps + 1):
         for name in step:
-            done = execute_step(cell, book, {HUMAN: name}, task.cell, {HUMAN: SETUP_SECONDS_PER_SUB_ACTION})[0]
+            hand = cell.agents.setup_agent
+            done = execute_step(cell, book, {hand: name}, task.cell, {hand: SETUP_SECONDS_PER_SUB_ACTION})[0]
             if not done.ok:  # the WIP could not be built: the run says so instead of timing anything
                 failed = [Execution(agent, task.sub_action, task.cell, cell.data.time) for agent in task.agents]
                 for execution in failed:
@@ -177,10 +173,11 @@ def run_task(cell: CellSim, book: SkillBook, task: RunTask,
                      cell.data.time - simulated_from)
 
 
-def calibration_tasks(mdp: AssemblyMDP, book: SkillBook, cells: list[int], runs_per_cell: int,
-                      perturb: tuple[float, float], seed: int) -> list[RunTask]:
+def calibration_tasks(mdp: AssemblyMDP, runs: list[tuple[str, tuple[str, ...]]], cells: list[int],
+                      runs_per_cell: int, perturb: tuple[float, float], seed: int) -> list[RunTask]:
+    """The runs of each (sub-action, arms) of `runs` (`SkillBook.robot_runs`), in each cell."""
     tasks = []
-    for sub_action, agents in book.robot_runs():
+    for sub_action, agents in runs:
         setup = setup_path(mdp, sub_action, agents)
         for cell in cells:
             for run in range(runs_per_cell):
@@ -231,9 +228,9 @@ CALIBRATION_APPLICATION_ID = "yumi_cell_calibration"
 _worker: dict[str, object] = {}
 
 
-def _start_worker(layout: Layout, book: SkillBook, recording_dir: str | None) -> None:
+def _start_worker(layout: Layout, agents: CellAgents, book: SkillBook, recording_dir: str | None) -> None:
     """Per process: one cell simulation for all its runs."""
-    _worker.update(cell=CellSim(layout), book=book, recording_dir=recording_dir)
+    _worker.update(cell=CellSim(layout, agents), book=book, recording_dir=recording_dir)
 
 
 def _run_indexed(index: int, task: RunTask, built: dict[SetupKey, CellState] | None) -> RunResult:
@@ -289,14 +286,14 @@ def run_groups(tasks: list[RunTask], jobs: int) -> list[list[int]]:
     return groups
 
 
-def run_calibration(layout: Layout, book: SkillBook, tasks: list[RunTask], jobs: int,
+def run_calibration(layout: Layout, agents: CellAgents, book: SkillBook, tasks: list[RunTask], jobs: int,
                     recording_dir: str | None = None) -> tuple[list[RunResult], float]:
     """Every task, over `jobs` processes; returns the results (in task order) and the wall time."""
     started = time.perf_counter()
     groups = run_groups(tasks, jobs)
     done = parallel_map(_run_group, [[(index, tasks[index]) for index in group] for group in groups], jobs,
                         "calibrate", f"groups of runs ({len(tasks)} runs)", initializer=_start_worker,
-                        initargs=(layout, book, recording_dir))
+                        initargs=(layout, agents, book, recording_dir))
     results: list[RunResult | None] = [None] * len(tasks)
     for group, group_results in zip(groups, done):
         for index, result in zip(group, group_results):
@@ -304,6 +301,7 @@ def run_calibration(layout: Layout, book: SkillBook, tasks: list[RunTask], jobs:
     return results, time.perf_counter() - started
 
 
-def thesis_means() -> dict[tuple[str, str], float]:
-    """Thesis table 5.1 (RobotStudio's robot durations), to compare the simulated ones with."""
-    return {key: d.mean for key, d in read_durations(THESIS_DURATIONS).entries.items()}
+def reference_means(path: Path | None) -> dict[tuple[str, str], float]:
+    """A product's reference durations (the shaker's: thesis table 5.1, RobotStudio's robot
+    durations), to compare the simulated ones with; none where the product has no reference table."""
+    return {} if path is None else {key: d.mean for key, d in read_durations(path).entries.items()}

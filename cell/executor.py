@@ -8,7 +8,6 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from cell.agents import AGENT_ARMS, HUMAN
 from cell.human import HumanHand
 from cell.simulation import CellSim
 from cell.skills import ArmSkills, Skill, SkillFailure
@@ -19,7 +18,7 @@ SUB_ACTION_TIMEOUT = 60.0
 # Joints may sit this far (rad) past a limit inside MuJoCo's soft limit before it counts as a violation.
 JOINT_LIMIT_TOLERANCE = 0.01
 MAX_SPEED = 200.0  # rad/s or m/s: beyond this the simulation has gone unstable (a light piece yanked
-# by its leash spins at tens of rad/s)
+# by a tether spins at tens of rad/s)
 
 
 @dataclass
@@ -62,8 +61,9 @@ def result_problem(cell: CellSim, book: SkillBook, result: PieceResult, product:
     name = cell.model.body(body).name
     if place and result.at is not None:
         distance, tilt = pose_error(cell, body, result.at, result.height, product, agent, result.flipped)
-        if (distance > (result.position_mm or book.position_tolerance_mm)
-                or tilt > (result.tilt_deg or book.tilt_tolerance_deg)):
+        position_mm = book.position_tolerance_mm if result.position_mm is None else result.position_mm
+        tilt_deg = book.tilt_tolerance_deg if result.tilt_deg is None else result.tilt_deg
+        if distance > position_mm or tilt > tilt_deg:
             return "misplaced", f"{name} {distance:.1f} mm from {result.at}, tilted {tilt:.1f}°"
     if result.attached_to is not None:
         parent = cell.piece_body(result.attached_to, product, agent)
@@ -160,7 +160,7 @@ def execute_step(cell: CellSim, book: SkillBook, assignment: dict[str, str], pro
     """Run one MDP step: every (agent → sub-action) of `assignment` starts now; returns, one
     execution per agent, when all have ended."""
     jobs = [Job(name, agents, human_seconds=next(
-        ((human_durations or {}).get(a) for a in agents if a == HUMAN), None))
+        ((human_durations or {}).get(a) for a in agents if cell.agents.side(a) is None), None))
         for name, agents in sub_action_groups(assignment).items()]
     executions = execute_jobs(cell, book, jobs, product, timeout)
     order = {agent: k for k, agent in enumerate(assignment)}
@@ -210,21 +210,20 @@ def _start(cell: CellSim, book: SkillBook, job: Job, product: int, index: int,
     executions = []
     for agent in job.agents:
         execution = Execution(agent, job.sub_action, product, start)
-        if agent in AGENT_ARMS:
+        side = cell.agents.side(agent)
+        if side is not None:
             if agent not in sub_action.arms:
                 raise SkillsError(book.source, f"no steps for {agent}, whom the schedule gives it",
                                   f"[{job.sub_action}]")
-            arm = cell.arms[AGENT_ARMS[agent]]
+            arm = cell.arms[side]
             handled = tuple(cell.piece_body(piece, product, agent) for piece in sub_action.pieces)
             skill = ArmSkills(cell, arm, product, agent, handled).run(sub_action.arms[agent])
             allowed = _allowed_bodies(cell, sub_action, product, agent)
             watched[agent] = (arm.bodies, allowed, ~cell.body_mask(allowed) & ~cell.body_mask(arm.bodies))
-        elif agent == HUMAN:
-            if job.human_seconds is None:
-                raise KeyError(f"no human duration for {job.sub_action}")
-            skill = HumanHand(cell).perform(sub_action, product, job.human_seconds)
         else:
-            raise KeyError(f"unknown sub-agent {agent}")
+            if job.human_seconds is None:
+                raise KeyError(f"no duration of {agent} for {job.sub_action}")
+            skill = HumanHand(cell, agent).perform(sub_action, product, job.human_seconds)
         executions.append(execution)
         active[agent] = (execution, skill, index)
     # Every piece, not only this product's: knocking a boxed shaker or a waiting piece is a failure too.
@@ -264,7 +263,7 @@ def _finish_ended(cell: CellSim, book: SkillBook, jobs: list[Job], running: dict
             for execution in run.executions:
                 if execution is not failed:
                     if execution.agent in active and active[execution.agent][2] == index:
-                        del active[execution.agent]
+                        _drop(active, execution.agent)
                     execution.fail(failed.cause, f"{failed.agent}: {failed.detail}",
                                    cell.data.time if execution.end is None else execution.end)
         if any(e.agent in active and active[e.agent][2] == index for e in run.executions):
@@ -306,7 +305,7 @@ def _watch(cell: CellSim, active: dict, watched: dict, timeout: float) -> bool:
             execution.fail("timeout", f"still running after {timeout:.0f} s", data.time)
         elif agent in watched:
             bodies, allowed, forbidden = watched[agent]
-            arm = cell.arms[AGENT_ARMS[agent]]
+            arm = cell.arms[cell.agents.side(agent)]
             for mine, other in cell.contacts_with(bodies) if cell.touches_outside(bodies, forbidden) else ():
                 if other not in allowed:
                     # The two arms meeting is the failure concurrent work must never show: named apart.
@@ -319,6 +318,13 @@ def _watch(cell: CellSim, active: dict, watched: dict, timeout: float) -> bool:
             if arm.joint_limit_violation(data) > JOINT_LIMIT_TOLERANCE:
                 execution.fail("joint limit", f"{agent} past a joint limit", data.time)
         if execution.cause is not None:
-            del active[agent]
+            _drop(active, agent)
             failed = True
     return failed
+
+
+def _drop(active: dict, agent: str) -> None:
+    """Stop a sub-agent's skill before its end: closed, so that what it changed for a while (a
+    human's carried pieces without collisions, an arm's busy flag) is put back at once."""
+    _, skill, _ = active.pop(agent)
+    skill.close()

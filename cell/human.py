@@ -5,10 +5,9 @@ as a robot would attach it. Any order the workflow allows can then be executed i
 import mujoco
 import numpy as np
 
-from cell.agents import HUMAN
 from cell.assembly import weld_now
 from cell.poses import slerp, upright_on
-from cell.scene import HUMAN_GRIP_WELD, HUMAN_HAND_BODY
+from cell.scene import human_hand
 from cell.skills import Skill
 from cell.subactions import SubAction
 
@@ -31,12 +30,13 @@ def _smooth(s: float) -> float:
 
 
 class HumanHand:
-    """The mocap hand of one cell simulation."""
+    """The mocap hand of one human sub-agent (`agent`) in one cell simulation."""
 
-    def __init__(self, cell: "object") -> None:
-        self.cell, self.model, self.data = cell, cell.model, cell.data
-        self.mocap = int(self.model.body_mocapid[self.model.body(HUMAN_HAND_BODY).id])
-        self.weld = self.model.equality(HUMAN_GRIP_WELD).id
+    def __init__(self, cell: "object", agent: str) -> None:
+        self.cell, self.model, self.data, self.agent = cell, cell.model, cell.data, agent
+        body, grip = human_hand(cell.agents.hand_index(agent))
+        self.mocap = int(self.model.body_mocapid[self.model.body(body).id])
+        self.weld = self.model.equality(grip).id
 
     def _carry(self, body: int, goal: np.ndarray, goal_rotation: np.ndarray, seconds: float,
                set_down: bool = True) -> Skill:
@@ -50,28 +50,33 @@ class HumanHand:
         data.mocap_pos[self.mocap], data.mocap_quat[self.mocap] = start, start_quat
         mujoco.mj_kinematics(model, data)
         weld_now(model, data, self.weld, body)
-        # What the hand carries: the piece and what is rigidly attached to it (a leashed cap dangles).
-        group = self.cell.assembly.group(body, leashed=False)
+        # What the hand carries: the piece and what is rigidly attached to it (a tethered piece dangles).
+        group = self.cell.assembly.group(body, tethered=False)
         carried = [g for g in range(model.ngeom) if model.geom_bodyid[g] in group]
         collision_bits = model.geom_contype[carried].copy(), model.geom_conaffinity[carried].copy()
         model.geom_contype[carried] = model.geom_conaffinity[carried] = 0
         high = max(start[2], goal[2]) + CARRY_HEIGHT
         waypoints = [start, np.array([*start[:2], high]), np.array([*goal[:2], high]), goal]
         t0 = data.time
-        for phase, fraction in enumerate(PHASES):
-            duration = max(fraction * seconds, model.opt.timestep)
-            phase_start = data.time
-            while (t := data.time - phase_start) < duration:
-                blend = _smooth(t / duration)
-                data.mocap_pos[self.mocap] = waypoints[phase] + (waypoints[phase + 1] - waypoints[phase]) * blend
-                # The piece turns while it travels (phase 1), e.g. the upper part overturned onto the glass.
-                turned = blend if phase == 1 else float(phase > 1)
-                data.mocap_quat[self.mocap] = slerp(start_quat, goal_quat, turned)
+        try:
+            for phase, fraction in enumerate(PHASES):
+                duration = max(fraction * seconds, model.opt.timestep)
+                phase_start = data.time
+                while (t := data.time - phase_start) < duration:
+                    blend = _smooth(t / duration)
+                    data.mocap_pos[self.mocap] = waypoints[phase] + (waypoints[phase + 1] - waypoints[phase]) * blend
+                    # The piece turns while it travels (phase 1), e.g. an upper part overturned onto its base.
+                    turned = blend if phase == 1 else float(phase > 1)
+                    data.mocap_quat[self.mocap] = slerp(start_quat, goal_quat, turned)
+                    yield
+            # The weld is a soft constraint: the piece trails a moving hand; let it arrive before letting go.
+            while (np.linalg.norm(data.xpos[body] - goal) > ARRIVAL_TOLERANCE
+                   and data.time - t0 < seconds + MAX_ARRIVAL_WAIT):
                 yield
-        # The weld is a soft constraint: the piece trails a moving hand; let it arrive before letting go.
-        while np.linalg.norm(data.xpos[body] - goal) > ARRIVAL_TOLERANCE and data.time - t0 < seconds + MAX_ARRIVAL_WAIT:
-            yield
-        model.geom_contype[carried], model.geom_conaffinity[carried] = collision_bits
+        finally:
+            # On every path, a job dropped mid-carry (a timeout, an instability) included: the carried
+            # pieces collide again.
+            model.geom_contype[carried], model.geom_conaffinity[carried] = collision_bits
         if set_down:
             data.eq_active[self.weld] = 0
         while data.time - t0 < seconds:
@@ -104,19 +109,19 @@ class HumanHand:
         start = self.data.time
         assembly = self.cell.assembly
         for result in sub_action.results:
-            body = self.cell.piece_body(result.piece, product, HUMAN)
+            body = self.cell.piece_body(result.piece, product, self.agent)
             if result.at is not None:
-                position, rotation = self.cell.frame(result.at, product, HUMAN)
+                position, rotation = self.cell.frame(result.at, product, self.agent)
                 goal = position + rotation[:, 2] * (result.height + SET_DOWN_HEIGHT)
                 yield from self._carry(body, goal, upright_on(rotation, self.data.xmat[body].reshape(3, 3),
                                                               result.yaw_deg, result.flipped), share)
             if result.attached_to is not None:
-                assembly.attach(self.data, body, self.cell.piece_body(result.attached_to, product, HUMAN))
+                assembly.attach(self.data, body, self.cell.piece_body(result.attached_to, product, self.agent))
             if result.screwed_on is not None:
                 carrier = self.cell.thread_name(result.screwed_on, product)
                 position, rotation = assembly.thread_start_pose(carrier, self.data)
                 yield from self._carry(body, position, rotation, share * (1 - SCREW_SHARE), set_down=False)
-                assembly.engage(self.data, carrier)
+                assembly.engage(self.data, carrier, body)
                 self.data.eq_active[self.weld] = 0
                 yield from self._turn_home(carrier, share * SCREW_SHARE)
         while self.data.time - start < duration:

@@ -1,5 +1,12 @@
-"""The cell layout data file (`assets/cell/layout.toml`): parsed, checked and turned into poses."""
+"""The cell and a product as data: the cell file (`assets/cell/cell.toml`: table, robot, human area,
+box) and a product file (`product.toml`: pieces, warehouses, fixtures, how the pieces go together,
+how the product stands in the box), parsed, checked and composed into one `Layout`.
 
+Every problem is a `LayoutError` naming the file and the key. The code knows kinds of things (a
+warehouse of cells, a fixture with sites, a press fit, a thread, a tether), never one product's.
+"""
+
+import difflib
 import math
 import tomllib
 from dataclasses import dataclass, field
@@ -8,17 +15,10 @@ from pathlib import Path
 import numpy as np
 
 from twin.errors import InputFileError
+from twin.products import CELL_FILE, product_files
 
-DEFAULT_LAYOUT = Path(__file__).resolve().parents[1] / "assets" / "cell" / "layout.toml"
 ARMS = ("right", "left")
-# The 8 pieces of the Domyos shaker 500 ml (thesis §4.2); the caps support is shaped for the caps.
-SHAKER_PIECES = ("glass", "foot", "large_cap", "small_cap", "filter", "vortex", "manual", "label")
 GEOM_TYPES = ("box", "cylinder", "capsule", "sphere")
-# Thesis table 4.2 (assets/cell/README.md, "who uses what"): the pieces each arm picks from a
-# warehouse, and the static elements it works at; each needs a target for that arm.
-ARM_PIECES = {"right": ("small_cap", "large_cap", "vortex", "label", "manual"),
-              "left": ("glass", "filter", "manual")}
-ARM_ELEMENTS = {"right": ("caps_support",), "left": ("caps_support", "hand_press", "box")}
 # The robot's base on the table: the datasheet footprint, 0.399 m deep (x) and 0.496 m wide (y),
 # centred 0.07 m behind the base origin (base_collision in assets/yumi/yumi.xml).
 ROBOT_FOOTPRINT_SIZE = np.array([0.399, 0.496])
@@ -26,24 +26,40 @@ ROBOT_FOOTPRINT_OFFSET = np.array([-0.07, 0.0])
 # A ring is written as one entry and built from box segments around the piece's z axis.
 RING = "ring"
 TOOLS = ("tcp", "vacuum")
+# The frame of product k's slot of the box (`box_slot_k` in the scene).
+BOX_SLOT = "box.slot"
+# A warehouse cell's frame: `cell.<warehouse>` (product k's cell k there).
+CELL_FRAME = "cell"
+# Alignment a press fit asks by default: the child within 3 mm of the site's axis, tilted under 5°.
+DEFAULT_FIT_POSITION_MM = 3.0
+DEFAULT_FIT_TILT_DEG = 5.0
 
 
 class LayoutError(InputFileError):
-    """A layout file that cannot be read or lacks what the cell needs."""
+    """A cell or product file that cannot be read or lacks what the cell needs."""
 
     def __init__(self, path: object, element: str, message: str) -> None:
         super().__init__(path, message, element)
 
 
+def nearest(name: str, known: list[str] | set[str]) -> str:
+    """`(nearest: a, b)` for a mistyped name, or the known names when none is near."""
+    close = difflib.get_close_matches(name, sorted(known), n=3, cutoff=0.6)
+    if close:
+        return f"(nearest: {', '.join(close)})"
+    return f"(known: {', '.join(sorted(known))})" if known else "(there are none)"
+
+
 @dataclass(frozen=True)
 class Target:
-    """A grasp or press pose: the tool's site (`tcp` or `vacuum`) at `at` from an element's reference
-    point, tool pointing down."""
+    """A grasp or press pose: the tool's site (`tcp` or `vacuum`) at `at` from a reference point
+    (a piece's top in a warehouse cell, a fixture's `site`, a box slot), tool pointing down."""
 
     arm: str
     at: np.ndarray
     yaw_deg: float
     tool: str = "tcp"
+    site: str | None = None
 
 
 @dataclass(frozen=True)
@@ -55,50 +71,38 @@ class PieceGeom:
     yaw: float = 0.0  # rad about the piece's z (ring segments)
 
 
-@dataclass(frozen=True)
-class Thread:
-    """A thread on a piece: `pos` where the mating piece's face ends up, `inward` (+1/-1) the sign of
-    the piece's z that points into the thread, `pitch` in m per turn, `turns` to screw it home."""
+def half_extents(geom: "PieceGeom | FixtureGeom") -> np.ndarray:
+    """Axis-aligned half extents of one primitive (a piece's ring segments are turned by their yaw)."""
+    if geom.type == "box":
+        yaw = getattr(geom, "yaw", 0.0)
+        c, s = abs(np.cos(yaw)), abs(np.sin(yaw))
+        hx, hy, hz = geom.size[:3]
+        return np.array([c * hx + s * hy, s * hx + c * hy, hz])
+    if geom.type == "sphere":
+        return np.full(3, geom.size[0])
+    radius, half_length = geom.size[0], geom.size[1]
+    return np.array([radius, radius, half_length + (radius if geom.type == "capsule" else 0.0)])
 
-    name: str
-    pos: np.ndarray
-    inward: int
-    pitch: float
-    turns: float
 
-    @property
-    def travel(self) -> float:
-        return self.pitch * self.turns
+def bounds(geoms: "tuple[PieceGeom, ...] | tuple[FixtureGeom, ...]") -> tuple[np.ndarray, np.ndarray]:
+    """Lower and upper corner of the axis-aligned bounding box of primitives."""
+    return (np.min([g.pos - half_extents(g) for g in geoms], axis=0),
+            np.max([g.pos + half_extents(g) for g in geoms], axis=0))
 
 
 @dataclass(frozen=True)
 class PieceKind:
-    """One kind of shaker piece: primitives in a frame at the centre of the piece's bottom face."""
+    """One kind of piece: primitives in a frame at the centre of the piece's bottom face."""
 
     name: str
     rgba: tuple[float, float, float, float]
     geoms: tuple[PieceGeom, ...]
     sites: dict[str, np.ndarray]
-    thread: Thread | None = None
     site_normals: dict[str, np.ndarray] = field(default_factory=dict)
-
-    def half_extents(self, geom: PieceGeom) -> np.ndarray:
-        """Axis-aligned half extents of one primitive."""
-        if geom.type == "box":
-            c, s = abs(np.cos(geom.yaw)), abs(np.sin(geom.yaw))
-            hx, hy, hz = geom.size[:3]
-            return np.array([c * hx + s * hy, s * hx + c * hy, hz])
-        if geom.type == "sphere":
-            return np.full(3, geom.size[0])
-        radius, half_length = geom.size[0], geom.size[1]
-        return np.array([radius, radius, half_length + (radius if geom.type == "capsule" else 0.0)])
 
     @property
     def bounds(self) -> tuple[np.ndarray, np.ndarray]:
-        """Lower and upper corner of the piece's axis-aligned bounding box."""
-        lows = [g.pos - self.half_extents(g) for g in self.geoms]
-        highs = [g.pos + self.half_extents(g) for g in self.geoms]
-        return np.min(lows, axis=0), np.max(highs, axis=0)
+        return bounds(self.geoms)
 
     @property
     def height(self) -> float:
@@ -127,6 +131,10 @@ class Warehouse:
     targets: tuple[Target, ...]
 
     @property
+    def cells(self) -> int:
+        return self.grid[0] * self.grid[1]
+
+    @property
     def size(self) -> np.ndarray:
         """Footprint of the plate (x, y): the pockets plus a rim."""
         return np.array(self.grid) * self.pitch + 2 * WAREHOUSE_RIM
@@ -147,39 +155,39 @@ def grid_places(center: np.ndarray, grid: tuple[int, int], pitch: np.ndarray) ->
 
 
 @dataclass(frozen=True)
-class CapsSupport:
-    center: np.ndarray
-    size: np.ndarray
-    large_cap_seat: np.ndarray
-    small_cap_seat: np.ndarray
-    targets: tuple[Target, ...]
+class FixtureGeom:
+    """A primitive of a fixture built from primitives, in the fixture's frame on the table top."""
+
+    name: str
+    type: str
+    size: tuple[float, ...]
+    pos: np.ndarray
+    rgba: tuple[float, float, float, float]
+    friction: tuple[float, float, float] | None = None
 
 
 @dataclass(frozen=True)
-class HandPress:
-    """A bench arbor press: base plate, column at the back (+x), lever reaching out at `lever_yaw`
-    (degrees from world x) from the press axis."""
+class Fixture:
+    """A fixture standing on the table at `center`: primitives with named sites, or an MJCF file
+    (`mjcf`, whose one top body is the fixture) where it has joints, springs or couplings."""
 
+    name: str
+    body: str  # its body in the scene (an MJCF fixture's top body, prefixed `<name>_`)
     center: np.ndarray
-    base_size: np.ndarray
-    column_height: float
-    lever_length: float
-    lever_yaw: float
-    knob_radius: float
-    ram_travel: float
-    pinion_radius: float
+    footprint: np.ndarray
     targets: tuple[Target, ...]
-
-    def knob_center(self, table_top: float) -> np.ndarray:
-        """Centre of the lever's knob, where the arm pushes."""
-        yaw = np.radians(self.lever_yaw)
-        return np.array([*(self.center + self.lever_length * np.array([np.cos(yaw), np.sin(yaw)])),
-                         table_top + self.base_size[2] + self.column_height])
+    geoms: tuple[FixtureGeom, ...] = ()
+    sites: dict[str, np.ndarray] = field(default_factory=dict)
+    mjcf: Path | None = None
+    # The sites an MJCF fixture names (read from its file), or those of `sites`.
+    site_names: tuple[str, ...] = ()
 
 
 @dataclass(frozen=True)
 class Box:
-    """An open box with a slot on its floor for each of the six products (product k in slot k)."""
+    """The cell's open box: a slot on its floor for each product (product k in slot k); each row of
+    slots faces `row_yaws_deg`, and `targets` are where an arm holds a product over its slot (both
+    from the product)."""
 
     center: np.ndarray
     size: np.ndarray
@@ -189,12 +197,16 @@ class Box:
     row_yaws_deg: tuple[float, ...]
     targets: tuple[Target, ...]
 
+    @property
+    def slots(self) -> int:
+        return self.grid[0] * self.grid[1]
+
     def _slots(self) -> list[tuple[int, np.ndarray]]:
         """(row, centre) of each slot, numbered from the corner farthest from the robot, the far row
-        first: the left arm lowers each shaker in beside the ones boxed before, never reaching over
-        them, and the near row, beside the glasses warehouse, fills last (a large cap screwed on in
-        the warehouse turns its leash through 87 mm around it: it swept a shaker boxed in the near
-        row off its slot)."""
+        first: an arm lowers each product in beside the ones boxed before, never reaching over them
+        (for the shaker: the near row, beside the glasses warehouse, fills last; a large cap screwed
+        on in the warehouse turns its leash through 87 mm around it, which swept a shaker boxed in the
+        near row off its slot)."""
         return sorted(grid_places(self.center, self.grid, self.pitch), key=lambda place: (-place[0], -place[1][0]))
 
     def slot_centers(self) -> list[np.ndarray]:
@@ -212,6 +224,59 @@ class Table:
     center: np.ndarray
     size: np.ndarray
     leg_radius: float
+
+
+@dataclass(frozen=True)
+class PressFit:
+    """`child` snaps onto `parent` at the parent's `site` when pressed with more than `force`, its
+    origin within `position_m` of the site's axis and its z within `tilt_rad` of the site's."""
+
+    child: str
+    parent: str
+    site: str
+    force: float
+    position_m: float
+    tilt_rad: float
+
+
+@dataclass(frozen=True)
+class ThreadSpec:
+    """A thread of `parent` named `name`: `pos` where the mating piece's face ends up, `inward` (+1/-1)
+    the sign of the piece's z that points into the thread, `pitch` in m per turn, `turns` to screw it
+    home; `child` meets it with `child_face` (its frame), its z along or against the thread's axis."""
+
+    parent: str
+    name: str
+    pos: np.ndarray
+    inward: int
+    pitch: float
+    turns: float
+    child: str
+    child_face: np.ndarray
+    child_along: bool
+
+    @property
+    def travel(self) -> float:
+        return self.pitch * self.turns
+
+    @property
+    def frame(self) -> str:
+        return f"{self.parent}.{self.name}"
+
+
+@dataclass(frozen=True)
+class Tether:
+    """A slack tendon from `source.site` to `target.site`, fixed (the source tethered to the target)
+    when the two pieces are pressed together with more than `force`; it then lets the source move
+    `slack` further away than where it was pressed."""
+
+    name: str
+    source: str
+    source_site: str
+    target: str
+    target_site: str
+    force: float
+    slack: float
 
 
 @dataclass(frozen=True)
@@ -238,6 +303,7 @@ class Footprint:
     key: str
     center: np.ndarray
     size: np.ndarray
+    path: Path
 
     def overlaps(self, other: "Footprint") -> bool:
         """Whether the two share area (touching edges do not count)."""
@@ -253,29 +319,41 @@ class Footprint:
 
 @dataclass(frozen=True)
 class Layout:
+    """The cell (`cell_path`) with one product (`path`) composed into it."""
+
     path: Path
+    cell_path: Path
     table: Table
     robot_base: np.ndarray
+    robot_name: str
     human_area_center: np.ndarray
     human_area_size: np.ndarray
     human_reach_over_edge: float
     pieces: dict[str, PieceKind]
     warehouses: dict[str, Warehouse]
-    caps_support: CapsSupport
-    hand_press: HandPress
+    fixtures: dict[str, Fixture]
     box: Box
+    press_fits: tuple[PressFit, ...] = ()
+    threads: tuple[ThreadSpec, ...] = ()
+    tethers: tuple[Tether, ...] = ()
+
+    @property
+    def max_products(self) -> int:
+        """How many products a run can make: product k takes cell k of every warehouse and slot k
+        of the box."""
+        return min([w.cells for w in self.warehouses.values()] + [self.box.slots])
 
     def footprints(self) -> list[Footprint]:
-        """What stands on the table top: the robot's base, the warehouses and the static elements
+        """What stands on the table top: the robot's base, the warehouses, the fixtures and the box
         (the human's work area is a marked zone, not an obstacle)."""
         return [
             Footprint("the robot's base", "robot.base", self.robot_base + ROBOT_FOOTPRINT_OFFSET,
-                      ROBOT_FOOTPRINT_SIZE),
-            *(Footprint(f"warehouses.{w.name}", f"warehouses.{w.name}.center", w.center, w.size)
+                      ROBOT_FOOTPRINT_SIZE, self.cell_path),
+            *(Footprint(f"warehouses.{w.name}", f"warehouses.{w.name}.center", w.center, w.size, self.path)
               for w in self.warehouses.values()),
-            Footprint("caps_support", "caps_support.center", self.caps_support.center, self.caps_support.size[:2]),
-            Footprint("hand_press", "hand_press.center", self.hand_press.center, self.hand_press.base_size[:2]),
-            Footprint("box", "box.center", self.box.center, self.box.size[:2]),
+            *(Footprint(f"fixtures.{f.name}", f"fixtures.{f.name}.center", f.center, f.footprint, self.path)
+              for f in self.fixtures.values()),
+            Footprint("box", "box.center", self.box.center, self.box.size[:2], self.cell_path),
         ]
 
     def piece_placements(self) -> list[PiecePlacement]:
@@ -289,6 +367,23 @@ class Layout:
                 placements.append(PiecePlacement(f"{warehouse.name}_{cell}_{kind.name}", warehouse.name,
                                                  cell, kind, np.array([xy[0], xy[1], plate_top])))
         return placements
+
+    def frames(self) -> set[str]:
+        """Every named frame a skill may work at: `cell.<warehouse>`, `<piece>.<site>`,
+        `<fixture>.<site>` and the box's `box.slot`."""
+        return ({f"{CELL_FRAME}.{name}" for name in self.warehouses}
+                | {f"{piece}.{site}" for piece, kind in self.pieces.items() for site in kind.sites}
+                | {f"{fixture.name}.{site}" for fixture in self.fixtures.values() for site in fixture.site_names}
+                | {BOX_SLOT})
+
+    def thread(self, frame: str) -> ThreadSpec | None:
+        """The thread named `<piece>.<thread>`, or None."""
+        return next((t for t in self.threads if t.frame == frame), None)
+
+    def joins(self, child: str, parent: str) -> bool:
+        """Whether a press fit or a tether joins piece `child` to piece `parent`."""
+        return (any((f.child, f.parent) == (child, parent) for f in self.press_fits)
+                or any((t.source, t.target) == (child, parent) for t in self.tethers))
 
 
 # Rim of a warehouse plate around its pockets, and the pockets' walls (m).
@@ -322,15 +417,22 @@ class _Section:
             raise LayoutError(self.path, self.name or "top level", f"missing key '{key}'")
         return self.values[key]
 
-    def _fail(self, key: str, message: str) -> LayoutError:
-        return LayoutError(self.path, f"{self.name}.{key}", message)
+    def has(self, key: str) -> bool:
+        """Whether an optional key is given (it then counts as read)."""
+        self.read.add(key)
+        return key in self.values
+
+    def fail(self, key: str, message: str) -> LayoutError:
+        return LayoutError(self.path, f"{self.name}.{key}" if self.name else key, message)
 
     def _child(self, name: str, values: object) -> "_Section":
         child = _Section(self.path, name, values)
         self.children.append(child)
         return child
 
-    def section(self, key: str) -> "_Section":
+    def section(self, key: str, required: bool = True) -> "_Section":
+        if not required and not self.has(key):
+            return self._child(f"{self.name}.{key}" if self.name else key, {})
         return self._child(f"{self.name}.{key}" if self.name else key, self._get(key))
 
     def refuse_unknown_keys(self) -> None:
@@ -342,44 +444,81 @@ class _Section:
         for child in self.children:
             child.refuse_unknown_keys()
 
-    def number(self, key: str, positive: bool = False) -> float:
+    def number(self, key: str, positive: bool = False, default: float | None = None) -> float:
+        if default is not None and not self.has(key):
+            return default
         value = self._get(key)
         if not _is_finite_number(value):
-            raise self._fail(key, f"expected a finite number, got {value!r}")
+            raise self.fail(key, f"expected a finite number, got {value!r}")
         if positive and value <= 0:
-            raise self._fail(key, f"must be positive, got {value!r}")
+            raise self.fail(key, f"must be positive, got {value!r}")
         return float(value)
 
     def vector(self, key: str, length: int, positive: bool = False) -> np.ndarray:
         value = self._get(key)
         if not isinstance(value, list) or len(value) != length or not all(map(_is_finite_number, value)):
-            raise self._fail(key, f"expected a list of {length} finite numbers, got {value!r}")
+            raise self.fail(key, f"expected a list of {length} finite numbers, got {value!r}")
         if positive and min(value) <= 0:
-            raise self._fail(key, f"every entry must be positive, got {value!r}")
+            raise self.fail(key, f"every entry must be positive, got {value!r}")
         return np.array(value, dtype=float)
 
     def text(self, key: str, choices: tuple[str, ...] | None = None) -> str:
         value = self._get(key)
-        if not isinstance(value, str) or (choices is not None and value not in choices):
-            expected = f"one of {', '.join(choices)}" if choices else "a string"
-            raise self._fail(key, f"expected {expected}, got {value!r}")
+        if not isinstance(value, str) or not value or (choices is not None and value not in choices):
+            expected = f"one of {', '.join(choices)}" if choices else "a non-empty string"
+            raise self.fail(key, f"expected {expected}, got {value!r}")
         return value
 
+    def flag(self, key: str) -> bool:
+        value = self._get(key)
+        if not isinstance(value, bool):
+            raise self.fail(key, f"expected true or false, got {value!r}")
+        return value
+
+    def grid(self, key: str) -> tuple[int, int]:
+        """A grid of places (cells along x, along y): positive whole numbers."""
+        grid = self.vector(key, 2, positive=True)
+        if not all(g.is_integer() for g in grid):
+            raise self.fail(key, f"expected two whole numbers of places, got {grid.tolist()}")
+        return int(grid[0]), int(grid[1])
+
     def tables(self, key: str, required: bool = True) -> list["_Section"]:
-        if not required and key not in self.values:
-            self.read.add(key)
+        if not required and not self.has(key):
             return []
         value = self._get(key)
         if not isinstance(value, list):
-            raise self._fail(key, "expected a list of tables")
-        return [self._child(f"{self.name}.{key}[{i}]", item) for i, item in enumerate(value)]
+            raise self.fail(key, "expected a list of tables")
+        return [self._child(f"{self.name}.{key}[{i}]" if self.name else f"{key}[{i}]", item)
+                for i, item in enumerate(value)]
 
-    def targets(self) -> tuple[Target, ...]:
-        return tuple(
-            Target(arm=t.text("arm", ARMS), at=t.vector("at", 3), yaw_deg=t.number("yaw"),
-                   tool=t.text("tool", TOOLS) if "tool" in t.values else "tcp")
-            for t in self.tables("targets", required=False)
-        )
+    def targets(self, sites: tuple[str, ...] | None = None) -> tuple[Target, ...]:
+        """The `targets` list; with `sites`, each names one of them (a fixture's)."""
+        targets = []
+        for t in self.tables("targets", required=False):
+            site = None
+            if sites is not None:
+                site = t.text("site")
+                if site not in sites:
+                    raise t.fail("site", f"no site '{site}' on this fixture {nearest(site, set(sites))}")
+            at = t.vector("at", 3) if t.has("at") or sites is None else np.zeros(3)
+            targets.append(Target(arm=t.text("arm", ARMS), at=at, yaw_deg=t.number("yaw"),
+                                  tool=t.text("tool", TOOLS) if t.has("tool") else "tcp", site=site))
+        return tuple(targets)
+
+    def rgba(self) -> tuple[float, float, float, float]:
+        rgba = self.vector("rgba", 4)
+        if np.any(rgba < 0) or np.any(rgba > 1):
+            raise self.fail("rgba", f"each of red, green, blue and alpha is 0 to 1, got {rgba.tolist()}")
+        return tuple(rgba)
+
+
+def _read_toml(path: Path) -> dict:
+    try:
+        return tomllib.loads(path.read_text(encoding="utf-8"))
+    except tomllib.TOMLDecodeError as error:
+        raise LayoutError(path, "TOML", str(error)) from None
+    except (OSError, UnicodeDecodeError) as error:
+        raise LayoutError(path, "file", f"cannot be read ({getattr(error, 'strerror', None) or error})") from None
 
 
 def _ring_segments(geom: _Section) -> list[PieceGeom]:
@@ -387,8 +526,11 @@ def _ring_segments(geom: _Section) -> list[PieceGeom]:
     reaches the outer circle, so the wall has no gaps."""
     inner, outer, half_height = geom.vector("size", 3, positive=True)
     if inner >= outer:
-        raise geom._fail("size", "a ring's inner radius must be below its outer radius")
-    count = int(geom.number("segments", positive=True))
+        raise geom.fail("size", "a ring's inner radius must be below its outer radius")
+    count = geom.number("segments", positive=True)
+    if not count.is_integer() or count < 3:
+        raise geom.fail("segments", f"a ring is built of 3 or more whole segments, got {count:g}")
+    count = int(count)
     center, mass = geom.vector("pos", 3), geom.number("mass", positive=True)
     radius, half_width = (inner + outer) / 2, outer * math.tan(math.pi / count)
     segments = []
@@ -399,109 +541,218 @@ def _ring_segments(geom: _Section) -> list[PieceGeom]:
     return segments
 
 
+# The ring segments a piece may have: beyond this a "ring" is a typo, not a shape (and memory).
+MAX_RING_SEGMENTS = 256
+# MuJoCo's smallest mass of a moving body is 1e-15 kg (mjMINVAL); a piece of less than a
+# milligram would integrate unstably long before.
+MIN_PIECE_MASS_KG = 1e-6
+
+
+def _size(geom: _Section, kind: str) -> tuple[float, ...]:
+    return tuple(geom.vector("size", {"box": 3, "sphere": 1}.get(kind, 2), positive=True))
+
+
 def _piece(section: _Section, name: str) -> PieceKind:
     geoms = []
     for geom in section.tables("geoms"):
         kind = geom.text("type", (*GEOM_TYPES, RING))
         if kind == RING:
+            if geom.number("segments", positive=True) > MAX_RING_SEGMENTS:
+                raise geom.fail("segments", f"at most {MAX_RING_SEGMENTS} segments")
             geoms.extend(_ring_segments(geom))
             continue
-        size_length = {"box": 3, "sphere": 1}.get(kind, 2)
-        geoms.append(PieceGeom(kind, tuple(geom.vector("size", size_length, positive=True)),
-                               geom.vector("pos", 3), geom.number("mass", positive=True)))
+        geoms.append(PieceGeom(kind, _size(geom, kind), geom.vector("pos", 3), geom.number("mass", positive=True)))
     if not geoms:
         raise LayoutError(section.path, f"{section.name}.geoms", "a piece needs at least one geom")
+    if sum(g.mass for g in geoms) < MIN_PIECE_MASS_KG:
+        raise section.fail("geoms", f"a piece weighs at least {MIN_PIECE_MASS_KG * 1e3:g} g")
     sites, site_normals = {}, {}
     for site in section.tables("sites", required=False):
-        site_name = site.text("name")
+        site_name = _name(site, "name")
+        if site_name in sites:
+            raise site.fail("name", f"a second site named '{site_name}' on this piece")
         sites[site_name] = site.vector("pos", 3)
         # The site's z axis in the piece frame: out of the face it marks (up unless given).
-        normal = site.vector("normal", 3) if "normal" in site.values else np.array([0.0, 0.0, 1.0])
+        normal = site.vector("normal", 3) if site.has("normal") else np.array([0.0, 0.0, 1.0])
         if np.linalg.norm(normal) < 1e-9:
-            raise LayoutError(section.path, f"{site.name}.normal", "must not be zero")
+            raise site.fail("normal", "must not be zero")
         site_normals[site_name] = normal / np.linalg.norm(normal)
-    thread = None
-    if "thread" in section.values:
-        t = section.section("thread")
-        inward = t.number("inward")
-        if inward not in (1.0, -1.0):
-            raise LayoutError(section.path, f"{t.name}.inward", "must be 1 or -1")
-        thread = Thread(t.text("name"), t.vector("pos", 3), int(inward), t.number("pitch", positive=True),
-                        t.number("turns", positive=True))
-    return PieceKind(name, tuple(section.vector("rgba", 4)), tuple(geoms), sites, thread, site_normals)
+    return PieceKind(name, section.rgba(), tuple(geoms), sites, site_normals)
+
+
+def _name(section: _Section, key: str) -> str:
+    """A name that becomes part of MuJoCo names: letters, digits and underscores."""
+    value = section.text(key)
+    _check_name(section, key, value)
+    return value
+
+
+def _check_name(section: _Section, key: str, value: str) -> None:
+    if not value.replace("_", "").isalnum() or not value.isascii():
+        raise section.fail(key, f"'{value}': a name is letters, digits and underscores (it names MuJoCo elements)")
 
 
 def _warehouse(section: _Section, name: str, pieces: dict[str, PieceKind]) -> Warehouse:
     piece = section.text("piece")
     if piece not in pieces:
-        raise LayoutError(section.path, f"{section.name}.piece", f"no piece named '{piece}' in [pieces]")
-    return Warehouse(
-        name=name, piece=piece, center=section.vector("center", 2), grid=_six_places(section, "a warehouse"),
-        pitch=section.vector("pitch", 2, positive=True), targets=section.targets(),
-    )
+        raise section.fail("piece", f"no piece named '{piece}' in [pieces] {nearest(piece, set(pieces))}")
+    return Warehouse(name=name, piece=piece, center=section.vector("center", 2), grid=section.grid("grid"),
+                     pitch=section.vector("pitch", 2, positive=True), targets=section.targets())
 
 
-def _six_places(section: _Section, what: str) -> tuple[int, int]:
-    """A `grid` of six places: a warehouse's cells, the box's slots (one per product, thesis §4.3)."""
-    grid = section.vector("grid", 2, positive=True)
-    if grid[0] * grid[1] != 6 or not all(g.is_integer() for g in grid):
-        raise LayoutError(section.path, f"{section.name}.grid", f"{what} has 6 places, one per product (thesis §4.3)")
-    return int(grid[0]), int(grid[1])
+def _fixture(section: _Section, name: str, folder: Path) -> Fixture:
+    center = section.vector("center", 2)
+    if section.has("mjcf"):
+        mjcf = folder / section.text("mjcf")
+        top, site_names = _read_mjcf(section, mjcf)
+        return Fixture(name, f"{name}_{top}", center, section.vector("footprint", 2, positive=True),
+                       section.targets(site_names), mjcf=mjcf, site_names=site_names)
+    geoms = []
+    for index, geom in enumerate(section.tables("geoms")):
+        kind = geom.text("type", GEOM_TYPES)
+        geom_name = _name(geom, "name") if geom.has("name") else str(index)
+        friction = tuple(geom.vector("friction", 3, positive=True)) if geom.has("friction") else None
+        geoms.append(FixtureGeom(geom_name, kind, _size(geom, kind), geom.vector("pos", 3), geom.rgba(), friction))
+    if not geoms:
+        raise section.fail("geoms", "a fixture needs at least one geom (or an `mjcf` file)")
+    sites = {}
+    for site in section.tables("sites", required=False):
+        site_name = _name(site, "name")
+        if site_name in sites:
+            raise site.fail("name", f"a second site named '{site_name}' on this fixture")
+        sites[site_name] = site.vector("pos", 3)
+    low, high = bounds(tuple(geoms))
+    # What stands on the table: the extent of its primitives unless given.
+    footprint = section.vector("footprint", 2, positive=True) if section.has("footprint") else (high - low)[:2]
+    return Fixture(name, name, center, footprint, section.targets(tuple(sites)), tuple(geoms), sites,
+                   site_names=tuple(sites))
 
 
-def load_layout(path: str | Path = DEFAULT_LAYOUT) -> Layout:
-    """Read and check a layout file; any problem is a LayoutError naming the file and the key."""
-    path = Path(path)
+def top_bodies(spec: "object") -> list:
+    """The bodies directly under an MjSpec's worldbody."""
+    return [body for body in spec.bodies if body.parent is not None and body.parent.name == "world"]
+
+
+def _read_mjcf(section: _Section, path: Path) -> tuple[str, tuple[str, ...]]:
+    """The top body and the sites of an MJCF fixture, read with MuJoCo's parser (which resolves no
+    external entities); it has exactly one body under <worldbody>, named."""
+    import mujoco
+
     try:
-        raw = tomllib.loads(path.read_text(encoding="utf-8"))
-    except tomllib.TOMLDecodeError as error:
-        raise LayoutError(path, "TOML", str(error)) from None
-    except (OSError, UnicodeDecodeError) as error:
-        raise LayoutError(path, "file", f"cannot be read ({getattr(error, 'strerror', None) or error})") from None
-    root = _Section(path, "", raw)
+        spec = mujoco.MjSpec.from_file(str(path))
+    except (ValueError, OSError) as error:
+        reason = str(error).removeprefix("Error: ").splitlines()[0]
+        raise section.fail("mjcf", f"{path}: MuJoCo cannot read it: {reason}") from None
+    tops = top_bodies(spec)
+    if len(tops) != 1 or not tops[0].name:
+        raise section.fail("mjcf", f"{path}: a fixture's file has exactly one named body under <worldbody> "
+                                   f"(the fixture), found {len(tops)}")
+    return tops[0].name, tuple(site.name for site in spec.sites if site.name)
 
-    table = root.section("table")
-    robot = root.section("robot")
-    human = root.section("human_area")
-    pieces_section = root.section("pieces")
-    pieces = {name: _piece(pieces_section.section(name), name) for name in pieces_section.values}
-    missing = [name for name in SHAKER_PIECES if name not in pieces]
-    if missing:
-        raise LayoutError(path, "pieces", f"missing the shaker's {', '.join(missing)}")
-    warehouses_section = root.section("warehouses")
-    warehouses = {name: _warehouse(warehouses_section.section(name), name, pieces)
-                  for name in warehouses_section.values}
-    support = root.section("caps_support")
-    press = root.section("hand_press")
-    box = root.section("box")
-    box_grid = _six_places(box, "the box")
+
+def _press_fit(section: _Section, pieces: dict[str, PieceKind]) -> PressFit:
+    child, parent = (_piece_name(section, key, pieces) for key in ("child", "parent"))
+    site = section.text("site")
+    if site not in pieces[parent].sites:
+        raise section.fail("site", f"no site '{site}' on the {parent} {nearest(site, set(pieces[parent].sites))}")
+    return PressFit(child, parent, site, section.number("force", positive=True),
+                    section.number("position_mm", positive=True, default=DEFAULT_FIT_POSITION_MM) * 1e-3,
+                    np.radians(section.number("tilt_deg", positive=True, default=DEFAULT_FIT_TILT_DEG)))
+
+
+def _piece_name(section: _Section, key: str, pieces: dict[str, PieceKind]) -> str:
+    name = section.text(key)
+    if name not in pieces:
+        raise section.fail(key, f"no piece named '{name}' in [pieces] {nearest(name, set(pieces))}")
+    return name
+
+
+def _thread(section: _Section, pieces: dict[str, PieceKind]) -> ThreadSpec:
+    parent = _piece_name(section, "parent", pieces)
+    inward = section.number("inward")
+    if inward not in (1.0, -1.0):
+        raise section.fail("inward", "must be 1 or -1")
+    return ThreadSpec(parent, _name(section, "name"), section.vector("pos", 3), int(inward),
+                      section.number("pitch", positive=True), section.number("turns", positive=True),
+                      _piece_name(section, "child", pieces), section.vector("child_face", 3),
+                      section.flag("child_along"))
+
+
+def _piece_site(section: _Section, key: str, pieces: dict[str, PieceKind]) -> tuple[str, str]:
+    """`piece.site` of a tether's end, both checked."""
+    text = section.text(key)
+    piece, _, site = text.partition(".")
+    if piece not in pieces:
+        raise section.fail(key, f"no piece named '{piece}' in [pieces] {nearest(piece, set(pieces))}")
+    if site not in pieces[piece].sites:
+        raise section.fail(key, f"no site '{site}' on the {piece} {nearest(site, set(pieces[piece].sites))}")
+    return piece, site
+
+
+def _tether(section: _Section, pieces: dict[str, PieceKind]) -> Tether:
+    source, source_site = _piece_site(section, "from", pieces)
+    target, target_site = _piece_site(section, "to", pieces)
+    return Tether(_name(section, "name"), source, source_site, target, target_site,
+                  section.number("force", positive=True), section.number("slack", positive=True))
+
+
+def load_layout(product_file: str | Path, cell_file: str | Path = CELL_FILE) -> Layout:
+    """Read and check the cell file and a product file, composed into one layout; any problem is a
+    LayoutError naming the file and the key."""
+    product_path, cell_path = Path(product_file), Path(cell_file)
+    cell = _Section(cell_path, "", _read_toml(cell_path))
+    product = _Section(product_path, "", _read_toml(product_path))
+
+    table, robot, human, cell_box = (cell.section(key) for key in ("table", "robot", "human_area", "box"))
+    pieces_section = product.section("pieces")
+    pieces = {}
+    for name in pieces_section.values:
+        _check_name(pieces_section, name, name)
+        pieces[name] = _piece(pieces_section.section(name), name)
+    if not pieces:
+        raise LayoutError(product_path, "pieces", "a product has at least one piece")
+    warehouses_section = product.section("warehouses")
+    warehouses = {}
+    for name in warehouses_section.values:
+        _check_name(warehouses_section, name, name)
+        warehouses[name] = _warehouse(warehouses_section.section(name), name, pieces)
+    if not warehouses:
+        raise LayoutError(product_path, "warehouses", "a product takes its pieces from at least one warehouse")
+    fixtures_section = product.section("fixtures", required=False)
+    fixtures = {}
+    for name in fixtures_section.values:
+        _check_name(fixtures_section, name, name)
+        if name in warehouses or name in pieces or name in ("box", CELL_FRAME):
+            raise LayoutError(product_path, f"fixtures.{name}", "a fixture's name must differ from every piece, "
+                                                                "warehouse, `box` and `cell` (its frames are named by it)")
+        fixtures[name] = _fixture(fixtures_section.section(name), name, product_path.parent)
+    box_use = product.section("box", required=False)
+    box_grid = cell_box.grid("grid")
+    row_yaws = (tuple(map(float, box_use.vector("row_yaws", box_grid[1]))) if box_use.has("row_yaws")
+                else (0.0,) * box_grid[1])
+    robot_name = robot.text("name")
+    _check_name(robot, "name", robot_name)
     layout = Layout(
-        path=path,
+        path=product_path, cell_path=cell_path,
         table=Table(table.number("top_height", positive=True), table.vector("center", 2),
                     table.vector("size", 3, positive=True), table.number("leg_radius", positive=True)),
-        robot_base=robot.vector("base", 2),
+        robot_base=robot.vector("base", 2), robot_name=robot_name,
         human_area_center=human.vector("center", 2),
         human_area_size=human.vector("size", 2, positive=True),
         human_reach_over_edge=human.number("reach_over_edge", positive=True),
-        pieces=pieces,
-        warehouses=warehouses,
-        caps_support=CapsSupport(support.vector("center", 2), support.vector("size", 3, positive=True),
-                                 support.vector("large_cap_seat", 2), support.vector("small_cap_seat", 2),
-                                 support.targets()),
-        hand_press=HandPress(press.vector("center", 2), press.vector("base_size", 3, positive=True),
-                             press.number("column_height", positive=True),
-                             press.number("lever_length", positive=True), press.number("lever_yaw"),
-                             press.number("knob_radius", positive=True),
-                             press.number("ram_travel", positive=True),
-                             press.number("pinion_radius", positive=True), press.targets()),
-        box=Box(box.vector("center", 2), box.vector("size", 3, positive=True),
-                box.number("wall", positive=True), box_grid, box.vector("pitch", 2, positive=True),
-                tuple(map(float, box.vector("row_yaws", box_grid[1]))), box.targets()),
+        pieces=pieces, warehouses=warehouses, fixtures=fixtures,
+        box=Box(cell_box.vector("center", 2), cell_box.vector("size", 3, positive=True),
+                cell_box.number("wall", positive=True), box_grid, cell_box.vector("pitch", 2, positive=True),
+                row_yaws, box_use.targets()),
+        press_fits=tuple(_press_fit(s, pieces) for s in product.tables("press_fits", required=False)),
+        threads=tuple(_thread(s, pieces) for s in product.tables("threads", required=False)),
+        tethers=tuple(_tether(s, pieces) for s in product.tables("tethers", required=False)),
     )
-    root.refuse_unknown_keys()
+    cell.refuse_unknown_keys()
+    product.refuse_unknown_keys()
     _check_sizes(layout)
     _check_footprints(layout)
-    _check_targets(layout)
+    _check_attachment_names(layout)
     return layout
 
 
@@ -509,29 +760,29 @@ def _check_sizes(layout: Layout) -> None:
     """Sizes that would give MuJoCo a geom of no or negative size."""
     table, box = layout.table, layout.box
     if table.size[2] >= table.top_height:
-        raise LayoutError(layout.path, "table.size", f"the top ({table.size[2]:g} m thick) must be thinner than "
+        raise LayoutError(layout.cell_path, "table.size", f"the top ({table.size[2]:g} m thick) must be thinner than "
                           f"top_height ({table.top_height:g} m): the legs hold it up")
     if 2 * box.wall >= min(box.size[:2]):
-        raise LayoutError(layout.path, "box.wall", f"a wall ({box.wall:g} m) must be thinner than half the box "
-                          f"({min(box.size[:2]) / 2:g} m)")
+        raise LayoutError(layout.cell_path, "box.wall", f"a wall ({box.wall:g} m) must be thinner than half the "
+                          f"box ({min(box.size[:2]) / 2:g} m)")
     slots, inside = np.array(box.grid) * box.pitch, box.size[:2] - 2 * box.wall
     if np.any(slots > inside + FOOTPRINT_TOLERANCE):
-        raise LayoutError(layout.path, "box.pitch", f"{box.grid[0]} x {box.grid[1]} slots {box.pitch[0]:g} x "
+        raise LayoutError(layout.cell_path, "box.pitch", f"{box.grid[0]} x {box.grid[1]} slots {box.pitch[0]:g} x "
                           f"{box.pitch[1]:g} m apart ({slots[0]:.3f} x {slots[1]:.3f} m) do not fit inside the "
                           f"walls ({inside[0]:.3f} x {inside[1]:.3f} m)")
 
 
 def _check_footprints(layout: Layout) -> None:
     """Everything within the table top, nothing overlapping, each piece within its pocket."""
-    table = Footprint("the table top", "table", layout.table.center, layout.table.size[:2])
+    table = Footprint("the table top", "table", layout.table.center, layout.table.size[:2], layout.cell_path)
     footprints = layout.footprints()
     for i, footprint in enumerate(footprints):
         if not footprint.within(table):
-            raise LayoutError(layout.path, footprint.key, f"{footprint.name} ({footprint}) is not within "
+            raise LayoutError(footprint.path, footprint.key, f"{footprint.name} ({footprint}) is not within "
                               f"{table.name} ({table})")
         for other in footprints[:i]:
             if footprint.overlaps(other):
-                raise LayoutError(layout.path, footprint.key, f"{footprint.name} ({footprint}) overlaps "
+                raise LayoutError(footprint.path, footprint.key, f"{footprint.name} ({footprint}) overlaps "
                                   f"{other.name} ({other})")
     for warehouse in layout.warehouses.values():
         kind = layout.pieces[warehouse.piece]
@@ -543,16 +794,25 @@ def _check_footprints(layout: Layout) -> None:
                               f"({pocket[0]:.3f} x {pocket[1]:.3f} m: the pitch less a {POCKET_WALL_THICKNESS} m wall)")
 
 
-def _check_targets(layout: Layout) -> None:
-    """A target for every arm at every element it uses (ARM_PIECES, ARM_ELEMENTS)."""
-    for arm, pieces in ARM_PIECES.items():
-        for piece in pieces:
-            if not any(w.piece == piece and any(t.arm == arm for t in w.targets)
-                       for w in layout.warehouses.values()):
-                raise LayoutError(layout.path, "warehouses", f"no warehouse of {piece} pieces has a target for "
-                                  f"the {arm} arm, which picks them (thesis table 4.2)")
-    for arm, elements in ARM_ELEMENTS.items():
-        for element in elements:
-            if not any(t.arm == arm for t in getattr(layout, element).targets):
-                raise LayoutError(layout.path, f"{element}.targets",
-                                  f"the {arm} arm works here and needs a target (thesis table 4.2)")
+def _check_attachment_names(layout: Layout) -> None:
+    """Each thread a frame of its own, each pair of pieces one attachment, each tether one name."""
+    frames = [t.frame for t in layout.threads]
+    for index, thread in enumerate(layout.threads):
+        if frames.index(thread.frame) != index:
+            raise LayoutError(layout.path, f"threads[{index}].name", f"a second thread named {thread.frame}")
+    pairs = [(f.child, f.parent) for f in layout.press_fits] + [(t.source, t.target) for t in layout.tethers]
+    for index, pair in enumerate(pairs):
+        if pair[0] == pair[1] or pairs.index(pair) != index:
+            key = f"press_fits[{index}]" if index < len(layout.press_fits) else \
+                f"tethers[{index - len(layout.press_fits)}]"
+            raise LayoutError(layout.path, key, f"{pair[0]} to {pair[1]}: a piece is joined to another piece once, "
+                                                "and never to itself")
+    names = [t.name for t in layout.tethers]
+    for index, name in enumerate(names):
+        if names.index(name) != index:
+            raise LayoutError(layout.path, f"tethers[{index}].name", f"a second tether named '{name}'")
+
+
+def default_layout() -> Layout:
+    """The default product in the cell."""
+    return load_layout(product_files().layout)

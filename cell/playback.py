@@ -15,13 +15,14 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from cell.executor import Execution, Job, execute_jobs, result_problem, sub_action_groups
+from cell.layout import BOX_SLOT
 from cell.recorder import PoseRecorder
 from cell.simulation import CellSim
 from cell.subactions import SkillBook
 
 # The piece that stands in the box and carries the rest of a finished product (its result at
 # `box.slot` names it); a product is in the box when every piece of it lies inside the box's walls.
-BOX_FRAME = "box.slot"
+BOX_FRAME = BOX_SLOT
 
 
 @dataclass(frozen=True)

@@ -1,4 +1,4 @@
-"""Reachability of the cell: inverse kinematics (mink) for every grasp and press pose of the layout.
+"""Reachability of the cell: inverse kinematics (mink) for every grasp and press pose of a product.
 
 Each target is solved for its arm from `home`, the other arm held at `home`; the result is then
 checked on the simulated cell (the full scene with its free pieces): TCP position and orientation
@@ -12,7 +12,7 @@ import mink
 import mujoco
 import numpy as np
 
-from cell.layout import ARMS, Layout, Target, load_layout
+from cell.layout import ARMS, Layout, Target
 from cell.scene import compile_scene
 
 # Pass criteria of issue 4.
@@ -89,8 +89,9 @@ class ReachResult:
                 "passed": self.passed}
 
 
-def reach_targets(layout: Layout) -> list[ReachTarget]:
-    """Every pose an arm must reach: each cell of its warehouses, the caps support, press and box."""
+def reach_targets(layout: Layout, model: mujoco.MjModel, data: mujoco.MjData) -> list[ReachTarget]:
+    """Every pose an arm must reach: each cell of its warehouses, each target of the fixtures and
+    each slot of the box; the fixtures' and the box's sites where `data` (the cell at rest) has them."""
     targets = []
 
     def add(target: Target, name: str, reference: np.ndarray, touched: str, near: str | None = None) -> None:
@@ -104,18 +105,14 @@ def reach_targets(layout: Layout) -> list[ReachTarget]:
                 if placement.warehouse == warehouse.name:
                     add(target, f"{warehouse.name}[{placement.cell}]", placement.grasp_point, placement.body,
                         f"warehouse_{warehouse.name}")
-    top = layout.table.top_height
-    support = layout.caps_support
-    for target in support.targets:
-        add(target, "caps_support", np.array([*support.center, top + support.size[2]]), "caps_support")
-    press = layout.hand_press
-    knob_top = press.knob_center(top) + np.array([0.0, 0.0, press.knob_radius])
-    for target in press.targets:
-        add(target, "hand_press", knob_top, "hand_press_lever")
-    box = layout.box
-    for target in box.targets:
-        for k, center in enumerate(box.slot_centers(), start=1):
-            add(target, f"box[{k}]", np.array([*center, top + box.size[2]]), "box")
+    for fixture in layout.fixtures.values():
+        for target in fixture.targets:
+            site = model.site(f"{fixture.name}_{target.site}").id
+            add(target, f"{fixture.name}.{target.site}", data.site_xpos[site].copy(),
+                model.body(model.site_bodyid[site]).name)
+    for target in layout.box.targets:
+        for k in range(1, layout.box.slots + 1):
+            add(target, f"box.slot[{k}]", data.site(f"box_slot_{k}").xpos.copy(), "box")
     return sorted(targets, key=lambda t: (ARMS.index(t.arm), t.name))
 
 
@@ -174,6 +171,14 @@ class ReachSolver:
         self.robot_bodies = subtree_bodies(self.sim_model, "yumi_body")
         self.configuration = mink.Configuration(self.ik_model)
         self.configuration_limit = mink.ConfigurationLimit(self.ik_model, min_distance_from_limits=LIMIT_MARGIN_RAD)
+        self.layout = layout
+
+    def targets(self) -> list[ReachTarget]:
+        """The layout's targets, the fixtures' and the box's where the cell at rest has them."""
+        data = mujoco.MjData(self.sim_model)
+        mujoco.mj_resetDataKeyframe(self.sim_model, data, self.home_key)
+        mujoco.mj_forward(self.sim_model, data)
+        return reach_targets(self.layout, self.sim_model, data)
 
     def _arm_joints(self, model: mujoco.MjModel, arm: str) -> list[int]:
         return [model.joint(name).id for name in arm_joint_names(arm)]
@@ -249,8 +254,7 @@ class ReachSolver:
                            round(float(np.degrees(min(margins))), 2), sorted(collisions))
 
 
-def check_reach(layout: Layout | None = None) -> list[ReachResult]:
-    """Solve and check every target of the layout (the default layout file when None)."""
-    layout = layout or load_layout()
+def check_reach(layout: Layout) -> list[ReachResult]:
+    """Solve and check every target of a product's layout."""
     solver = ReachSolver(layout)
-    return [solver.solve(target) for target in reach_targets(layout)]
+    return [solver.solve(target) for target in solver.targets()]

@@ -1,6 +1,9 @@
-"""The assembly cell as a MuJoCo scene, composed with MjSpec from the robot file and the layout."""
+"""The assembly cell as a MuJoCo scene, composed with MjSpec from the robot file, the cell and a
+product: the table, the product's warehouses, fixtures and pieces, the box, the attachments of
+every product (inactive until the physics switches them on) and the human's hands."""
 
 import re
+from dataclasses import dataclass
 from pathlib import Path
 
 import mujoco
@@ -10,11 +13,13 @@ from cell.layout import (
     POCKET_WALL_HEIGHT,
     POCKET_WALL_THICKNESS,
     WAREHOUSE_PLATE_THICKNESS,
+    Fixture,
     Layout,
     LayoutError,
-    Thread,
+    ThreadSpec,
     Warehouse,
-    load_layout,
+    default_layout,
+    top_bodies,
 )
 
 ROBOT_XML = Path(__file__).resolve().parents[1] / "assets" / "yumi" / "yumi.xml"
@@ -23,8 +28,6 @@ ROBOT_XML = Path(__file__).resolve().parents[1] / "assets" / "yumi" / "yumi.xml"
 CELL_CONTYPE, CELL_CONAFFINITY = 1, 7
 # Polypropylene on 3D-printed PLA and on the gripper: a dry plastic contact.
 PIECE_FRICTION = (0.6, 0.01, 0.0005)
-# Rubber on polypropylene (sliding, torsional, rolling).
-SEAT_FRICTION = (1.5, 0.05, 0.001)
 # Stiff contacts on pieces and on every cell surface a piece rests on or is pressed on: a 4 ms
 # critically damped spring reaching 0.99-0.999 impedance within 1 mm. With MuJoCo's defaults a 4 g
 # piece sank 2-3 mm under 10 N of finger force; with these, 0.5 mm (shared/facts/physics.md).
@@ -33,7 +36,7 @@ STIFF_SOLIMP = (0.99, 0.999, 0.001, 0.5, 2.0)
 # Elliptic friction cones with impratio 10 stopped a held piece creeping out of the fingers
 # (0.07 mm/s with the pyramidal default) at no measurable cost (physics.md).
 IMPRATIO = 10.0
-# Mechanisms' equalities (threads, press rack): stiff, or the coupling yields under the screwing torque.
+# Mechanisms' equalities (threads): stiff, or the coupling yields under the screwing torque.
 COUPLING_SOLREF = (0.004, 1.0)
 COUPLING_SOLIMP = (0.99, 0.999, 0.001, 0.5, 2.0)
 # Slide armature of a thread (kg): below it the coupled hinge/slide pair is too light to integrate
@@ -46,27 +49,6 @@ THREAD_TURN_FRICTION = 0.01
 THREAD_TURN_ARMATURE = 2e-5
 THREAD_SLIDE_FRICTION = 0.5  # N, along the thread
 THREAD_CARRIER_MASS = 0.001
-# Which piece presses into / onto which, per product (thesis table 4.1): (child, parent) warehouses.
-SNAP_FITS = (
-    ("filters", "large_caps"),      # Press_Filter
-    ("vortexes", "filters"),        # Press_Vortex
-    ("glasses", "feet"),            # Press_Glass
-    ("labels", "manuals"),          # Manual_ready
-    ("human_labels", "manuals"),    # Manual_ready by the human
-)
-# Which piece screws onto which piece's thread (Screw_C1, Screw_C2): (child, parent) warehouses.
-THREADED = (("small_caps", "large_caps"), ("large_caps", "glasses"))
-# Hand press: lever and ram masses (steel, assumed), return spring of the lever.
-LEVER_MASS, KNOB_MASS, RAM_MASS = 0.15, 0.03, 0.2
-# Height of the hand-off point over the caps support: room to turn the large cap over.
-HANDOVER_HEIGHT = 0.4
-LEVER_SPRING_NM_PER_RAD = 0.5
-# Polypropylene on the press's polished steel bed (0.25, assumed; PP on steel is 0.2-0.3): the glass
-# on its foot, drawn out from under the ram by a cup 125 mm above the bed, slides instead of tipping
-# (it tips where friction x height exceeds the foot's 40 mm radius). A priority, so that the bed's
-# value holds rather than the larger of the pair.
-PRESS_BED_FRICTION = (0.25, 0.005, 0.0001)
-LEVER_SPRING_PRELOAD_RAD = 1.0  # springref this far above the rest stop: 0.5 N m holds it up
 GEOM_TYPES = {
     "box": mujoco.mjtGeom.mjGEOM_BOX,
     "cylinder": mujoco.mjtGeom.mjGEOM_CYLINDER,
@@ -77,9 +59,6 @@ COLORS = {
     "table": (0.72, 0.6, 0.45, 1.0),
     "leg": (0.3, 0.3, 0.32, 1.0),
     "printed": (0.92, 0.92, 0.9, 1.0),
-    "support": (0.2, 0.55, 0.3, 1.0),
-    "metal": (0.5, 0.52, 0.55, 1.0),
-    "knob": (0.8, 0.1, 0.1, 1.0),
     "cardboard": (0.7, 0.55, 0.35, 1.0),
     "human_area": (0.3, 0.5, 0.9, 0.25),
 }
@@ -91,32 +70,20 @@ def _padded(values: object) -> list[float]:
     return size + [0.0] * (3 - len(size))
 
 
-def snap_name(cell: int, child: str, parent: str) -> str:
-    """The weld equality of a press fit: `child` warehouse's piece of product `cell` on `parent`'s."""
-    return f"snap_{cell}_{child}_{parent}"
-
-
-def screw_name(cell: int, child: str, parent: str) -> str:
-    """The weld equality that engages `child`'s piece on the thread of `parent`'s piece."""
-    return f"screw_{cell}_{child}_{parent}"
-
-
-def leash_name(cell: int) -> str:
-    """The tendon from the small cap to the leash's end of the large cap of product `cell`."""
-    return f"leash_{cell}"
-
-
 def _static_geom(body: mujoco.MjsBody, name: str, kind: str, pos: object, size: object,
-                 color: str, collides: bool = True, quat: object = (1.0, 0.0, 0.0, 0.0),
-                 mass: float | None = None) -> None:
-    geom = body.add_geom(
+                 color: str | tuple[float, ...], collides: bool = True) -> mujoco.MjsGeom:
+    """A geom of the cell (`color`: a name of COLORS, or an rgba): collision bit 1 and the stiff
+    contacts of every surface a piece rests on or is pressed on."""
+    return body.add_geom(
         name=name, type=GEOM_TYPES[kind], pos=[float(v) for v in pos], size=_padded(size),
-        quat=[float(v) for v in quat], rgba=COLORS[color],
+        rgba=COLORS[color] if isinstance(color, str) else list(color),
         contype=CELL_CONTYPE if collides else 0, conaffinity=CELL_CONAFFINITY if collides else 0,
         group=0 if collides else 1, solref=STIFF_SOLREF, solimp=STIFF_SOLIMP,
     )
-    if mass is not None:
-        geom.mass = mass
+
+
+# The cell's own bodies (and their geoms' name prefixes), from the cell file.
+CELL_ELEMENTS = ("table", "box", "human_area", "floor")
 
 
 def _add_surroundings(spec: mujoco.MjSpec) -> None:
@@ -141,7 +108,7 @@ def _add_table(spec: mujoco.MjSpec, layout: Layout) -> None:
 
 
 def _add_warehouse(spec: mujoco.MjSpec, layout: Layout, warehouse: Warehouse) -> None:
-    """A printed plate with a grid of low walls forming the 6 pockets."""
+    """A printed plate with a grid of low walls forming its pockets."""
     top = layout.table.top_height
     body = spec.worldbody.add_body(name=f"warehouse_{warehouse.name}", pos=[*warehouse.center, top])
     half = warehouse.size / 2
@@ -170,79 +137,30 @@ def _add_warehouse(spec: mujoco.MjSpec, layout: Layout, warehouse: Warehouse) ->
                       pos=[*(center - warehouse.center - footprint), plate_top])
 
 
-def _add_caps_support(spec: mujoco.MjSpec, layout: Layout) -> None:
-    support = layout.caps_support
-    body = spec.worldbody.add_body(name="caps_support", pos=[*support.center, layout.table.top_height])
-    _static_geom(body, "caps_support_block", "box", [0, 0, support.size[2] / 2], support.size / 2, "support")
-    large_r = layout.pieces["large_cap"].geoms[0].size[0]
-    small_r = layout.pieces["small_cap"].geoms[0].size[0]
-    # Low seat discs centre each cap on the block.
-    for name, seat, radius in (("large_cap_seat", support.large_cap_seat, 0.8 * large_r),
-                               ("small_cap_seat", support.small_cap_seat, 0.8 * small_r)):
-        _static_geom(body, f"caps_support_{name}", "cylinder", [*seat, support.size[2] + 0.002],
-                     [radius, 0.002], "support")
-        # Rubber-lined (a printed support would carry a rubber pad): the caps stay put while they
-        # are pressed and screwed; dry plastic (0.6) let the screwing torque turn the large cap.
-        body.geoms[-1].friction = SEAT_FRICTION
-        body.add_site(name=f"caps_support_{name}", pos=[*seat, support.size[2] + 0.004])
-    # Where an arm holds the large cap out, turned over, for the other to take it (Screw_C1).
-    body.add_site(name="caps_support_handover", pos=[*support.large_cap_seat, support.size[2] + HANDOVER_HEIGHT])
-
-
-def _add_hand_press(spec: mujoco.MjSpec, layout: Layout, movable: bool) -> None:
-    """Base, column and head (static); a lever on a hinge at the head with the knob at its end; a
-    ram on a vertical slide, geared to the lever (rack and pinion) by a joint equality."""
-    press = layout.hand_press
-    top = layout.table.top_height
-    body = spec.worldbody.add_body(name="hand_press", pos=[*press.center, top])
-    bx, by, bz = press.base_size
-    _static_geom(body, "hand_press_base", "box", [0, 0, bz / 2], press.base_size / 2, "metal")
-    body.geoms[-1].friction, body.geoms[-1].priority = PRESS_BED_FRICTION, 1
-    column = 0.02
-    column_x = bx / 2 - column
-    _static_geom(body, "hand_press_column", "box", [column_x, 0, bz + press.column_height / 2],
-                 [column, column, press.column_height / 2], "metal")
-    head_z = bz + press.column_height - 0.03
-    _static_geom(body, "hand_press_head", "box", [column_x / 2, 0, head_z], [column_x / 2 + column, 0.025, 0.03],
-                 "metal")
-    knob_z = press.knob_center(top)[2] - top
-    # In the lever's own frame the knob is at -x; the frame is turned so that it reaches out at lever_yaw.
-    knob = np.array([-press.lever_length, 0.0, 0.0])
-    lever_angle = press.ram_travel / press.pinion_radius
-    # The lever turns about its -y so that a positive angle takes the knob down.
-    lever = body.add_body(name="hand_press_lever", pos=[0, 0, knob_z],
-                          quat=_yaw_quat(np.radians(press.lever_yaw) - np.pi))
-    if movable:
-        lever.add_joint(name="hand_press_lever_hinge", type=mujoco.mjtJoint.mjJNT_HINGE, axis=[0, -1, 0],
-                        range=[0, lever_angle], stiffness=LEVER_SPRING_NM_PER_RAD,
-                        springref=-LEVER_SPRING_PRELOAD_RAD, damping=0.05, armature=0.001)
-    # A capsule turned from z onto x, from the press axis to the knob.
-    _static_geom(lever, "hand_press_lever_bar", "capsule", [knob[0] / 2, 0, 0],
-                 [0.008, abs(knob[0]) / 2], "metal", quat=[np.sqrt(0.5), 0, np.sqrt(0.5), 0], mass=LEVER_MASS)
-    _static_geom(lever, "hand_press_knob", "sphere", [knob[0], 0, 0], [press.knob_radius], "knob", mass=KNOB_MASS)
-    # Where the arm pushes (the knob's top), and where a glass on its foot stands under the ram.
-    lever.add_site(name="hand_press_knob", pos=[knob[0], 0, press.knob_radius])
-    body.add_site(name="hand_press_bed", pos=[0, 0, bz])
-    # Ram at rest: its plate 15 mm above the rim of a glass standing on a foot on the base.
-    piece_stack = layout.pieces["foot"].height + layout.pieces["glass"].height
-    ram_bottom = bz + piece_stack + press.ram_travel / 2
-    ram = body.add_body(name="hand_press_ram", pos=[0, 0, ram_bottom])
-    if movable:
-        ram.add_joint(name="hand_press_ram_slide", type=mujoco.mjtJoint.mjJNT_SLIDE, axis=[0, 0, -1],
-                      range=[0, press.ram_travel], damping=5.0)
-    rod_length = head_z - ram_bottom
-    _static_geom(ram, "hand_press_ram_rod", "cylinder", [0, 0, rod_length / 2], [0.012, rod_length / 2], "metal",
-                 mass=RAM_MASS * 0.7)
-    _static_geom(ram, "hand_press_ram_plate", "cylinder", [0, 0, 0.003], [0.04, 0.003], "metal", mass=RAM_MASS * 0.3)
-    # The lever and the ram run inside the head; a static parent does not filter its children's contacts.
-    for first, second in (("hand_press_lever", "hand_press_ram"), ("hand_press_lever", "hand_press"),
-                          ("hand_press_ram", "hand_press")):
-        spec.add_exclude(bodyname1=first, bodyname2=second)
-    if not movable:
+def _add_fixture(spec: mujoco.MjSpec, layout: Layout, fixture: Fixture, movable: bool) -> None:
+    """A fixture on the table at its centre: its primitives and sites on a body of its name, or its
+    MJCF file's top body attached with every name prefixed `<fixture>_`. Without `movable` its joints
+    and their couplings are left out (welded where they stand, as the inverse kinematics needs)."""
+    position = [*fixture.center, layout.table.top_height]
+    if fixture.mjcf is None:
+        body = spec.worldbody.add_body(name=fixture.name, pos=position)
+        for geom in fixture.geoms:
+            added = _static_geom(body, f"{fixture.name}_{geom.name}", geom.type, geom.pos, geom.size, geom.rgba)
+            if geom.friction is not None:
+                added.friction = geom.friction
+        for site, pos in fixture.sites.items():
+            body.add_site(name=f"{fixture.name}_{site}", pos=pos.tolist())
         return
-    spec.add_equality(name="hand_press_rack", type=mujoco.mjtEq.mjEQ_JOINT, name1="hand_press_ram_slide",
-                      name2="hand_press_lever_hinge", data=[0, press.pinion_radius] + [0.0] * 10,
-                      solref=COUPLING_SOLREF, solimp=COUPLING_SOLIMP)
+    child = mujoco.MjSpec.from_file(str(fixture.mjcf))
+    attached = spec.worldbody.add_frame(pos=position).attach_body(top_bodies(child)[0], f"{fixture.name}_", "")
+    if movable:
+        return
+    joints = {joint.name for joint in attached.find_all(mujoco.mjtObj.mjOBJ_JOINT)}
+    for equality in list(spec.equalities):
+        if equality.type == mujoco.mjtEq.mjEQ_JOINT and {equality.name1, equality.name2} & joints:
+            spec.delete(equality)
+    for joint in attached.find_all(mujoco.mjtObj.mjOBJ_JOINT):
+        spec.delete(joint)
 
 
 def _add_box(spec: mujoco.MjSpec, layout: Layout) -> None:
@@ -262,7 +180,6 @@ def _add_box(spec: mujoco.MjSpec, layout: Layout) -> None:
     ):
         _static_geom(body, name, "box", pos, size, "cardboard")
 
-
 def _z_onto(axis: np.ndarray) -> list[float]:
     """The quaternion that turns z onto the unit vector `axis` (about x when they are opposite)."""
     quaternion = np.zeros(4)
@@ -274,9 +191,9 @@ def _yaw_quat(yaw: float) -> list[float]:
     return [float(np.cos(yaw / 2)), 0.0, 0.0, float(np.sin(yaw / 2))]
 
 
-def _add_thread_carrier(piece: mujoco.MjsBody, name: str, thread: Thread) -> list[float]:
+def _add_thread_carrier(piece: mujoco.MjsBody, name: str, thread: ThreadSpec) -> None:
     """A light body on the thread's axis: a hinge and a slide along its z (into the piece),
-    coupled by the pitch. At the slide's end its origin is at `thread.pos`. Returns its qpos (both 0)."""
+    coupled by the pitch. At the slide's end its origin is at `thread.pos`."""
     flip = [1.0, 0.0, 0.0, 0.0] if thread.inward > 0 else [0.0, 1.0, 0.0, 0.0]
     start = thread.pos - thread.inward * thread.travel * np.array([0.0, 0.0, 1.0])
     carrier = piece.add_body(name=name, pos=start.tolist(), quat=flip)
@@ -288,18 +205,15 @@ def _add_thread_carrier(piece: mujoco.MjsBody, name: str, thread: Thread) -> lis
                       damping=THREAD_TURN_DAMPING, armature=THREAD_TURN_ARMATURE, frictionloss=THREAD_TURN_FRICTION)
     carrier.add_joint(name=f"{name}_advance", type=mujoco.mjtJoint.mjJNT_SLIDE, axis=[0, 0, 1],
                       range=[0, thread.travel], armature=THREAD_SLIDE_ARMATURE, frictionloss=THREAD_SLIDE_FRICTION)
-    return [0.0, 0.0]
 
 
-def _add_pieces(spec: mujoco.MjSpec, layout: Layout, free_pieces: bool) -> np.ndarray:
-    """One piece per warehouse cell; returns their qpos (position, unit quaternion, thread carriers)
-    when free."""
-    qpos = []
+def _add_pieces(spec: mujoco.MjSpec, layout: Layout, free_pieces: bool) -> None:
+    """One piece per warehouse cell, at rest in its pocket (the free joint's qpos0), with a carrier
+    for each of its threads when free."""
     for placement in layout.piece_placements():
         body = spec.worldbody.add_body(name=placement.body, pos=placement.pos.tolist())
         if free_pieces:
             body.add_freejoint(name=f"{placement.body}_free")
-            qpos.extend([*placement.pos, 1.0, 0.0, 0.0, 0.0])
         for index, geom in enumerate(placement.kind.geoms):
             body.add_geom(
                 name=f"{placement.body}_geom_{index}", type=GEOM_TYPES[geom.type], size=_padded(geom.size),
@@ -310,65 +224,152 @@ def _add_pieces(spec: mujoco.MjSpec, layout: Layout, free_pieces: bool) -> np.nd
         for site, pos in placement.kind.sites.items():
             normal = placement.kind.site_normals.get(site, np.array([0.0, 0.0, 1.0]))
             body.add_site(name=f"{placement.body}_{site}", pos=pos.tolist(), quat=_z_onto(normal))
-        thread = placement.kind.thread
-        if free_pieces and thread is not None:
-            qpos.extend(_add_thread_carrier(body, f"{placement.body}_{thread.name}", thread))
-    return np.array(qpos)
+        for thread in layout.threads if free_pieces else ():
+            if thread.parent == placement.kind.name:
+                _add_thread_carrier(body, thread_carrier(placement.body, thread), thread)
 
 
-def _piece_body(layout: Layout, warehouse: str, cell: int) -> str:
-    return f"{warehouse}_{cell}_{layout.warehouses[warehouse].piece}"
+def piece_bodies_of(layout: Layout, kind: str, product: int) -> list[str]:
+    """The bodies of product `product`'s pieces of a kind: one per warehouse holding it."""
+    return [f"{w.name}_{product}_{kind}" for w in layout.warehouses.values() if w.piece == kind]
 
 
-def _add_attachments(spec: mujoco.MjSpec, layout: Layout) -> None:
-    """Per product: inactive press-fit and thread welds, thread couplings, a slack leash tendon.
-    cell/assembly.py switches them on when the physics says the parts went together."""
+@dataclass(frozen=True)
+class FitWeld:
+    """The inactive weld of a press fit: `child` body snaps onto `parent` body at `site`."""
+
+    product: int
+    eq: str
+    child: str
+    parent: str
+    site: str
+    force: float
+    position_m: float
+    tilt_rad: float
+
+
+@dataclass(frozen=True)
+class ThreadWeld:
+    """The inactive weld that engages `child` on a thread's `carrier` (a body of the threaded piece),
+    its face's point `mating_point` (child frame) meeting the carrier's origin, its z along
+    (`axis_sign` +1) or against the carrier's; `coupling` ties the carrier's turn to its advance."""
+
+    product: int
+    eq: str
+    coupling: str
+    child: str
+    carrier: str
+    mating_point: np.ndarray
+    axis_sign: float
+    pitch: float
+
+
+@dataclass(frozen=True)
+class TetherTendon:
+    """The slack tendon of a tether from `source` body (at `source_site`) to `target` body."""
+
+    product: int
+    tendon: str
+    source: str
+    target: str
+    source_site: str
+    target_site: str
+    rgba: tuple[float, float, float, float]
+    force: float
+    slack: float
+
+
+@dataclass(frozen=True)
+class Attachments:
+    """Every attachment of every product of the cell, by the names the scene gives them."""
+
+    fits: tuple[FitWeld, ...]
+    threads: tuple[ThreadWeld, ...]
+    tethers: tuple[TetherTendon, ...]
+
+
+def thread_carrier(body: str, thread: ThreadSpec) -> str:
+    """The carrier body of a thread on a piece body."""
+    return f"{body}_{thread.name}"
+
+
+def scene_attachments(layout: Layout) -> Attachments:
+    """The attachments the layout declares, for each product (one per pair of its piece bodies)."""
+    fits, threads, tethers = [], [], []
+    for product in range(1, layout.max_products + 1):
+        for fit in layout.press_fits:
+            for child in piece_bodies_of(layout, fit.child, product):
+                for parent in piece_bodies_of(layout, fit.parent, product):
+                    fits.append(FitWeld(product, f"fit_{child}_{parent}", child, parent, f"{parent}_{fit.site}", fit.force,
+                                        fit.position_m, fit.tilt_rad))
+        for thread in layout.threads:
+            for parent in piece_bodies_of(layout, thread.parent, product):
+                carrier = thread_carrier(parent, thread)
+                for child in piece_bodies_of(layout, thread.child, product):
+                    threads.append(ThreadWeld(product, f"screw_{child}_{carrier}", f"{carrier}_coupling", child, carrier,
+                                              thread.child_face, 1.0 if thread.child_along else -1.0, thread.pitch))
+        for tether in layout.tethers:
+            for source in piece_bodies_of(layout, tether.source, product):
+                for target in piece_bodies_of(layout, tether.target, product):
+                    tethers.append(TetherTendon(product, f"{tether.name}_{source}_{target}", source, target,
+                                                f"{source}_{tether.source_site}", f"{target}_{tether.target_site}",
+                                                layout.pieces[tether.target].rgba, tether.force, tether.slack))
+    return Attachments(tuple(fits), tuple(threads), tuple(tethers))
+
+
+def _add_attachments(spec: mujoco.MjSpec, attachments: Attachments) -> None:
+    """Inactive press-fit and thread welds, thread couplings and slack tether tendons, product after
+    product; cell/assembly.py switches them on when the physics says the parts went together."""
     # Weld data: anchor 0, relpose (set when it switches on), torquescale 1; without it the spec's
     # default data (a joint equality's polycoef 0 1 0 ...) would make the anchor (0, 1, 0).
     weld = dict(type=mujoco.mjtEq.mjEQ_WELD, objtype=mujoco.mjtObj.mjOBJ_BODY, active=False,
                 data=[0.0] * 6 + [1.0, 0.0, 0.0, 0.0, 1.0, 0.0], solref=STIFF_SOLREF, solimp=STIFF_SOLIMP)
-    for cell in range(1, 7):
-        for child, parent in SNAP_FITS:
-            spec.add_equality(name=snap_name(cell, child, parent), name1=_piece_body(layout, child, cell),
-                              name2=_piece_body(layout, parent, cell), **weld)
-        for child, parent in THREADED:
-            parent_body = _piece_body(layout, parent, cell)
-            carrier = f"{parent_body}_{layout.pieces[layout.warehouses[parent].piece].thread.name}"
-            thread = layout.pieces[layout.warehouses[parent].piece].thread
-            spec.add_equality(name=f"{carrier}_coupling", type=mujoco.mjtEq.mjEQ_JOINT, name1=f"{carrier}_advance",
-                              name2=f"{carrier}_turn", data=[0, thread.pitch / (2 * np.pi)] + [0.0] * 10,
-                              solref=COUPLING_SOLREF, solimp=COUPLING_SOLIMP)
-            spec.add_equality(name=screw_name(cell, child, parent), name1=_piece_body(layout, child, cell),
-                              name2=carrier, **weld)
-        # Slack until the leash is pressed on: range far beyond any distance in the cell.
-        # The lower limit lies below any length: a zero-length tendon at its limit has no direction.
-        tendon = spec.add_tendon(name=leash_name(cell), limited=True, range=[-1.0, 10.0], width=0.002,
-                                 rgba=[0.1, 0.35, 0.75, 1], solref_limit=STIFF_SOLREF)
-        tendon.wrap_site(f"{_piece_body(layout, 'small_caps', cell)}_leash_seat")
-        tendon.wrap_site(f"{_piece_body(layout, 'large_caps', cell)}_leash_end")
+    coupled: set[str] = set()
+    for product in sorted({a.product for a in (*attachments.fits, *attachments.threads)}):
+        for fit in (f for f in attachments.fits if f.product == product):
+            spec.add_equality(name=fit.eq, name1=fit.child, name2=fit.parent, **weld)
+        for thread in (t for t in attachments.threads if t.product == product):
+            if thread.coupling not in coupled:  # one coupling per carrier, whatever screws onto it
+                coupled.add(thread.coupling)
+                spec.add_equality(name=thread.coupling, type=mujoco.mjtEq.mjEQ_JOINT,
+                                  name1=f"{thread.carrier}_advance", name2=f"{thread.carrier}_turn",
+                                  data=[0, thread.pitch / (2 * np.pi)] + [0.0] * 10,
+                                  solref=COUPLING_SOLREF, solimp=COUPLING_SOLIMP)
+            spec.add_equality(name=thread.eq, name1=thread.child, name2=thread.carrier, **weld)
+    for tether in attachments.tethers:
+        # Slack until pressed on: range far beyond any distance in the cell. The lower limit lies
+        # below any length: a zero-length tendon at its limit has no direction.
+        tendon = spec.add_tendon(name=tether.tendon, limited=True, range=[-1.0, 10.0], width=0.002,
+                                 rgba=list(tether.rgba), solref_limit=STIFF_SOLREF)
+        tendon.wrap_site(tether.source_site)
+        tendon.wrap_site(tether.target_site)
 
 
-HUMAN_HAND_BODY = "human_hand"
-HUMAN_GRIP_WELD = "human_grip"
+def human_hand(index: int) -> tuple[str, str]:
+    """The mocap body and the grip weld of human hand `index` (1, 2, ...)."""
+    return f"human_hand_{index}", f"human_grip_{index}"
 
 
-def _add_human_hand(spec: mujoco.MjSpec) -> None:
-    """The human's hand (cell/human.py): a mocap body, no collision, and the weld by which it holds
+def _add_human_hand(spec: mujoco.MjSpec, index: int) -> None:
+    """A human's hand (cell/human.py): a mocap body, no collision, and the weld by which it holds
     one piece at a time (its second body is retargeted to that piece; the table stands in)."""
-    hand = spec.worldbody.add_body(name=HUMAN_HAND_BODY, mocap=True, pos=[0.9, 0.0, 1.2])
-    hand.add_geom(name="human_hand_marker", type=mujoco.mjtGeom.mjGEOM_SPHERE, size=[0.025, 0, 0],
+    body, grip = human_hand(index)
+    hand = spec.worldbody.add_body(name=body, mocap=True, pos=[0.9, 0.0, 1.2])
+    hand.add_geom(name=f"{body}_marker", type=mujoco.mjtGeom.mjGEOM_SPHERE, size=[0.025, 0, 0],
                   rgba=[0.95, 0.75, 0.6, 0.6], contype=0, conaffinity=0, group=1)
-    spec.add_equality(name=HUMAN_GRIP_WELD, type=mujoco.mjtEq.mjEQ_WELD, name1=HUMAN_HAND_BODY, name2="table",
+    spec.add_equality(name=grip, type=mujoco.mjtEq.mjEQ_WELD, name1=body, name2="table",
                       objtype=mujoco.mjtObj.mjOBJ_BODY, active=False, solref=[0.005, 1.0],
                       data=[0.0] * 6 + [1.0, 0.0, 0.0, 0.0, 1.0, 0.0])
 
 
-def build_scene_spec(layout: Layout, free_pieces: bool = True) -> mujoco.MjSpec:
-    """The cell: the robot file on the table, the static elements and the pieces.
+def build_scene_spec(layout: Layout, free_pieces: bool = True, human_hands: int = 1) -> mujoco.MjSpec:
+    """The cell: the robot file on the table, the product's warehouses, fixtures and pieces, the
+    box, the attachments and `human_hands` hands (one per human of the workflow).
 
-    With free_pieces=False the pieces, the threads and the press's lever and ram are welded where
-    they stand: the same geometry with only the robot's degrees of freedom, which is what inverse
-    kinematics needs.
+    With free_pieces=False the pieces, the threads and the fixtures' joints are welded where they
+    stand: the same geometry with only the robot's degrees of freedom, which is what inverse
+    kinematics needs. The robot's keyframes give its joints; the rest starts at rest where the
+    scene puts it (MuJoCo fills a keyframe's missing qpos from qpos0).
     """
     spec = mujoco.MjSpec.from_file(str(ROBOT_XML))
     spec.modelname = "yumi_cell"
@@ -377,22 +378,19 @@ def build_scene_spec(layout: Layout, free_pieces: bool = True) -> mujoco.MjSpec:
     # Resting pieces sleep (their trees skip the solver) and wake when anything touches them:
     # about ten times the speed of the cell at rest (physics.md).
     spec.option.enableflags |= mujoco.mjtEnableBit.mjENBL_SLEEP
-    robot_keys = {key.name: np.array(key.qpos) for key in spec.keys}
     spec.body("yumi_body").pos = [*layout.robot_base, layout.table.top_height]
     _add_surroundings(spec)
     _add_table(spec, layout)
     for warehouse in layout.warehouses.values():
         _add_warehouse(spec, layout, warehouse)
-    _add_caps_support(spec, layout)
-    _add_hand_press(spec, layout, movable=free_pieces)
+    for fixture in layout.fixtures.values():
+        _add_fixture(spec, layout, fixture, movable=free_pieces)
     _add_box(spec, layout)
-    piece_qpos = _add_pieces(spec, layout, free_pieces)
+    _add_pieces(spec, layout, free_pieces)
     if free_pieces:
-        _add_attachments(spec, layout)
-        _add_human_hand(spec)
-    # qpos follows the tree: the robot's joints, the press's lever and ram (at rest), the pieces.
-    for key in spec.keys:
-        key.qpos = np.concatenate([robot_keys[key.name], [0.0, 0.0] if free_pieces else [], piece_qpos])
+        _add_attachments(spec, scene_attachments(layout))
+        for index in range(1, human_hands + 1):
+            _add_human_hand(spec, index)
     return spec
 
 
@@ -400,8 +398,8 @@ def compile_scene_spec(spec: mujoco.MjSpec, layout: Layout) -> mujoco.MjModel:
     """Compile the cell built from `layout`.
 
     load_layout refuses the sizes MuJoCo is known to reject; should MuJoCo still refuse the
-    scene, the layout is at fault (the robot file is fixed), so the error names the layout file
-    and the element MuJoCo names.
+    scene, the cell or the product is at fault (the robot file is fixed), so the error names the
+    product file (the cell file for the table's elements) and the element MuJoCo names.
     """
     try:
         return spec.compile()
@@ -414,10 +412,12 @@ def compile_scene_spec(spec: mujoco.MjSpec, layout: Layout) -> mujoco.MjModel:
         elif found and message.splitlines()[0].endswith("in geom"):
             geom = spec.geoms[int(found.group(2))]  # unnamed: say whose geom it is
             element = f"scene geom {found.group(2)} of body {geom.parent.name}"
-        raise LayoutError(layout.path, element, f"MuJoCo refuses the scene: {message.splitlines()[0]}") from None
+        # The table, the box and the human's area are the cell's; everything else the product's.
+        path = layout.cell_path if element.split()[-1].startswith(CELL_ELEMENTS) else layout.path
+        raise LayoutError(path, element, f"MuJoCo refuses the scene: {message.splitlines()[0]}") from None
 
 
 def compile_scene(layout: Layout | None = None, free_pieces: bool = True) -> mujoco.MjModel:
-    """Compile the cell of `layout` (the default layout file when None)."""
-    layout = layout or load_layout()
+    """Compile the cell of `layout` (the default product's when None)."""
+    layout = layout or default_layout()
     return compile_scene_spec(build_scene_spec(layout, free_pieces), layout)

@@ -9,14 +9,14 @@ from functools import cached_property
 import mujoco
 import numpy as np
 
-from cell.agents import AGENT_ARMS, HUMAN
+from cell.agents import CellAgents
 from cell.arm import Arm
 from cell.assembly import Assembly, AssemblyState
-from cell.layout import Layout, PiecePlacement
+from cell.layout import CELL_FRAME, Layout, PiecePlacement
 from cell.motion import ArmIK, arm_limits
 from cell.reach import COLLISION_CLEARANCE_M, COLLISION_DETECTION_M, SIDE, subtree_bodies
 from cell.recorder import PoseRecorder
-from cell.scene import build_scene_spec
+from cell.scene import build_scene_spec, scene_attachments, thread_carrier
 
 # Room a planned arm move keeps to everything it must not touch (m), and the most any check asks:
 # the clearance and detection distance the reach check of issue 4 holds its IK solutions to.
@@ -41,11 +41,12 @@ def _carry(data: mujoco.MjData, frame: int, position: np.ndarray, quaternion: np
 
 @dataclass(frozen=True)
 class CellState:
-    """Everything the simulation goes on from at one instant: the physics, the attachments, what
-    the hands hold and the arms' last references."""
+    """Everything the simulation goes on from at one instant: the physics, the attachments, the
+    collision bits the human's carry switches off, what the hands hold and the arms' last references."""
 
     data: mujoco.MjData
     assembly: AssemblyState
+    collision_bits: tuple[np.ndarray, np.ndarray]
     holding: dict[str, int | None]
     busy: dict[str, bool]
     presented: dict[str, int | None]
@@ -53,24 +54,26 @@ class CellState:
 
 
 class CellSim:
-    """One simulation of the cell: reset to `home` with every piece in its warehouse cell."""
+    """One simulation of the cell with one product (`layout`) and the sub-agents of its workflow
+    (`agents`): reset to `home` with every piece in its warehouse cell."""
 
-    def __init__(self, layout: Layout) -> None:
-        self.layout = layout
-        self.spec = build_scene_spec(layout)
+    def __init__(self, layout: Layout, agents: CellAgents) -> None:
+        self.layout, self.agents = layout, agents
+        self.spec = build_scene_spec(layout, human_hands=agents.hands)
         self.model = self.spec.compile()
         self.data = mujoco.MjData(self.model)
         self.arms = {side: Arm.of(self.model, side) for side in ("right", "left")}
         self.ik = ArmIK(build_scene_spec(layout, free_pieces=False).compile())
         self.limits = {side: arm_limits(self.model, side) for side in self.arms}
-        self.assembly = Assembly(self.model)
+        self.assembly = Assembly(self.model, scene_attachments(layout))
         self.recorder: PoseRecorder | None = None
         self._home = self.model.key("home").id
         self.robot_bodies = frozenset(subtree_bodies(self.model, "yumi_body"))
         # Obstacles of a planned arm motion: everything fixed to the world (the cell, the robot's
-        # body), the hand press's moving parts, and the robot's arms.
+        # body), the fixtures' moving parts (a press's lever), and the robot's arms.
         self._obstacle = (self.model.body_weldid == 0)
-        for body in self.robot_bodies | subtree_bodies(self.model, "hand_press"):
+        fixture_bodies = set().union(*(subtree_bodies(self.model, f.body) for f in layout.fixtures.values()))
+        for body in self.robot_bodies | fixture_bodies:
             self._obstacle[body] = True
         # Planned moves are checked on a copy of the model whose robot geoms reach MAX_CHECKED_CLEARANCE
         # further: a path is clear with room to spare for tracking errors.
@@ -92,10 +95,13 @@ class CellSim:
         self._state, self._contacts_of = 0, -1
         self._no_contacts = (np.zeros(0, dtype=int), np.zeros((0, 2), dtype=int), np.zeros((0, 2), dtype=int))
         self._contact_cache = self._no_contacts
+        # The collision bits as built (the human's carry switches a carried piece's off for a while).
+        self._collision_bits = (self.model.geom_contype.copy(), self.model.geom_conaffinity.copy())
         self.reset()
 
     def reset(self) -> None:
         self.assembly.reset()
+        self.model.geom_contype[:], self.model.geom_conaffinity[:] = self._collision_bits
         self.holding.clear()
         self.busy.clear()
         self.presented.clear()
@@ -107,12 +113,15 @@ class CellSim:
     def save(self) -> CellState:
         """The state now; `restore` goes back to it, and the simulation then goes on exactly as it
         would have from here."""
-        return CellState(copy.copy(self.data), self.assembly.save(), dict(self.holding), dict(self.busy),
-                         dict(self.presented), {side: arm.q_ref.copy() for side, arm in self.arms.items()})
+        return CellState(copy.copy(self.data), self.assembly.save(),
+                         (self.model.geom_contype.copy(), self.model.geom_conaffinity.copy()), dict(self.holding),
+                         dict(self.busy), dict(self.presented),
+                         {side: arm.q_ref.copy() for side, arm in self.arms.items()})
 
     def restore(self, state: CellState) -> None:
         mujoco.mj_copyData(self.data, self.model, state.data)
         self.assembly.restore(state.assembly)
+        self.model.geom_contype[:], self.model.geom_conaffinity[:] = state.collision_bits
         for mine, saved in ((self.holding, state.holding), (self.busy, state.busy),
                             (self.presented, state.presented)):
             mine.clear()
@@ -198,9 +207,9 @@ class CellSim:
         return float(scratch.xpos[links, 2].min())
 
     def thread_name(self, thread: str, product: int) -> str:
-        """The carrier body of a thread named `piece.thread` (e.g. `large_cap.spout`) of a product."""
-        kind, name = thread.split(".", 1)
-        return f"{self.model.body(self.piece_body(kind, product)).name}_{name}"
+        """The carrier body of a thread named `piece.thread` of a product."""
+        spec = self.layout.thread(thread)
+        return thread_carrier(self.model.body(self.piece_body(spec.parent, product)).name, spec)
 
     def at_rest(self, body: int, speed: float = 0.01) -> bool:
         """Whether a body moves slower than `speed` (m/s, and rad/s)."""
@@ -225,14 +234,14 @@ class CellSim:
         return self.layout.piece_placements()
 
     def _warehouse_for(self, kind: str, agent: str | None) -> str:
-        """The warehouse an agent takes a kind of piece from: the arm's own, or one no arm uses."""
+        """The warehouse a sub-agent takes a kind of piece from: an arm's own (one with a target for
+        it), a human's one that no arm uses (thesis §4.3: a warehouse may be doubled, one for the
+        robot and one for the human), else the first that holds the kind."""
         holders = [w for w in self.layout.warehouses.values() if w.piece == kind]
-        if not holders:
-            raise KeyError(f"no warehouse holds '{kind}'")
-        side = AGENT_ARMS.get(agent or "")
+        side = self.agents.side(agent) if agent is not None else None
         for warehouse in holders:
             arms = {t.arm for t in warehouse.targets}
-            if (side in arms) if side else (agent == HUMAN and not arms):
+            if (side in arms) if side else (agent is not None and not arms):
                 return warehouse.name
         return holders[0].name
 
@@ -242,7 +251,7 @@ class CellSim:
         return self.model.body(f"{warehouse}_{product}_{kind}").id
 
     def product_bodies(self, product: int) -> list[int]:
-        """Every piece body of one product (both label warehouses included)."""
+        """Every piece body of one product (of every warehouse, a doubled one's both)."""
         return [self.model.body(p.body).id for p in self.placements if p.cell == product]
 
     def piece_bodies(self) -> list[int]:
@@ -265,7 +274,7 @@ class CellSim:
         """The site of a named frame: `element.site` (product k's own `element_site_k` where the
         element has one per product, as the box's slots), `piece.site` or `cell.<warehouse>`."""
         owner, site = name.split(".", 1)
-        if owner == "cell":
+        if owner == CELL_FRAME:
             return self.model.site(f"warehouse_{site}_cell_{product}").id
         if owner in self.layout.pieces:
             return self.model.site(f"{self.model.body(self.piece_body(owner, product, agent)).name}_{site}").id
@@ -280,7 +289,7 @@ class CellSim:
     def frame_body(self, name: str, product: int, agent: str | None = None) -> int:
         """The body a named frame belongs to (what a press on that frame touches)."""
         owner, site = name.split(".", 1)
-        if owner == "cell":
+        if owner == CELL_FRAME:
             return self.model.body(f"warehouse_{site}").id
         if owner in self.layout.pieces:
             return self.piece_body(owner, product, agent)

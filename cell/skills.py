@@ -16,7 +16,6 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from cell.agents import AGENT_ARMS
 from cell.arm import Arm
 from cell.motion import MIN_LINE_LENGTH_M, JointLimits, MotionError, plan_joint_move, plan_tcp_line
 from cell.poses import tool_down, tool_facing, upright_on, yaw_of
@@ -125,7 +124,7 @@ class ArmSkills:
     def __init__(self, cell: "object", arm: Arm, product: int, agent: str,
                  handled: tuple[int, ...] = ()) -> None:
         self.cell, self.arm, self.product, self.agent = cell, arm, product, agent
-        # The pieces the sub-action moves: not obstacles to its planned moves (a leashed cap dangles).
+        # The pieces the sub-action moves: not obstacles to its planned moves (a tethered piece dangles).
         self.handled = handled
         # Acceleration and jerk as a fraction of the arm's limits (RAPID's AccSet), for the moves
         # that follow in this sub-action.
@@ -244,7 +243,7 @@ class ArmSkills:
         """The first contact of the arm, and of what is in its hand (unless it will have let go),
         along joint positions; None when clear."""
         held = (frozenset() if self.held is None or empty_handed
-                else self.cell.assembly.group(self.held.body, leashed=False))
+                else self.cell.assembly.group(self.held.body, tethered=False))
         return self.cell.path_collision(self.arm.side, configurations, self._carried(), clearance, held)
 
     def _carried(self) -> set[int]:
@@ -814,16 +813,18 @@ class ArmSkills:
         """Hold still until the other arm has attached a pair, taken what this arm holds, let go of
         it, held a piece out for this one, or finished its steps and gone home (the hand-offs of a
         bimanual sub-action)."""
+        side = self.cell.agents.side
+
         def done() -> bool:
             if idle is not None:
                 return not self.cell.busy.get(idle, False)
             if presented_by is not None:
-                return self.cell.presented.get(AGENT_ARMS[presented_by]) is not None
+                return self.cell.presented.get(side(presented_by)) is not None
             if held_by is not None:
-                return self.held is not None and self.cell.holding.get(AGENT_ARMS[held_by]) in \
+                return self.held is not None and self.cell.holding.get(side(held_by)) in \
                     self.cell.assembly.group(self.held.body)
             if released_by is not None:
-                return self.cell.holding.get(AGENT_ARMS[released_by]) is None
+                return self.cell.holding.get(side(released_by)) is None
             child, parent = (self.piece(name) for name in attached)
             return self.cell.assembly.is_attached(child, parent)
 

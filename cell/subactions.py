@@ -1,10 +1,11 @@
-"""Sub-actions as data (`assets/skills/*.toml`): what each one leaves in the cell, and how each arm
-does it, as a list of skill primitives run by one interpreter (`cell/skills.py`).
+"""Sub-actions as data (a product's `skills.toml`): what each one leaves in the cell, and how each
+arm does it, as a list of skill primitives run by one interpreter (`cell/skills.py`).
 
-A product is a new data file, not new code. Places are named frames of the scene (MuJoCo sites):
-`element.site` for a static element (`caps_support.small_cap_seat`), `piece.site` for a site on a
-piece of the product being built (`large_cap.cup`), and `cell.<warehouse>` for the product's own
-pocket of a warehouse (product k uses cell k, thesis §4.3).
+Places are named frames of the scene (MuJoCo sites): `<fixture>.<site>` for a fixture's site,
+`<piece>.<site>` for a site on a piece of the product being built, `cell.<warehouse>` for the
+product's own pocket of a warehouse (product k uses cell k, thesis §4.3) and `box.slot` for its
+slot of the box. `check_skills` holds a skills file against the product's layout and workflow
+before anything is simulated.
 """
 
 import math
@@ -12,9 +13,10 @@ import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from cell.agents import CellAgents
+from cell.layout import BOX_SLOT, CELL_FRAME, Layout, nearest
 from twin.errors import InputFileError
-
-DEFAULT_SKILLS = Path(__file__).resolve().parents[1] / "assets" / "skills" / "shaker.toml"
+from twin.mdp import WAIT, AssemblyMDP
 
 # Each primitive with its required and optional keys (beyond `do`).
 PRIMITIVES: dict[str, tuple[frozenset[str], frozenset[str]]] = {
@@ -31,6 +33,8 @@ PRIMITIVES: dict[str, tuple[frozenset[str], frozenset[str]]] = {
     # this hand, let go of it, held a piece out, or finished its steps.
     "wait_for": (frozenset(), frozenset({"attached", "held_by", "released_by", "idle", "presented_by"})),
 }
+# What a `wait_for` waits on: a pair of pieces attached, or another arm (held, released, idle, presented).
+WAIT_KEYS = ("attached", "held_by", "released_by", "idle", "presented_by")
 NUMERIC_KEYS = frozenset({"force", "grasp_height", "yaw", "release_height", "height", "offset", "pull",
                           "approach", "fraction", "lift", "settle_above", "frame_yaw"})
 POSITIVE_KEYS = frozenset({"force", "fraction", "lift", "approach"})
@@ -38,6 +42,11 @@ RESULT_KEYS = frozenset({"piece", "at", "height", "attached_to", "screwed_on", "
                          "tilt_deg"})
 DEFAULT_POSITION_TOLERANCE_MM = 3.0
 DEFAULT_TILT_TOLERANCE_DEG = 5.0
+# How `press` touches what it presses: with the closed fingertips or the suction cup's face.
+PRESS_TOOLS = ("fingers", "vacuum")
+# The keys of each primitive that name a piece, a frame (a site of the scene) or a pair of pieces.
+PIECE_KEYS = ("piece", "by")
+FRAME_KEYS = ("at", "from")
 
 
 class SkillsError(InputFileError):
@@ -151,6 +160,17 @@ def _step(path: Path, element: str, raw: object) -> Step:
     if primitive == "acc_set" and args["fraction"] > 1:
         raise SkillsError(path, f"'fraction' is at most 1 (the arm's limits), got {args['fraction']}",
                           f"{element} {primitive}")
+    if primitive == "press" and args.get("tool", "fingers") not in PRESS_TOOLS:
+        raise SkillsError(path, f"'tool' is one of {', '.join(PRESS_TOOLS)}, got {args['tool']!r}",
+                          f"{element} {primitive}")
+    for key in ("piece", "by", "at", "from", "thread", *WAIT_KEYS[1:]):
+        if key in args and not isinstance(args[key], str):
+            raise SkillsError(path, f"'{key}' must be a name, got {args[key]!r}", f"{element} {primitive}")
+    for key in ("attaches", "attached"):
+        if key in args and (not isinstance(args[key], list) or len(args[key]) != 2
+                            or not all(isinstance(v, str) for v in args[key])):
+            raise SkillsError(path, f"'{key}' must be two piece names [child, parent], got {args[key]!r}",
+                              f"{element} {primitive}")
     return Step(primitive, args)
 
 
@@ -167,12 +187,19 @@ def _result(path: Path, element: str, raw: object) -> PieceResult:
     flipped = raw.get("flipped", False)
     if not isinstance(flipped, bool):
         raise SkillsError(path, f"'flipped' must be true or false, got {flipped!r}", element)
+    for key in ("piece", "at", "attached_to", "screwed_on"):
+        if key in raw and not isinstance(raw[key], str):
+            raise SkillsError(path, f"'{key}' must be a name, got {raw[key]!r}", element)
+    for key, value in (("position_mm", position), ("tilt_deg", tilt)):
+        if value is not None and value <= 0:
+            raise SkillsError(path, f"'{key}' must be positive, got {value:g}", element)
     return PieceResult(str(raw["piece"]), raw.get("at"), height, yaw, raw.get("attached_to"),
                        raw.get("screwed_on"), position, tilt, flipped)
 
 
-def load_skills(path: str | Path = DEFAULT_SKILLS, arms: tuple[str, ...] = ("YuMiR", "YuMiL")) -> SkillBook:
-    """Read a skills file; every problem is one SkillsError naming the file and the sub-action."""
+def load_skills(path: str | Path, arms: tuple[str, ...]) -> SkillBook:
+    """Read a skills file whose arms are the sub-agents `arms`; every problem is one SkillsError
+    naming the file and the sub-action."""
     path = Path(path)
     try:
         raw = tomllib.loads(path.read_text(encoding="utf-8"))
@@ -207,10 +234,126 @@ def load_skills(path: str | Path = DEFAULT_SKILLS, arms: tuple[str, ...] = ("YuM
         sub_actions[name] = SubAction(name, results, by_arm)
     if not sub_actions:
         raise SkillsError(path, "no sub-actions in the file")
-    return SkillBook(
-        source=path, sub_actions=sub_actions,
-        position_tolerance_mm=_number(path, "[checks]", "position_mm",
-                                      checks.get("position_mm", DEFAULT_POSITION_TOLERANCE_MM)),
-        tilt_tolerance_deg=_number(path, "[checks]", "tilt_deg",
-                                   checks.get("tilt_deg", DEFAULT_TILT_TOLERANCE_DEG)),
-    )
+    tolerances = {key: _number(path, "[checks]", key, checks.get(key, default))
+                  for key, default in (("position_mm", DEFAULT_POSITION_TOLERANCE_MM),
+                                       ("tilt_deg", DEFAULT_TILT_TOLERANCE_DEG))}
+    for key, value in tolerances.items():
+        if value <= 0:
+            raise SkillsError(path, f"'{key}' must be positive, got {value:g}", "[checks]")
+    return SkillBook(source=path, sub_actions=sub_actions, position_tolerance_mm=tolerances["position_mm"],
+                     tilt_tolerance_deg=tolerances["tilt_deg"])
+
+
+def _refuse(book: SkillBook, element: str, message: str) -> None:
+    raise SkillsError(book.source, message, element)
+
+
+def workflow_pairs(mdp: AssemblyMDP) -> set[tuple[str, str]]:
+    """Every (sub-action, sub-agent) that some action of the workflow's MDP assigns."""
+    return {(mdp.sub_actions[index], agent) for row in mdp.action_table
+            for agent, index in zip(mdp.sub_agents, row) if index}
+
+
+def check_skills(book: SkillBook, layout: Layout, mdp: AssemblyMDP, agents: CellAgents) -> None:
+    """Hold a skills file against the product before anything is simulated: every sub-action of the
+    workflow has its result and, for each arm a panel selects, that arm's steps; every sub-action
+    and arm of the file is one the workflow has; every piece, frame, attachment, thread and
+    sub-agent the file names exists (a mistyped one with the nearest names). One SkillsError,
+    naming the file and the key, for the first mistake."""
+    pairs = workflow_pairs(mdp)
+    names = [name for name in mdp.sub_actions if name != WAIT]
+    for name in names:
+        if name not in book.sub_actions:
+            _refuse(book, f"[{name}]", f"the workflow {mdp.source} has this sub-action and the skills file has no "
+                                       "table for it (its `result`, and the steps of each arm its panels select)")
+        for agent in sorted(a for s, a in pairs if s == name and a in agents.arms):
+            if agent not in book.sub_actions[name].arms:
+                _refuse(book, f"[{name}.{agent}]", f"a panel of the workflow {mdp.source} selects {agent} for {name}, "
+                                                   "and the skills file has no steps for it")
+    for name, sub_action in book.sub_actions.items():
+        if name not in names:
+            _refuse(book, f"[{name}]", f"the workflow {mdp.source} has no panel {name} {nearest(name, set(names))}")
+        for agent in sub_action.arms:
+            if (name, agent) not in pairs:
+                _refuse(book, f"[{name}.{agent}]", f"no panel of {name} in the workflow {mdp.source} selects {agent}")
+        for index, result in enumerate(sub_action.results):
+            _check_result(book, layout, f"[{name}] result[{index}]", result)
+        for agent, steps in sub_action.arms.items():
+            for number, step in enumerate(steps, start=1):
+                _check_step(book, layout, mdp, agents, f"[{name}.{agent}] step {number} {step.primitive}", agent, step)
+
+
+def _check_piece(book: SkillBook, layout: Layout, element: str, key: str, piece: str) -> None:
+    if piece not in layout.pieces:
+        _refuse(book, element, f"'{key}': no piece named '{piece}' in {layout.path} {nearest(piece, set(layout.pieces))}")
+
+
+def _check_frame(book: SkillBook, layout: Layout, element: str, key: str, frame: str) -> None:
+    frames = layout.frames()
+    if frame not in frames:
+        _refuse(book, element, f"'{key}': no frame '{frame}' in the cell or {layout.path} {nearest(frame, frames)}")
+
+
+def _check_join(book: SkillBook, layout: Layout, element: str, key: str, child: str, parent: str) -> None:
+    _check_piece(book, layout, element, key, child)
+    _check_piece(book, layout, element, key, parent)
+    if not layout.joins(child, parent):
+        _refuse(book, element, f"'{key}': {layout.path} declares no press fit or tether of {child} to {parent}")
+
+
+def _check_thread(book: SkillBook, layout: Layout, element: str, key: str, frame: str, piece: str) -> None:
+    thread = layout.thread(frame)
+    if thread is None:
+        _refuse(book, element, f"'{key}': no thread '{frame}' in {layout.path} "
+                               f"{nearest(frame, {t.frame for t in layout.threads})}")
+    if thread.child != piece:
+        _refuse(book, element, f"'{key}': the thread {frame} takes the {thread.child} ({layout.path}), not the {piece}")
+
+
+def _check_result(book: SkillBook, layout: Layout, element: str, result: PieceResult) -> None:
+    _check_piece(book, layout, element, "piece", result.piece)
+    if result.at is not None:
+        _check_frame(book, layout, element, "at", result.at)
+    if result.attached_to is not None:
+        _check_join(book, layout, element, "attached_to", result.piece, result.attached_to)
+    if result.screwed_on is not None:
+        _check_thread(book, layout, element, "screwed_on", result.screwed_on, result.piece)
+
+
+def _check_step(book: SkillBook, layout: Layout, mdp: AssemblyMDP, agents: CellAgents, element: str, agent: str,
+                step: Step) -> None:
+    args, side = step.args, agents.arms[agent]
+    for key in PIECE_KEYS:
+        if key in args:
+            _check_piece(book, layout, element, key, args[key])
+    for key in FRAME_KEYS:
+        if key in args:
+            _check_frame(book, layout, element, key, args[key])
+    for key in ("attaches", "attached"):
+        if key in args:
+            _check_join(book, layout, element, key, *args[key])
+    if "thread" in args:
+        _check_thread(book, layout, element, "thread", args["thread"], args["piece"])
+    for key in WAIT_KEYS[1:]:
+        if key in args and args[key] not in (agents.arms if key != "idle" else mdp.sub_agents):
+            known = set(agents.arms if key != "idle" else mdp.sub_agents)
+            _refuse(book, element, f"'{key}': '{args[key]}' is not {'an arm' if key != 'idle' else 'a sub-agent'} "
+                                   f"of the workflow {mdp.source} {nearest(args[key], known)}")
+    # The arm must be able to reach where it works: a target for it there, which `reach` checks.
+    owner, _, place = args.get("from", "").partition(".")
+    if owner == CELL_FRAME:
+        warehouse = layout.warehouses[place]
+        if args["piece"] != warehouse.piece:
+            _refuse(book, element, f"'from': {args['from']} holds {warehouse.piece} pieces, not the {args['piece']}")
+        if not any(target.arm == side for target in warehouse.targets):
+            _refuse(book, element, f"the {side} arm picks from {args['from']}, and {layout.path} "
+                                   f"warehouses.{place}.targets has no target for it")
+    at = args.get("at", "")
+    owner = at.partition(".")[0]
+    elements = {**{name: fixture.targets for name, fixture in layout.fixtures.items()},
+                BOX_SLOT.partition(".")[0]: layout.box.targets}
+    if step.primitive in ("place", "press", "present") and owner in elements:
+        if not any(target.arm == side for target in elements[owner]):
+            where = f"fixtures.{owner}" if owner in layout.fixtures else "box"
+            _refuse(book, element, f"the {side} arm works at {at}, and {layout.path} {where}.targets has no target "
+                                   "for it")

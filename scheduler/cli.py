@@ -9,6 +9,7 @@ from contextlib import nullcontext
 
 from twin.errors import YumiCellError
 from twin.parallel import on_ray
+from twin.products import fill_product_defaults
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -42,6 +43,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     previous = signal.signal(signal.SIGTERM, _raise_terminated)
     try:
+        fill_product_defaults(args)
         # Sweeps go to a Ray cluster with --ray (train, adapt, calibrate), to local processes otherwise.
         with on_ray(args.ray or None) if getattr(args, "ray", None) is not None else nullcontext():
             return int(args.func(args) or 0)

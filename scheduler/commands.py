@@ -156,7 +156,8 @@ def _variance(text: str) -> float:
 
 def add_model_arguments(parser: argparse.ArgumentParser) -> None:
     add_workflow_arguments(parser)
-    parser.add_argument("--durations", required=True, metavar="TOML", help="sub-action durations")
+    parser.add_argument("--durations", metavar="TOML",
+                        help="sub-action durations (default: the product's calibrated.toml)")
     parser.add_argument("--human-var", type=_variance, metavar="V",
                         help="variance (s²) of every human sub-action (thesis: low 0.25, high 1.0)")
     parser.add_argument("--json", action="store_true", help="print one JSON object")

@@ -15,12 +15,13 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from scheduler.commands import add_dispatch_arguments, add_model_arguments, load_model
+from cell.commands import add_product_arguments, load_product_of
+from scheduler.commands import add_dispatch_arguments, add_model_arguments
 from scheduler.policy_iteration import reference_optimum
 from scheduler.schedule import expected_cycle_time, format_event_schedule, format_schedule
 from twin.atomic import atomic_outputs, validate_output
 from twin.commands import add_seed_argument
-from twin.durations import RewardModel, human_agents, truncated_normal
+from twin.durations import RewardModel, human_agents, read_durations, reward_model, truncated_normal
 from twin.errors import YumiCellError
 from twin.events import EventSchedule, EventTwin
 from twin.json_output import json_text
@@ -29,9 +30,6 @@ from twin.mdp import WAIT, AssemblyMDP
 if TYPE_CHECKING:
     from cell.playback import PlannedJob
 
-# Product k takes its pieces from warehouse cell k; the warehouses hold six (thesis §4.3), and a
-# seventh product is refused rather than refilled: refilling is not a sub-action of the workflow.
-MAX_PRODUCTS = 6
 PLAYBACK_APPLICATION_ID = "yumi_cell_playback"
 
 
@@ -47,11 +45,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     add_dispatch_arguments(play)
     play.add_argument("--schedule", type=Path, metavar="FILE", help="the JSON that `plan --json` wrote")
     play.add_argument("--products", type=int, default=1, metavar="N",
-                      help=f"products to assemble, 1 to {MAX_PRODUCTS} (product k from warehouse cells k; default 1)")
+                      help="products to assemble, from 1 to as many as the product's warehouses hold a cell for "
+                           "and the box a slot (product k from warehouse cells k; default 1)")
     add_seed_argument(play, "the human's drawn durations")
-    play.add_argument("--layout", type=Path, default=None, help="cell layout file (default: assets/cell/layout.toml)")
-    play.add_argument("--skills", type=Path, default=None,
-                      help="sub-actions as data (default: assets/skills/shaker.toml)")
+    add_product_arguments(play, skills=True, product=False)
     play.add_argument("--rrd", required=True, metavar="FILE", help="write the recording here")
     play.set_defaults(func=_play)
 
@@ -162,11 +159,16 @@ def planned_events(mdp: AssemblyMDP, rewards: RewardModel, schedule: EventSchedu
 
 def _play(args: argparse.Namespace) -> int:
     """Exit 0 when every product was completed and is in the box, 1 otherwise."""
-    if not 1 <= args.products <= MAX_PRODUCTS:
-        raise YumiCellError(f"--products: the warehouses hold {MAX_PRODUCTS} products (product k from cell k, "
-                            f"thesis §4.3), got {args.products}")
-    mdp, rewards = load_model(args)
-    inputs = [p for p in (args.workflow, args.durations, args.schedule, args.layout, args.skills) if p is not None]
+    # Every file of the product read and checked before planning, and planning before any physics.
+    product = load_product_of(args)
+    most = product.layout.max_products
+    if not 1 <= args.products <= most:
+        raise YumiCellError(f"--products: the {product.files.name}'s warehouses and the box hold {most} products "
+                            f"(product k from cell k; refilling is not a sub-action of the workflow), got "
+                            f"{args.products}")
+    mdp = product.mdp
+    rewards = reward_model(mdp, read_durations(args.durations), args.human_var)
+    inputs = [*product.inputs, Path(args.durations), *([args.schedule] if args.schedule is not None else [])]
     if args.dispatch == "event":
         twin = EventTwin(mdp, rewards)
         schedule = (read_event_schedule(args.schedule, twin) if args.schedule is not None
@@ -184,15 +186,13 @@ def _play(args: argparse.Namespace) -> int:
         print(f"\nplanned cycle time {planned_cycle:.2f} s ({args.dispatch} dispatch); "
               f"playing {args.products} product(s) in the cell")
 
-    from cell.layout import DEFAULT_LAYOUT, load_layout
     from cell.playback import play
     from cell.recorder import PoseRecorder
     from cell.simulation import CellSim
-    from cell.subactions import DEFAULT_SKILLS, load_skills
     from twin.rrd import write_recording
 
-    book = load_skills(args.skills or DEFAULT_SKILLS)
-    cell = CellSim(load_layout(args.layout or DEFAULT_LAYOUT))
+    book = product.skills
+    cell = CellSim(product.layout, product.agents)
     started = time.perf_counter()
     with atomic_outputs([args.rrd], inputs) as (output,):
         played = write_recording(output, PLAYBACK_APPLICATION_ID, lambda recording: play(

@@ -1,9 +1,9 @@
-"""Benchmark of a whole duration calibration: every robot run of the skills file in the given warehouse
-cells, over worker processes, with simulated time, wall time and their ratio (the issue's target: a
-calibration simulates at least 20 times faster than real time), and the per-row table.
+"""Benchmark of a whole duration calibration: every robot run of a product's skills file in the given
+warehouse cells, over worker processes, with simulated time, wall time and their ratio (the issue's
+target: a calibration simulates at least 20 times faster than real time), and the per-row table.
 
-    PYTHONPATH=. python3 scripts/bench_calibration.py                 # cells 1-6, 1 run each, 2 jobs
-    PYTHONPATH=. python3 scripts/bench_calibration.py --cells 1 --jobs 1 --runs-per-cell 2
+    PYTHONPATH=. python3 scripts/bench_calibration.py                 # the shaker, every cell, 2 jobs
+    PYTHONPATH=. python3 scripts/bench_calibration.py --cells 1 --jobs 1 --runs-per-cell 2 --product NAME
     PYTHONPATH=. python3 scripts/bench_calibration.py --breakdown     # one process: where the time goes
 
 Progress is printed by `run_calibration` on stderr.
@@ -17,21 +17,17 @@ from collections.abc import Callable
 import mink
 import mujoco
 
-from cell.calibration import (DEFAULT_WORKFLOW, RunResult, calibration_tasks, run_calibration, summarise,
-                              thesis_means)
+from cell.calibration import RunResult, calibration_tasks, reference_means, run_calibration, summarise
 from cell.commands import _cell_list
-from cell.layout import DEFAULT_LAYOUT, load_layout
-from cell.subactions import DEFAULT_SKILLS, load_skills
-from twin.mdp import compile_workflow
+from cell.product import Product, load_product
 
 TARGET_RATIO = 20.0
 
 
-def bench(cells: list[int], runs_per_cell: int, jobs: int) -> tuple[list[RunResult], float]:
+def bench(product: Product, cells: list[int], runs_per_cell: int, jobs: int) -> tuple[list[RunResult], float]:
     """Run the calibration; the results and the wall time (s)."""
-    book = load_skills(DEFAULT_SKILLS)
-    tasks = calibration_tasks(compile_workflow(DEFAULT_WORKFLOW), book, cells, runs_per_cell, (0.0, 0.0), 0)
-    return run_calibration(load_layout(DEFAULT_LAYOUT), book, tasks, jobs)
+    tasks = calibration_tasks(product.mdp, product.skills.robot_runs(), cells, runs_per_cell, (0.0, 0.0), 0)
+    return run_calibration(product.layout, product.agents, product.skills, tasks, jobs)
 
 
 def _timed(function: Callable, spent: dict[str, float], key: str) -> Callable:
@@ -44,7 +40,7 @@ def _timed(function: Callable, spent: dict[str, float], key: str) -> Callable:
     return timed
 
 
-def breakdown(cells: list[int], runs_per_cell: int) -> None:
+def breakdown(product: Product, cells: list[int], runs_per_cell: int) -> None:
     """One process: its wall time split into MuJoCo's steps (the timed parts, the setup and the
     settling), mink's IK (the skills' planning) and the rest (control at the physics rate, the
     checks, the press fits and threads, the human), beside the most that a 20x calibration on the
@@ -53,7 +49,7 @@ def breakdown(cells: list[int], runs_per_cell: int) -> None:
     # Wrapped where the cell calls them: `mujoco.mj_step` and `mink.solve_ik` are looked up per call.
     mujoco.mj_step = _timed(mujoco.mj_step, spent, "physics")
     mink.solve_ik = _timed(mink.solve_ik, spent, "ik")
-    results, wall_time = bench(cells, runs_per_cell, 1)
+    results, wall_time = bench(product, cells, runs_per_cell, 1)
     sim_time = sum(r.sim_time for r in results)
     rest = wall_time - spent["physics"] - spent["ik"]
     cpus = os.cpu_count() or 1
@@ -69,21 +65,24 @@ def breakdown(cells: list[int], runs_per_cell: int) -> None:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--cells", type=_cell_list, default=list(range(1, 7)), metavar="LIST")
+    parser.add_argument("--product", default=None, metavar="NAME|DIR", help="the product (default: the shaker)")
+    parser.add_argument("--cells", type=_cell_list, default=None, metavar="LIST", help="default: every cell")
     parser.add_argument("--runs-per-cell", type=int, default=1, metavar="N")
     parser.add_argument("--jobs", type=int, default=2)
     parser.add_argument("--breakdown", action="store_true",
                         help="one process, with its wall time split into physics, IK and the rest")
     args = parser.parse_args()
+    product = load_product(args.product)
+    args.cells = args.cells or list(range(1, product.layout.max_products + 1))
     if args.breakdown:
-        breakdown(args.cells, args.runs_per_cell)
+        breakdown(product, args.cells, args.runs_per_cell)
         return
-    results, wall_time = bench(args.cells, args.runs_per_cell, args.jobs)
+    results, wall_time = bench(product, args.cells, args.runs_per_cell, args.jobs)
     # Only the timed executions count: the untimed human setup and settling are extra work.
     sim_time = sum(r.sim_time for r in results)
-    thesis = thesis_means()
+    thesis = reference_means(product.reference)
     print(f"{'sub-action':<20}{'agent':<7}{'runs':>5}{'ok':>4}{'mean s':>9}{'min s':>8}{'max s':>8}"
-          f"{'thesis s':>10}{'ratio':>7}")
+          f"{'reference s':>12}{'ratio':>7}")
     for row in summarise(results):
         reference = thesis.get((row.sub_action, row.agent))
         if row.durations:
@@ -92,7 +91,7 @@ def main() -> None:
         else:
             numbers, ratio = f"{'-':>9}{'-':>8}{'-':>8}", f"{'-':>7}"
         print(f"{row.sub_action:<20}{row.agent:<7}{row.runs:>5}{len(row.durations):>4}{numbers}"
-              f"{reference if reference is not None else '-':>10}{ratio}")
+              f"{reference if reference is not None else '-':>12}{ratio}")
         for failure in row.failures:
             print(f"    cell {failure['cell']} run {failure['run'] + 1}: {failure['cause']}: {failure['detail']}")
     ratio = sim_time / wall_time

@@ -60,7 +60,7 @@ def main() -> None:
     rows = []
     with tempfile.TemporaryDirectory() as tmp:
         for name, shape, options, repeats, target in cases:
-            path = ROOT / "assets/workflows/shaker.drawio"
+            path = ROOT / "assets/products/shaker/workflow.drawio"
             if shape is not None:
                 path = Path(tmp) / "generated.drawio"
                 path.write_text(drawio_file(shape.spec(), **options))

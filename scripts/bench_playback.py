@@ -29,8 +29,8 @@ def play(dispatch: str, products: int) -> tuple[int, dict, float]:
         recording = Path(folder) / "playback.rrd"
         printed = io.StringIO()
         with contextlib.redirect_stdout(printed):
-            code = yumi_cell(["play", str(ASSETS / "workflows" / "shaker.drawio"), "--durations",
-                              str(ASSETS / "durations" / "calibrated.toml"), "--products", str(products),
+            code = yumi_cell(["play", str(ASSETS / "products" / "shaker" / "workflow.drawio"), "--durations",
+                              str(ASSETS / "products" / "shaker" / "calibrated.toml"), "--products", str(products),
                               "--dispatch", dispatch, "--rrd", str(recording), "--json"])
         size_mb = recording.stat().st_size / 1e6 if recording.exists() else 0.0
     return code, json.loads(printed.getvalue()), size_mb

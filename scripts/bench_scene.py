@@ -1,16 +1,16 @@
 """Simulation speed of the full cell holding still at `home`: steps per second and real-time factor.
 
-Run: PYTHONPATH=. python scripts/bench_scene.py [--sim-seconds 10] [--layout FILE]
+Run: PYTHONPATH=. python scripts/bench_scene.py [--sim-seconds 10] [--product NAME|DIR]
 """
 
 import argparse
 import time
-from pathlib import Path
 
 import mujoco
 
-from cell.layout import DEFAULT_LAYOUT, load_layout
+from cell.layout import load_layout
 from cell.scene import compile_scene
+from twin.products import product_files
 
 # Let the pieces settle before timing, so the timed steps are the steady resting state.
 WARMUP_SECONDS = 0.5
@@ -19,10 +19,10 @@ WARMUP_SECONDS = 0.5
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--sim-seconds", type=float, default=10.0, help="simulated time to step (default 10)")
-    parser.add_argument("--layout", type=Path, default=DEFAULT_LAYOUT)
+    parser.add_argument("--product", default=None, metavar="NAME|DIR", help="the product (default: the shaker)")
     args = parser.parse_args()
 
-    model = compile_scene(load_layout(args.layout))
+    model = compile_scene(load_layout(product_files(args.product).layout))
     data = mujoco.MjData(model)
     mujoco.mj_resetDataKeyframe(model, data, model.key("home").id)
     mujoco.mj_step(model, data, nstep=round(WARMUP_SECONDS / model.opt.timestep))

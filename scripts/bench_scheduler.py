@@ -31,8 +31,8 @@ from twin.durations import Duration, DurationTable, read_durations, reward_model
 from twin.events import EventTwin  # noqa: E402
 from twin.mdp import compile_workflow  # noqa: E402
 
-SHAKER = ROOT / "assets/workflows/shaker.drawio"
-DURATIONS = ROOT / "assets/durations/thesis.toml"
+SHAKER = ROOT / "assets/products/shaker/workflow.drawio"
+DURATIONS = ROOT / "assets/products/shaker/reference.toml"
 LEARNERS = {  # the thesis' best settings (§5.2.2), each at the variance it is recommended for
     "Q-learning B-C, averaged reward, high variance": (
         TrainingConfig("q-learning", DEFAULT_EPISODES["q-learning"], "B-C", averaged_reward=True), 1.0),

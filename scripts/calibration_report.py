@@ -18,22 +18,24 @@ import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from cell.calibration import (DEFAULT_HUMAN, DEFAULT_WORKFLOW, THESIS_DURATIONS, CalibrationRow,
-                              calibration_tasks, durations_toml, run_calibration, summarise, thesis_means)
+from cell.calibration import (CalibrationRow, calibration_tasks, durations_toml, reference_means, run_calibration,
+                              summarise)
 from cell.commands import _cell_list
-from cell.layout import DEFAULT_LAYOUT, load_layout
-from cell.subactions import DEFAULT_SKILLS, load_skills
+from cell.product import load_product
 from scheduler.policy_iteration import reference_optimum
 from scheduler.schedule import expected_cycle_time, schedule_steps
 from twin.atomic import write_text_atomic
 from twin.durations import DurationTable, read_durations, reward_model
-from twin.mdp import AssemblyMDP, compile_workflow
+from twin.mdp import AssemblyMDP
 
 REPORT = Path(__file__).resolve().parents[1] / "docs" / "calibration.md"
+# The shaker: thesis table 5.1 is its reference table.
+SHAKER = load_product()
+THESIS_DURATIONS = SHAKER.reference
 # Ratios (simulated / thesis) outside this band are explained below the table.
 CLOSE_ENOUGH = (0.75, 1.33)
 # What makes our execution of each sub-action longer or shorter than RobotStudio's, from its steps in
-# assets/skills/shaker.toml and the primitives of cell/skills.py.
+# assets/products/shaker/skills.toml and the primitives of cell/skills.py.
 EXPLANATIONS = {
     "Place_C1": "ours opens the fingers at the Smart Gripper's 25 mm/s, closes them at that speed until both "
                 "touch the cap, squeezes and holds 0.1 s, lifts 12 cm to check the grasp, waits for the cap to "
@@ -107,7 +109,7 @@ def calibrated_table(rows: list[ReportRow]) -> tuple[DurationTable, list[tuple[s
             # From a JSON file: two durations with the file's mean and variance stand for the runs.
             spread = (row.var / 2) ** 0.5
             calibration_row.durations = [row.mean - spread, row.mean + spread]
-    text = durations_toml(calibration_rows, read_durations(DEFAULT_HUMAN), "calibration report")
+    text = durations_toml(calibration_rows, read_durations(SHAKER.human), "calibration report")
     with tempfile.TemporaryDirectory() as scratch:
         path = Path(scratch) / "calibrated.toml"
         path.write_text(text, encoding="utf-8")
@@ -149,7 +151,7 @@ def schedule_section(mdp: AssemblyMDP, table: DurationTable) -> list[str]:
 
 
 def report(rows: list[ReportRow], facts: str, command: str) -> str:
-    thesis = thesis_means()
+    thesis = reference_means(THESIS_DURATIONS)
     lines = ["# Duration calibration", "",
              "The robot sub-actions of the shaker executed in physics (`yumi-cell calibrate`), against thesis "
              "table 5.1 (RobotStudio). Written by `scripts/calibration_report.py`:", "",
@@ -174,7 +176,7 @@ def report(rows: list[ReportRow], facts: str, command: str) -> str:
                              f"{failure['cause']}" + (f" ({failure['detail']})" if failure.get("detail") else ""))
     lines += ["", f"## Large differences (ratio outside {CLOSE_ENOUGH[0]}–{CLOSE_ENOUGH[1]}) and failures", "",
               *(explained or ["None."])]
-    mdp = compile_workflow(DEFAULT_WORKFLOW)
+    mdp = SHAKER.mdp
     table, missing = calibrated_table(rows)
     lines += ["", "## Schedule", "",
               "Policy iteration's optimum with the calibrated table (left) beside thesis table 5.9 (right).", ""]
@@ -188,7 +190,8 @@ def report(rows: list[ReportRow], facts: str, command: str) -> str:
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--json", type=Path, metavar="FILE", help="read `yumi-cell calibrate --json` output")
-    parser.add_argument("--cells", type=_cell_list, default=list(range(1, 7)), metavar="LIST")
+    parser.add_argument("--cells", type=_cell_list, default=list(range(1, SHAKER.layout.max_products + 1)),
+                        metavar="LIST")
     parser.add_argument("--runs-per-cell", type=int, default=1, metavar="N")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--jobs", type=int, default=2)
@@ -200,13 +203,13 @@ def main(argv: list[str] | None = None) -> int:
         facts = (f"Rows read from `{args.json}` (written by `yumi-cell calibrate --json`; its cells, runs and "
                  f"seed are those of that command). Per-run durations are not in that file: no spread.")
     else:
-        book = load_skills(DEFAULT_SKILLS)
-        tasks = calibration_tasks(compile_workflow(DEFAULT_WORKFLOW), book, args.cells, args.runs_per_cell,
+        tasks = calibration_tasks(SHAKER.mdp, SHAKER.skills.robot_runs(), args.cells, args.runs_per_cell,
                                   (0.0, 0.0), args.seed)
-        results, _ = run_calibration(load_layout(DEFAULT_LAYOUT), book, tasks, args.jobs)
+        results, _ = run_calibration(SHAKER.layout, SHAKER.agents, SHAKER.skills, tasks, args.jobs)
         rows = rows_from_calibration(summarise(results))
         facts = (f"Cells {','.join(map(str, args.cells))}, {args.runs_per_cell} run(s) per cell, no perturbation, "
-                 f"seed {args.seed}; skills `assets/skills/shaker.toml`, layout `assets/cell/layout.toml`.")
+                 f"seed {args.seed}; the product folder `assets/products/shaker/` in the cell of "
+                 f"`assets/cell/cell.toml`.")
     write_text_atomic(args.out, report(rows, facts, command.strip()))
     print(f"wrote {args.out}")
     return 0

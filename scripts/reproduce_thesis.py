@@ -31,9 +31,9 @@ from twin.durations import read_durations, reward_model, truncated_normal  # noq
 from twin.events import EventTwin  # noqa: E402
 from twin.mdp import compile_workflow  # noqa: E402
 
-SHAKER = ROOT / "assets/workflows/shaker.drawio"
-DURATIONS = ROOT / "assets/durations/thesis.toml"
-CALIBRATED = ROOT / "assets/durations/calibrated.toml"
+SHAKER = ROOT / "assets/products/shaker/workflow.drawio"
+DURATIONS = ROOT / "assets/products/shaker/reference.toml"
+CALIBRATED = ROOT / "assets/products/shaker/calibrated.toml"
 VARIANCES = {"zero": 0.0, "low": 0.25, "high": 1.0}  # human variance, thesis §5.2
 
 # The thesis' numbers (chapter 5), "/" where it reports a sub-optimal convergence.
@@ -242,7 +242,7 @@ def event_driven_lines(study: Study) -> list[str]:
     """The event-driven optimum beside the synchronous one at table 5.1's means and the calibrated
     ones, its schedule, and both schedules executed with sampled durations."""
     rows = []
-    for name, path in (("table 5.1 (thesis.toml)", DURATIONS), ("calibrated in the cell (calibrated.toml)", CALIBRATED)):
+    for name, path in (("table 5.1 (reference.toml)", DURATIONS), ("calibrated in the cell (calibrated.toml)", CALIBRATED)):
         rewards = reward_model(study.mdp, read_durations(path))
         synchronous = reference_optimum(study.mdp, rewards).cycle_time
         schedule = EventTwin(study.mdp, rewards).optimal_schedule()
@@ -365,9 +365,9 @@ NOTES = {
 
 Every number below comes from `scripts/reproduce_thesis.py`: learners that interact with the twin's
 environment (`twin.env.AssemblyEnv`) on the MDP that `twin.mdp.compile_workflow` builds from
-`assets/workflows/shaker.drawio` (58 states, 82 actions, 329 admissible state-action pairs; the
+`assets/products/shaker/workflow.drawio` (58 states, 82 actions, 329 admissible state-action pairs; the
 thesis' 330 counts the absorbing state's cost-free self-loop), with the durations of
-`assets/durations/thesis.toml` (table 5.1; YuMi variance 0.01 s², human variance 0 / 0.25 / 1.0 s²
+`assets/products/shaker/reference.toml` (table 5.1; YuMi variance 0.01 s², human variance 0 / 0.25 / 1.0 s²
 for "zero" / "low" / "high"). The reference optimum is policy iteration (algorithm 13, γ = 0.99).
 
 How to read a cell: `median (converged seeds / seeds)`. The median is the minimum number of episodes
@@ -483,7 +483,7 @@ independent CP-SAT model of the workflow (OR-Tools), on the shaker and on genera
   and more below both thesis learners'. The median hides a tail: a few seeds go on switching
   between schedules whose expected cycle times lie within tenths of a second of each other until
   their estimates separate them (the slowest seeds in `train --json`'s `episodes_to_optimal`).""",
-    "dynamic-intro": """`yumi-cell adapt assets/workflows/shaker.drawio --durations assets/durations/thesis.toml`:
+    "dynamic-intro": """`yumi-cell adapt --durations assets/products/shaker/reference.toml`:
 after every product the twin's human durations become the means of FIFO memories (length L) of the
 human's measured durations, and the schedule is learned again on the twin, from scratch (Q-learning
 B-C with averaged reward, 1000 episodes; Delayed Q-learning m = 1, ε1 = 1, 2000 episodes); the

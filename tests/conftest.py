@@ -8,8 +8,10 @@ import pytest
 sys.path.insert(0, str(Path(__file__).parent))  # tests/strategies.py
 
 ROOT = Path(__file__).resolve().parent.parent
-SHAKER = ROOT / "assets" / "workflows" / "shaker.drawio"
-THESIS_DURATIONS = ROOT / "assets" / "durations" / "thesis.toml"
+PRODUCTS = ROOT / "assets" / "products"
+SHAKER = PRODUCTS / "shaker" / "workflow.drawio"
+THESIS_DURATIONS = PRODUCTS / "shaker" / "reference.toml"
+CALIBRATED = PRODUCTS / "shaker" / "calibrated.toml"
 
 TABLE_5_9 = [  # the thesis' optimal schedule, one (YuMiR, YuMiL, Human) row per step
     ("Place_C1", "Wait", "Place_Glass"),

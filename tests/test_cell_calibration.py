@@ -9,39 +9,32 @@ import numpy as np
 import pytest
 import rerun as rr
 
-from cell.calibration import (DEFAULT_HUMAN, DEFAULT_WORKFLOW, CalibrationRow, RunTask, durations_toml, run_groups,
-                              run_task, setup_path, thesis_means)
-from cell.layout import DEFAULT_LAYOUT, load_layout
+from cell.calibration import CalibrationRow, RunTask, durations_toml, reference_means, run_groups, run_task, setup_path
+from cell.product import Product, load_product
 from cell.simulation import CellSim
-from cell.subactions import DEFAULT_SKILLS, load_skills
+from conftest import CALIBRATED, SHAKER, THESIS_DURATIONS
 from scheduler.cli import main
 from twin.durations import read_durations, reward_model
-from twin.mdp import WAIT, AssemblyMDP, compile_workflow
+from twin.mdp import WAIT, AssemblyMDP
 
-ROW_KEYS = {"sub_action", "agent", "runs", "successes", "mean", "var", "thesis_mean", "failures"}
-# A skills file with one cheap robot sub-action, whose WIP is the null one (no human setup).
-PLACE_C1_ONLY = """
-[Place_C1]
-result = [{ piece = "small_cap", at = "caps_support.small_cap_seat" }]
-
-[Place_C1.YuMiR]
-steps = [
-  { do = "finger_pick", piece = "small_cap" },
-  { do = "place", piece = "small_cap", at = "caps_support.small_cap_seat" },
-]
-"""
+ROW_KEYS = {"sub_action", "agent", "runs", "successes", "mean", "var", "reference_mean", "failures"}
+HUMAN_TABLE = SHAKER.with_name("human.toml")
+# One cheap robot sub-action, whose WIP is the null one (no human setup).
+PLACE_C1_ONLY = ("--sub-actions", "Place_C1")
 
 
 @pytest.fixture(scope="module")
-def mdp() -> AssemblyMDP:
-    return compile_workflow(DEFAULT_WORKFLOW)
+def shaker() -> Product:
+    return load_product()
 
 
-@pytest.fixture
-def place_c1_skills(tmp_path: Path) -> Path:
-    path = tmp_path / "place_c1.toml"
-    path.write_text(PLACE_C1_ONLY, encoding="utf-8")
-    return path
+@pytest.fixture(scope="module")
+def mdp(shaker: Product) -> AssemblyMDP:
+    return shaker.mdp
+
+
+def thesis_means() -> dict[tuple[str, str], float]:
+    return reference_means(THESIS_DURATIONS)
 
 
 def calibrate_json(capsys: pytest.CaptureFixture[str], *options: str) -> dict:
@@ -76,10 +69,10 @@ def test_a_sub_action_the_workflow_never_admits_by_that_arm_is_refused(mdp: Asse
         setup_path(mdp, "Place_C1", ("YuMiL",))
 
 
-def test_a_run_from_a_shared_setup_gives_the_numbers_of_a_run_built_alone(mdp: AssemblyMDP) -> None:
+def test_a_run_from_a_shared_setup_gives_the_numbers_of_a_run_built_alone(shaker: Product, mdp: AssemblyMDP) -> None:
     """Press_Vortex goes on from the state Press_Filter's run kept after the human's Place_C1,
     Place_C2 and Press_Leash (a leash tethered: attachments restored too), perturbed alike."""
-    cell, book = CellSim(load_layout(DEFAULT_LAYOUT)), load_skills(DEFAULT_SKILLS)
+    cell, book = CellSim(shaker.layout, shaker.agents), shaker.skills
     filter_run, vortex_run = (RunTask(name, (agent,), 2, 0, setup_path(mdp, name, (agent,)), 1.0, 2.0, 3)
                               for name, agent in (("Press_Filter", "YuMiL"), ("Press_Vortex", "YuMiR")))
     built: dict = {}
@@ -91,13 +84,13 @@ def test_a_run_from_a_shared_setup_gives_the_numbers_of_a_run_built_alone(mdp: A
     assert shared.sim_time == alone.sim_time
     np.testing.assert_array_equal(cell.data.qpos, alone_state[0])
     assert [(e.kind, e.name, e.time) for e in cell.assembly.events] == alone_state[1]
-    assert any(kind == "leash" for kind, _, _ in alone_state[1])
+    assert any(kind == "tether" for kind, _, _ in alone_state[1])
     # Only the human's Press_Filter was simulated again before the timed run.
     assert shared.total_sim_time < alone.total_sim_time - 3.0
 
 
-def test_runs_are_grouped_by_cell_and_run_and_split_to_keep_every_job_busy(mdp: AssemblyMDP) -> None:
-    book = load_skills(DEFAULT_SKILLS)
+def test_runs_are_grouped_by_cell_and_run_and_split_to_keep_every_job_busy(shaker: Product, mdp: AssemblyMDP) -> None:
+    book = shaker.skills
     tasks = [RunTask(name, agents, cell, run, setup_path(mdp, name, agents), 0.0, 0.0, 0)
              for name, agents in book.robot_runs() for cell in (1, 2) for run in range(2)]
     groups = run_groups(tasks, 2)
@@ -123,14 +116,14 @@ def _synthetic_rows() -> list[CalibrationRow]:
 @pytest.fixture
 def calibrated_table(tmp_path: Path) -> Path:
     path = tmp_path / "calibrated.toml"
-    path.write_text(durations_toml(_synthetic_rows(), read_durations(DEFAULT_HUMAN), "made up\nfor the test"),
+    path.write_text(durations_toml(_synthetic_rows(), read_durations(HUMAN_TABLE), "made up\nfor the test"),
                     encoding="utf-8")
     return path
 
 
 def test_durations_toml_reads_back_with_the_simulated_means_and_the_human_rows(calibrated_table: Path) -> None:
     table = read_durations(calibrated_table)
-    human = read_durations(DEFAULT_HUMAN)
+    human = read_durations(HUMAN_TABLE)
     for row in _synthetic_rows():
         duration = table.entries[(row.sub_action, row.agent)]
         assert duration.mean == pytest.approx(row.mean, abs=1e-4)
@@ -144,25 +137,23 @@ def test_the_calibrated_table_drives_the_mdp_and_plan(calibrated_table: Path, md
                                                       capsys: pytest.CaptureFixture[str]) -> None:
     rewards = reward_model(mdp, read_durations(calibrated_table))
     assert np.all(rewards.expected_duration[rewards.expected_duration > 0] > 0.5)
-    assert main(["plan", str(DEFAULT_WORKFLOW), "--durations", str(calibrated_table)]) == 0
+    assert main(["plan", "--durations", str(calibrated_table)]) == 0
     assert "Place_inBox" in capsys.readouterr().out
 
 
 # ---- yumi-cell calibrate ----------------------------------------------------------------------
 
 
-def test_calibrate_json_lists_each_row_with_its_statistics(place_c1_skills: Path,
-                                                           tmp_path: Path,
-                                                           capsys: pytest.CaptureFixture[str]) -> None:
+def test_calibrate_json_lists_each_row_with_its_statistics(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     out = tmp_path / "durations.toml"
-    output = calibrate_json(capsys, "--skills", str(place_c1_skills), "--out", str(out))
+    output = calibrate_json(capsys, *PLACE_C1_ONLY, "--out", str(out))
     assert set(output) == {"rows", "sim_time", "wall_time", "out"}
     [row] = output["rows"]
     assert set(row) == ROW_KEYS
     assert (row["sub_action"], row["agent"], row["runs"], row["successes"]) == ("Place_C1", "YuMiR", 1, 1)
     assert row["failures"] == [] and row["var"] == 0.0
-    assert row["thesis_mean"] == thesis_means()[("Place_C1", "YuMiR")]
-    assert 0.5 * row["thesis_mean"] <= row["mean"] <= 3 * row["thesis_mean"]
+    assert row["reference_mean"] == thesis_means()[("Place_C1", "YuMiR")]
+    assert 0.5 * row["reference_mean"] <= row["mean"] <= 3 * row["reference_mean"]
     # The run's simulated time holds the sub-action and the settling before it.
     assert row["mean"] <= output["sim_time"] and output["wall_time"] > 0
     assert output["out"] == str(out)
@@ -170,19 +161,18 @@ def test_calibrate_json_lists_each_row_with_its_statistics(place_c1_skills: Path
 
 
 def test_calibrate_with_the_same_seed_and_perturbation_gives_the_same_numbers(
-        place_c1_skills: Path, capsys: pytest.CaptureFixture[str]) -> None:
-    options = ("--skills", str(place_c1_skills), "--seed", "7", "--perturb", "3", "10")
+        capsys: pytest.CaptureFixture[str]) -> None:
+    options = (*PLACE_C1_ONLY, "--seed", "7", "--perturb", "3", "10")
     first, second = (calibrate_json(capsys, *options) for _ in range(2))
     assert first["rows"] == second["rows"] and first["sim_time"] == second["sim_time"]
-    unperturbed = calibrate_json(capsys, "--skills", str(place_c1_skills))
+    unperturbed = calibrate_json(capsys, *PLACE_C1_ONLY)
     # The perturbation does move the pieces: the run differs.
     assert unperturbed["rows"][0]["mean"] != first["rows"][0]["mean"]
 
 
-def test_calibrate_rrd_records_the_moving_pieces(place_c1_skills: Path, tmp_path: Path,
-                                                  capsys: pytest.CaptureFixture[str]) -> None:
+def test_calibrate_rrd_records_the_moving_pieces(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     recording = tmp_path / "calibration.rrd"
-    assert main(["calibrate", "--cells", "1", "--skills", str(place_c1_skills), "--rrd", str(recording)]) == 0
+    assert main(["calibrate", "--cells", "1", *PLACE_C1_ONLY, "--rrd", str(recording)]) == 0
     assert f"recording written to {recording}" in capsys.readouterr().out
     translations: dict[str, list] = {}
     for chunk in rr.chunk.RrdReader(recording).stream():
@@ -200,28 +190,29 @@ def test_calibrate_rrd_records_the_moving_pieces(place_c1_skills: Path, tmp_path
 
 def test_a_calibration_with_an_unmeasured_row_writes_no_table(tmp_path: Path,
                                                               capsys: pytest.CaptureFixture[str]) -> None:
-    # The right arm cannot reach the box: Place_C1 fails, so there is no robot duration for it.
-    skills = tmp_path / "unreachable.toml"
-    skills.write_text(PLACE_C1_ONLY.replace('at = "caps_support.small_cap_seat" },\n]', 'at = "box.slot" },\n]'),
-                      encoding="utf-8")
+    # The fingers close 10 cm above the small cap: Place_C1 fails, so there is no robot duration for it.
+    skills = tmp_path / "skills.toml"
+    text = SHAKER.with_name("skills.toml").read_text(encoding="utf-8")
+    pick = '{ do = "finger_pick", piece = "small_cap", from = "cell.small_caps" }'
+    assert pick in text
+    skills.write_text(text.replace(pick, pick.replace("piece =", "grasp_height = 0.1, piece =")), encoding="utf-8")
     out = tmp_path / "durations.toml"
-    code = main(["calibrate", "--cells", "1", "--skills", str(skills), "--out", str(out)])
+    code = main(["calibrate", "--cells", "1", *PLACE_C1_ONLY, "--skills", str(skills), "--out", str(out)])
     assert code == 1 and not out.exists()
     assert f"not writing {out}: no successful run of Place_C1 (YuMiR)" in capsys.readouterr().err
 
 
-def test_the_shipped_calibrated_table_has_every_robot_row_and_plans(capsys: pytest.CaptureFixture) -> None:
-    """`assets/durations/calibrated.toml` (written by `yumi-cell calibrate --out`) holds a simulated
-    row for every robot sub-action and arm of the skills file, the human's from table 5.1, and
-    `plan` takes it."""
-    calibrated = Path(DEFAULT_HUMAN).with_name("calibrated.toml")
-    table = read_durations(calibrated)
-    robot_rows = {(name, agent) for name, agents in load_skills().robot_runs() for agent in agents}
+def test_the_shipped_calibrated_table_has_every_robot_row_and_plans(shaker: Product,
+                                                                   capsys: pytest.CaptureFixture) -> None:
+    """The shaker's calibrated.toml (written by `yumi-cell calibrate --out`) holds a simulated row for
+    every robot sub-action and arm of the skills file, the human's from table 5.1, and `plan` takes it."""
+    table = read_durations(CALIBRATED)
+    robot_rows = {(name, agent) for name, agents in shaker.skills.robot_runs() for agent in agents}
     assert robot_rows <= set(table.entries)
-    human = read_durations(DEFAULT_HUMAN)
+    human = read_durations(HUMAN_TABLE)
     assert {key: table.entries[key] for key in human.entries} == human.entries
     thesis = thesis_means()
     # Simulated, not copied from table 5.1.
     assert all(table.entries[key].mean != thesis[key] for key in robot_rows)
-    assert main(["plan", str(DEFAULT_WORKFLOW), "--durations", str(calibrated), "--json"]) == 0
+    assert main(["plan", "--json"]) == 0
     assert json.loads(capsys.readouterr().out)["cycle_time"] > 0

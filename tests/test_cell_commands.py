@@ -1,9 +1,10 @@
-"""The cell's sub-commands and the layout file's user errors."""
+"""The cell's sub-commands, and the user errors of the cell file and of a product file."""
 
 import argparse
 import dataclasses
 import json
 import re
+import shutil
 from pathlib import Path
 
 import mujoco
@@ -12,11 +13,15 @@ import pytest
 import rerun as rr
 
 from cell import commands
-from cell.layout import DEFAULT_LAYOUT, LayoutError, load_layout
+from cell.layout import LayoutError, default_layout, load_layout
 from cell.rerun_scene import geom_entity_path
 from cell.scene import compile_scene
+from conftest import PRODUCTS
 from scheduler.cli import main
 from twin.errors import YumiCellError
+from twin.products import CELL_FILE
+
+PRODUCT_FOLDER = PRODUCTS / "shaker"
 
 
 def _run(argv: list[str]) -> int:
@@ -78,113 +83,129 @@ def test_scene_without_an_output_is_a_user_error() -> None:
         _run(["scene"])
 
 
-def _broken_layout(tmp_path: Path, old: str, new: str) -> Path:
-    text = DEFAULT_LAYOUT.read_text(encoding="utf-8")
-    assert old in text
-    path = tmp_path / "layout.toml"
+def _copy_of(tmp_path: Path, which: str, old: str, new: str) -> tuple[Path, Path]:
+    """A copy of the shaker's folder and of the cell file with one edit in `which` ("product" or
+    "cell"); returns (product file, cell file)."""
+    folder = tmp_path / "shaker"
+    shutil.copytree(PRODUCT_FOLDER, folder)
+    cell = tmp_path / "cell.toml"
+    shutil.copy(CELL_FILE, cell)
+    path = folder / "product.toml" if which == "product" else cell
+    text = path.read_text(encoding="utf-8")
+    assert old in text, old
     path.write_text(text.replace(old, new, 1), encoding="utf-8")
-    return path
+    return folder / "product.toml", cell
 
 
-@pytest.mark.parametrize(("old", "new", "message"), [
-    ("column_height = 0.26", "", "hand_press: missing key 'column_height'"),
-    ('piece = "glass"', 'piece = "mug"', "warehouses.glasses.piece: no piece named 'mug'"),
-    ("grid = [2, 3]", "grid = [2, 2]", "warehouses.small_caps.grid: a warehouse has 6 places"),
-    ("grid = [3, 2]                         # slots", "grid = [3, 3]                         # slots",
-     "box.grid: the box has 6 places, one per product"),
-    ("row_yaws = [-135, 90]", "row_yaws = [90]", "box.row_yaws: expected a list of 2 finite numbers"),
-    ('arm = "left", at = [0, 0, 0.075]', 'arm = "middle", at = [0, 0, 0.075]', "box.targets[0].arm"),
-    ("[table]", "[table", "TOML"),
-    ("[pieces.vortex]", "[pieces.whisk]", "pieces: missing the shaker's vortex"),
-])
-def test_layout_errors_name_the_file_and_the_element(tmp_path: Path, old: str, new: str, message: str) -> None:
-    path = _broken_layout(tmp_path, old, new)
+def _refused(files: tuple[Path, Path], which: str, *parts: str) -> str:
+    """The one-line LayoutError of the edited file, which names it and each of `parts`."""
     with pytest.raises(LayoutError) as error:
-        load_layout(path)
-    assert str(path) in str(error.value) and message in str(error.value)
-    assert "\n" not in str(error.value)
-
-
-def test_a_missing_layout_file_is_a_user_error(tmp_path: Path) -> None:
-    with pytest.raises(YumiCellError, match="cannot be read"):
-        _run(["reach", "--layout", str(tmp_path / "nowhere.toml")])
-
-
-def _refused(path: Path, *parts: str) -> str:
-    """The one-line LayoutError of `path`, which names the file and each of `parts`."""
-    with pytest.raises(LayoutError) as error:
-        load_layout(path)
+        load_layout(*files)
     message = str(error.value)
+    path = files[0] if which == "product" else files[1]
     assert message.startswith(f"{path}: ") and "\n" not in message, message
     for part in parts:
         assert part in message, message
     return message
 
 
-@pytest.mark.parametrize(("old", "new", "parts"), [
-    ("size = [1.20, 1.70, 0.04]", "size = [1.20, 1.70, 0.80]", ["table.size", "top_height"]),
-    ("wall = 0.005", "wall = 0.11", ["box.wall", "half"]),
-    ("pitch = [0.095, 0.095]", "pitch = [0.1, 0.095]", ["box.pitch", "do not fit inside the walls"]),
+@pytest.mark.parametrize(("which", "old", "new", "parts"), [
+    ("product", "footprint = [0.21, 0.12]", "", ["fixtures.hand_press: missing key 'footprint'"]),
+    ("product", 'piece = "glass"', 'piece = "glas"', ["warehouses.glasses.piece: no piece named 'glas'",
+                                                       "(nearest: glass)"]),
+    ("product", "grid = [2, 3]", "grid = [2, 2.5]", ["warehouses.small_caps.grid", "whole numbers"]),
+    ("cell", "grid = [3, 2]", "grid = [0, 2]", ["box.grid", "positive"]),
+    ("product", "row_yaws = [-135, 90]", "row_yaws = [90]", ["box.row_yaws: expected a list of 2 finite numbers"]),
+    ("product", 'arm = "left", at = [0, 0, 0.13]', 'arm = "middle", at = [0, 0, 0.13]', ["box.targets[0].arm"]),
+    ("cell", "[table]", "[table", ["TOML"]),
+    ("product", "[pieces.vortex]", "[pieces.whisk]", ["warehouses.vortexes.piece: no piece named 'vortex'"]),
+    ("product", 'site = "knob"', 'site = "knop"', ["fixtures.hand_press.targets[0].site", "(nearest: knob)"]),
+    ("product", 'mjcf = "hand_press.xml"', 'mjcf = "press.xml"', ["fixtures.hand_press.mjcf", "press.xml"]),
+    ("product", 'site = "cup"', 'site = "cups"', ["press_fits[0].site: no site 'cups' on the large_cap"]),
+    ("product", 'from = "small_cap.leash_seat"', 'from = "small_cap.lesh_seat"',
+     ["tethers[0].from", "no site 'lesh_seat' on the small_cap", "(nearest: leash_seat)"]),
+    ("product", 'parent = "glass"\nname = "neck"', 'parent = "glas"\nname = "neck"',
+     ["threads[1].parent: no piece named 'glas'"]),
+    ("product", 'child = "filter"', 'child = "filter"\nforce_n = 3', ["press_fits[0].force_n: unknown"]),
+    ("product", "[warehouses.feet]", "[warehouses.feet]\ngrid = [2, 3]", ["TOML"]),
 ])
-def test_sizes_that_mujoco_would_reject_are_refused_naming_the_key(tmp_path: Path, old: str, new: str,
+def test_product_and_cell_errors_name_the_file_and_the_element(tmp_path: Path, which: str, old: str, new: str,
+                                                               parts: list[str]) -> None:
+    _refused(_copy_of(tmp_path, which, old, new), which, *parts)
+
+
+def test_a_missing_product_file_is_a_user_error(tmp_path: Path) -> None:
+    with pytest.raises(YumiCellError, match="cannot be read"):
+        _run(["reach", "--layout", str(tmp_path / "nowhere.toml")])
+
+
+@pytest.mark.parametrize(("which", "old", "new", "parts"), [
+    ("cell", "size = [1.20, 1.70, 0.04]", "size = [1.20, 1.70, 0.80]", ["table.size", "top_height"]),
+    ("cell", "wall = 0.005", "wall = 0.11", ["box.wall", "half"]),
+    ("cell", "pitch = [0.095, 0.095]", "pitch = [0.1, 0.095]", ["box.pitch", "do not fit inside the walls"]),
+    ("product", "segments = 16, mass = 0.050", "segments = 1, mass = 0.050", ["segments", "3 or more"]),
+    ("product", "segments = 16, mass = 0.050", "segments = 1e8, mass = 0.050", ["segments", "at most"]),
+    ("product", 'mass = 0.025 }]', 'mass = 1e-12 }]', ["pieces.foot.geoms", "at least"]),
+    ("product", "[warehouses.feet]", "[warehouses.\"fe.et\"]", ["warehouses.fe.et", "letters, digits and underscores"]),
+])
+def test_sizes_that_mujoco_would_reject_are_refused_naming_the_key(tmp_path: Path, which: str, old: str, new: str,
                                                                    parts: list[str]) -> None:
-    _refused(_broken_layout(tmp_path, old, new), *parts)
+    _refused(_copy_of(tmp_path, which, old, new), which, *parts)
 
 
 def test_a_scene_mujoco_cannot_compile_is_a_layout_error_naming_the_geom() -> None:
-    layout = load_layout()
+    layout = default_layout()
     thick_top = dataclasses.replace(layout, table=dataclasses.replace(layout.table, size=np.array([1.2, 1.7, 0.8])))
     with pytest.raises(LayoutError) as error:
         compile_scene(thick_top)
-    assert str(error.value).startswith(f"{DEFAULT_LAYOUT}: ") and "table_leg_1" in str(error.value)
+    assert str(error.value).startswith(f"{CELL_FILE}: ") and "table_leg_1" in str(error.value)
     assert "\n" not in str(error.value)
 
 
-@pytest.mark.parametrize(("old", "new", "key"), [
-    ("center = [0.39, -0.18]", "center = [nan, -0.18]", "warehouses.small_caps.center"),
-    ("size = [0.10, 0.16, 0.03]", "size = [inf, 0.16, 0.03]", "caps_support.size"),
-    ("at = [0, 0, 0.075]", "at = [0, 0, -inf]", "box.targets[0].at"),
+@pytest.mark.parametrize(("which", "old", "new", "key"), [
+    ("product", "center = [0.39, -0.18]", "center = [nan, -0.18]", "warehouses.small_caps.center"),
+    ("product", "center = [0.40, 0.0]", "center = [inf, 0.0]", "fixtures.caps_support.center"),
+    ("product", "at = [0, 0, 0.13]", "at = [0, 0, -inf]", "box.targets[0].at"),
 ])
-def test_coordinates_that_are_not_finite_are_refused(tmp_path: Path, old: str, new: str, key: str) -> None:
-    _refused(_broken_layout(tmp_path, old, new), key, "finite")
+def test_coordinates_that_are_not_finite_are_refused(tmp_path: Path, which: str, old: str, new: str, key: str) -> None:
+    _refused(_copy_of(tmp_path, which, old, new), which, key, "finite")
 
 
-@pytest.mark.parametrize(("old", "new", "parts"), [
-    ("center = [0.30, 0.33]", "center = [0.52, 0.30]", ["warehouses.glasses", "warehouses.filters", "overlap"]),
-    ("center = [0.15, 0.585]", "center = [0.15, 0.85]", ["box", "table top"]),
-    ("base = [0.0, 0.0]", "base = [0.15, 0.0]", ["the robot's base", "overlap"]),
-    ("center = [0.40, 0.0]", "center = [0.56, 0.0]", ["caps_support", "warehouses.manuals", "overlap"]),
-    ("pitch = [0.09, 0.09]", "pitch = [0.06, 0.09]", ["warehouses.feet.pitch", "foot", "pocket"]),
+@pytest.mark.parametrize(("which", "old", "new", "named", "parts"), [
+    ("product", "center = [0.30, 0.33]", "center = [0.52, 0.30]", "product",
+     ["warehouses.glasses", "warehouses.filters", "overlap"]),
+    ("cell", "center = [0.15, 0.585]", "center = [0.15, 0.85]", "cell", ["box", "table top"]),
+    # The robot moved onto a warehouse: the error is the warehouse's, in the product file.
+    ("cell", "base = [0.0, 0.0]", "base = [0.15, 0.0]", "product", ["the robot's base", "overlap"]),
+    ("product", "center = [0.40, 0.0]", "center = [0.56, 0.0]", "product",
+     ["fixtures.caps_support", "warehouses.manuals", "overlap"]),
+    ("product", "pitch = [0.09, 0.09]", "pitch = [0.06, 0.09]", "product", ["warehouses.feet.pitch", "foot", "pocket"]),
 ])
-def test_elements_that_overlap_or_leave_the_table_are_refused(tmp_path: Path, old: str, new: str,
-                                                              parts: list[str]) -> None:
-    _refused(_broken_layout(tmp_path, old, new), *parts)
+def test_elements_that_overlap_or_leave_the_table_are_refused(tmp_path: Path, which: str, old: str, new: str,
+                                                              named: str, parts: list[str]) -> None:
+    _refused(_copy_of(tmp_path, which, old, new), named, *parts)
 
 
-@pytest.mark.parametrize(("old", "new", "parts"), [
-    ("[table]", "[warehouse.x]\npiece = \"glass\"\n\n[table]", ["warehouse: unknown", "warehouses"]),
-    ('piece = "glass"', 'piece = "glass"\ncentre = [0.3, 0.3]', ["warehouses.glasses.centre: unknown", "center"]),
-    ("at = [0, 0, 0.075], yaw = 60 }", "at = [0, 0, 0.075], yaw = 60, speed = 1 }",
+@pytest.mark.parametrize(("which", "old", "new", "parts"), [
+    ("cell", "[table]", "[warehouse.x]\npiece = \"glass\"\n\n[table]", ["warehouse: unknown", "human_area"]),
+    ("product", "[pieces.glass]", "[warehouse.x]\npiece = \"glass\"\n\n[pieces.glass]",
+     ["warehouse: unknown", "warehouses"]),
+    ("product", 'piece = "glass"', 'piece = "glass"\ncentre = [0.3, 0.3]', ["warehouses.glasses.centre: unknown",
+                                                                           "center"]),
+    ("product", "at = [0, 0, 0.13], yaw = 60 }", "at = [0, 0, 0.13], yaw = 60, speed = 1 }",
      ["box.targets[0].speed: unknown", "yaw"]),
 ])
-def test_unknown_tables_and_keys_are_refused_naming_the_known_ones(tmp_path: Path, old: str, new: str,
+def test_unknown_tables_and_keys_are_refused_naming_the_known_ones(tmp_path: Path, which: str, old: str, new: str,
                                                                    parts: list[str]) -> None:
-    _refused(_broken_layout(tmp_path, old, new), *parts)
-
-
-def test_every_arm_has_a_target_at_each_element_it_uses(tmp_path: Path) -> None:
-    vortexes = 'pitch = [0.08, 0.08]\ntargets = [{ arm = "right", at = [0, 0, 0], yaw = -30, tool = "vacuum" }]'
-    _refused(_broken_layout(tmp_path, vortexes, "pitch = [0.08, 0.08]"), "vortex", "right arm")
-    box_target = 'targets = [{ arm = "left", at = [0, 0, 0.075], yaw = 60 }]'
-    _refused(_broken_layout(tmp_path, box_target, ""), "box.targets", "left arm")
+    _refused(_copy_of(tmp_path, which, old, new), which, *parts)
 
 
 def test_reach_refuses_a_layout_without_targets(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    path, _ = _copy_of(tmp_path, "product", "[pieces.glass]", "[pieces.glass]")
     # One-line lists of targets, and lists over several lines.
-    without = re.sub(r"^targets = (\[\{.*|\[\n(  .*\n)*\])\n", "", DEFAULT_LAYOUT.read_text(encoding="utf-8"),
+    without = re.sub(r"^targets = (\[\{.*|\[\n(  .*\n)*\])\n", "", path.read_text(encoding="utf-8"),
                      flags=re.MULTILINE)
     assert not re.search(r"^targets", without, flags=re.MULTILINE)
-    path = tmp_path / "layout.toml"
     path.write_text(without, encoding="utf-8")
     assert main(["reach", "--layout", str(path)]) == 2
     err = capsys.readouterr().err

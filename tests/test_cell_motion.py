@@ -4,7 +4,7 @@ import mujoco
 import numpy as np
 import pytest
 
-from cell.layout import load_layout
+from cell.layout import default_layout
 from cell.motion import (
     TCP_MAX_ACCELERATION,
     TCP_MAX_JERK,
@@ -20,7 +20,7 @@ from cell.motion import (
     plan_tcp_line,
     run_trajectory,
 )
-from cell.reach import arm_joint_names, reach_targets
+from cell.reach import ReachSolver, arm_joint_names
 from cell.scene import compile_scene
 
 ARM = "right"
@@ -30,7 +30,7 @@ LINE_LENGTH_M = 0.10
 
 @pytest.fixture(scope="module")
 def layout():
-    return load_layout()
+    return default_layout()
 
 
 @pytest.fixture(scope="module")
@@ -45,7 +45,7 @@ def sim(layout) -> mujoco.MjModel:
 
 @pytest.fixture(scope="module")
 def small_cap_1(layout):
-    return next(t for t in reach_targets(layout) if t.arm == ARM and t.name == "small_caps[1]")
+    return next(t for t in ReachSolver(layout).targets() if t.arm == ARM and t.name == "small_caps[1]")
 
 
 @pytest.fixture(scope="module")

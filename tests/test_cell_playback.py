@@ -13,8 +13,8 @@ import numpy as np
 import pytest
 import rerun as rr
 
-from cell.layout import load_layout
 from cell.playback import PlannedStep, jobs_of_steps, play
+from cell.product import load_product
 from cell.simulation import CellSim
 from cell.subactions import load_skills
 from scheduler.cli import main
@@ -24,8 +24,8 @@ from twin.durations import read_durations, reward_model
 from twin.events import EventTwin
 from twin.mdp import compile_workflow
 
-SHAKER = Path(__file__).resolve().parents[1] / "assets" / "workflows" / "shaker.drawio"
-CALIBRATED = SHAKER.parents[1] / "durations" / "calibrated.toml"
+SHAKER = Path(__file__).resolve().parents[1] / "assets" / "products" / "shaker" / "workflow.drawio"
+CALIBRATED = SHAKER.with_name("calibrated.toml")
 AGENTS = ["YuMiR", "YuMiL", "Human"]
 # A product of one piece in two steps: the right arm sets the small cap on its seat while the human
 # stands a glass on its foot in the press; the left arm boxes the cap.
@@ -74,12 +74,13 @@ steps = [{ do = "press", at = "caps_support.small_cap_seat", force = 10, attache
 def book(tmp_path_factory: pytest.TempPathFactory):
     path = tmp_path_factory.mktemp("skills") / "two_steps.toml"
     path.write_text(TWO_STEPS, encoding="utf-8")
-    return load_skills(path)
+    return load_skills(path, ("YuMiR", "YuMiL"))
 
 
 @pytest.fixture(scope="module")
 def cell() -> CellSim:
-    return CellSim(load_layout())
+    shaker = load_product()
+    return CellSim(shaker.layout, shaker.agents)
 
 
 def test_a_two_step_schedule_plays_and_completes_in_the_box(cell: CellSim, book) -> None:
@@ -135,8 +136,8 @@ def _play(capsys: pytest.CaptureFixture[str], *args: str) -> tuple[int, str, str
 def test_more_products_than_warehouse_cells_is_a_clear_error(tmp_path: Path, capsys) -> None:
     code, _, err = _play(capsys, "--products", "7", "--rrd", str(tmp_path / "out.rrd"))
     assert code == 2
-    assert err.strip() == ("yumi-cell play: error: --products: the warehouses hold 6 products "
-                           "(product k from cell k, thesis §4.3), got 7")
+    assert err.strip() == ("yumi-cell play: error: --products: the shaker's warehouses and the box hold 6 products "
+                           "(product k from cell k; refilling is not a sub-action of the workflow), got 7")
     assert not (tmp_path / "out.rrd").exists()
 
 
@@ -197,7 +198,7 @@ def test_play_assembles_one_shaker_in_the_cell_and_records_it(main_job) -> None:
         (entity,) = [e for e in translations if e.startswith("/cell/") and e.endswith(f"_1_{kind}")]
         assert len(translations[entity]) > 10, entity
     cap = np.array(translations["/cell/small_caps_1_small_cap"])
-    slot = np.array(load_layout().box.slot_centers()[0])
+    slot = np.array(load_product().layout.box.slot_centers()[0])
     assert np.linalg.norm(cap[-1][:2] - slot) < 0.01  # it ends over slot 1 of the box
     assert len(translations["/cell/yumi_link_7_l"]) > 100 and len(translations["/cell/yumi_link_7_r"]) > 100
     for agent in AGENTS:

@@ -3,19 +3,19 @@
 import numpy as np
 import pytest
 
-from cell.layout import load_layout
-from cell.reach import ReachSolver, ReachTarget, check_reach, reach_targets
+from cell.layout import default_layout
+from cell.reach import ReachSolver, ReachTarget, check_reach
 
-# Elements each arm must reach (thesis table 4.2 and §4.3, manual warehouse shared: layout.toml).
+# Elements each arm must reach (thesis table 4.2 and §4.3, manual warehouse shared: the shaker's product.toml).
 ARM_ELEMENTS = {
-    "right": {"small_caps", "large_caps", "vortexes", "labels", "manuals", "caps_support"},
-    "left": {"glasses", "filters", "manuals", "hand_press", "box", "caps_support"},
+    "right": {"small_caps", "large_caps", "vortexes", "labels", "manuals", "caps_support.large_cap_seat"},
+    "left": {"glasses", "filters", "manuals", "hand_press.knob", "box.slot", "caps_support.large_cap_seat"},
 }
 
 
 @pytest.fixture(scope="module")
 def layout():
-    return load_layout()
+    return default_layout()
 
 
 @pytest.fixture(scope="module")
@@ -28,8 +28,8 @@ def solver(layout) -> ReachSolver:
     return ReachSolver(layout)
 
 
-def test_targets_cover_every_cell_of_every_element_an_arm_uses(layout) -> None:
-    targets = reach_targets(layout)
+def test_targets_cover_every_cell_of_every_element_an_arm_uses(layout, solver: ReachSolver) -> None:
+    targets = solver.targets()
     for arm, elements in ARM_ELEMENTS.items():
         names = [t.name for t in targets if t.arm == arm]
         assert {name.split("[")[0] for name in names} == elements

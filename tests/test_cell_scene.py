@@ -1,4 +1,5 @@
-"""The composed cell: layout on the table, pieces resting in their cells, the robot holding home."""
+"""The composed cell with the shaker: layout on the table, pieces resting in their cells, the robot
+holding home."""
 
 import itertools
 
@@ -6,7 +7,7 @@ import mujoco
 import numpy as np
 import pytest
 
-from cell.layout import ROBOT_FOOTPRINT_OFFSET, ROBOT_FOOTPRINT_SIZE, SHAKER_PIECES, grid_places, load_layout
+from cell.layout import ROBOT_FOOTPRINT_OFFSET, ROBOT_FOOTPRINT_SIZE, default_layout, grid_places
 from cell.scene import compile_scene
 
 HOLD_SECONDS = 10.0
@@ -15,7 +16,7 @@ PAYLOAD_KG = 0.5  # per arm, datasheet
 
 @pytest.fixture(scope="module")
 def layout():
-    return load_layout()
+    return default_layout()
 
 
 @pytest.fixture(scope="module")
@@ -64,12 +65,13 @@ def test_warehouses_are_on_the_side_of_the_arm_that_uses_them(layout) -> None:
         assert layout.warehouses[name].center[1] < 0, name
     for name in left:
         assert layout.warehouses[name].center[1] > 0, name
-    assert layout.hand_press.center[1] > 0
+    assert layout.fixtures["hand_press"].center[1] > 0
     # The second label warehouse is on the human's left (the human faces -x: its left is -y).
     human = layout.warehouses["human_labels"].center
     assert human[1] < 0 and human[0] > layout.human_area_center[0] - layout.human_area_size[0] / 2
     # The caps support stands in front of the robot, between the arms.
-    assert layout.caps_support.center[0] > 0 and abs(layout.caps_support.center[1]) < 0.05
+    support = layout.fixtures["caps_support"]
+    assert support.center[0] > 0 and abs(support.center[1]) < 0.05
 
 
 def test_the_box_fills_its_far_row_first_beyond_a_leash_from_the_glasses(layout) -> None:
@@ -96,7 +98,9 @@ def test_each_warehouse_holds_six_pieces_within_the_payload(model: mujoco.MjMode
         body = model.body(placement.body)
         assert model.jnt_type[body.jntadr[0]] == mujoco.mjtJoint.mjJNT_FREE
         assert 0 < model.body_subtreemass[body.id] < PAYLOAD_KG
-    assert {p.kind.name for p in placements} == set(SHAKER_PIECES)
+    # Thesis §4.2: the eight pieces of the Domyos shaker 500 ml.
+    assert {p.kind.name for p in placements} == {"glass", "foot", "large_cap", "small_cap", "filter", "vortex",
+                                                 "manual", "label"}
 
 
 def _static_bodies(model: mujoco.MjModel) -> list[int]:
@@ -124,14 +128,18 @@ def test_static_elements_do_not_overlap_and_stand_on_the_table(model: mujoco.MjM
             assert np.all(np.abs(xy - layout.table.center) < half), model.body(body).name
 
 
-def test_every_element_is_within_the_human_reach(layout) -> None:
+def test_every_element_is_within_the_human_reach(model: mujoco.MjModel, layout) -> None:
     """Thesis §4.3: the human reaches every element too, from the table's front edge."""
     front_edge = layout.table.center[0] + layout.table.size[0] / 2
     nearest_x = front_edge - layout.human_reach_over_edge
+    data = mujoco.MjData(model)
+    mujoco.mj_forward(model, data)
     points = [p.pos[0] for p in layout.piece_placements()]
     # The human never works in the box; it takes the full box away by its near wall.
-    points += [layout.caps_support.center[0], layout.box.center[0] + layout.box.size[0] / 2,
-               layout.hand_press.knob_center(layout.table.top_height)[0]]
+    points += [layout.box.center[0] + layout.box.size[0] / 2]
+    # Every fixture's sites: where pieces go, and where the press's lever is pushed.
+    points += [data.site(f"{name}_{site}").xpos[0] for name, fixture in layout.fixtures.items()
+               for site in fixture.site_names]
     assert min(points) >= nearest_x
 
 

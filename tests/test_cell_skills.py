@@ -11,13 +11,14 @@ import numpy as np
 import pytest
 
 from cell.assembly import THREAD_HOME as ROBOT_THREAD_HOME
-from cell.calibration import DEFAULT_WORKFLOW, RunTask, run_task, setup_path, thesis_means
+from cell.calibration import RunTask, reference_means, run_task, setup_path
 from cell.executor import Execution, execute_step
-from cell.layout import load_layout
+from cell.product import Product, load_product
 from cell.simulation import CellSim
 from cell.skills import ArmSkills, Skill
 from cell.subactions import SkillBook, SkillsError, SubAction, load_skills
-from twin.mdp import AssemblyMDP, compile_workflow
+from conftest import THESIS_DURATIONS
+from twin.mdp import AssemblyMDP
 
 HUMAN = "Human"
 HUMAN_SECONDS = 0.8  # the human's setup is not timed: fast
@@ -30,22 +31,29 @@ HUMAN_THREAD_HOME = 0.98
 DURATION_FACTORS = (0.5, 2.0)
 # An empty corner of the table, far out of the right arm's reach.
 FAR_CORNER = np.array([0.80, -0.80])
-TABLE_TOP_Z = 0.75  # assets/cell/layout.toml [table] top_height
+TABLE_TOP_Z = 0.75  # assets/cell/cell.toml [table] top_height
+ARMS = ("YuMiR", "YuMiL")
+SHAKER = load_product()
 
 
 @pytest.fixture(scope="module")
-def cell() -> CellSim:
-    return CellSim(load_layout())
+def shaker() -> Product:
+    return SHAKER
 
 
 @pytest.fixture(scope="module")
-def book() -> SkillBook:
-    return load_skills()
+def cell(shaker: Product) -> CellSim:
+    return CellSim(shaker.layout, shaker.agents)
 
 
 @pytest.fixture(scope="module")
-def mdp() -> AssemblyMDP:
-    return compile_workflow(DEFAULT_WORKFLOW)
+def book(shaker: Product) -> SkillBook:
+    return shaker.skills
+
+
+@pytest.fixture(scope="module")
+def mdp(shaker: Product) -> AssemblyMDP:
+    return shaker.mdp
 
 
 @pytest.fixture(autouse=True)
@@ -195,7 +203,7 @@ TOO_SLOW = {
                 "the cap down, and screws 1.5 turns by 150-degree flange strokes with a regrasp after each",
 }
 CELLS = (1, 6)
-ROBOT_RUNS = load_skills().robot_runs()
+ROBOT_RUNS = SHAKER.skills.robot_runs()
 
 
 def _params(known: dict[str, str]) -> list:
@@ -270,7 +278,7 @@ def test_each_robot_sub_action_takes_about_the_thesis_time(outcomes: Outcomes, c
                                                             mdp: AssemblyMDP, name: str, agents: tuple[str, ...],
                                                             product: int) -> None:
     outcome = _outcome(outcomes, cell, book, mdp, name, agents, product)
-    thesis = thesis_means()
+    thesis = reference_means(THESIS_DURATIONS)
     low, high = DURATION_FACTORS
     for execution in outcome.executions:
         assert execution.ok, f"{execution.cause}: {execution.detail}"
@@ -327,7 +335,7 @@ def test_an_unreachable_target_fails_with_cause_ik(cell: CellSim, tmp_path: Path
     path.write_text(UNREACHABLE_PLACE, encoding="utf-8")
     cap = cell.piece_body("small_cap", PRODUCT, "YuMiR")
     start_z = cell.data.xpos[cap, 2]
-    [execution] = execute_step(cell, load_skills(path), {"YuMiR": "Place_C1"}, PRODUCT)
+    [execution] = execute_step(cell, load_skills(path, ARMS), {"YuMiR": "Place_C1"}, PRODUCT)
     assert (execution.ok, execution.cause) == (False, "ik")
     assert "right arm" in execution.detail and "no IK solution" in execution.detail
     # It failed at the place, with the cap picked up, not at the pick.
@@ -384,6 +392,6 @@ def test_a_malformed_skills_file_names_the_file_and_the_sub_action(tmp_path: Pat
     path = tmp_path / "broken.toml"
     path.write_text(PLACE_C1_RESULT + "\n" + steps_table, encoding="utf-8")
     with pytest.raises(SkillsError) as error:
-        load_skills(path)
+        load_skills(path, ARMS)
     assert str(error.value).startswith(f"{path}: {element}: ")
     assert message in str(error.value)

@@ -10,10 +10,9 @@ from pathlib import Path
 import pytest
 import rerun as rr
 
-from conftest import ROOT, SHAKER, THESIS_DURATIONS
+from conftest import PRODUCTS, ROOT, SHAKER, THESIS_DURATIONS
 from scheduler.cli import main
 
-LAYOUT = ROOT / "assets" / "cell" / "layout.toml"
 
 
 def _fails_with_one_line(capsys: pytest.CaptureFixture[str], argv: list[str], *names: object) -> str:
@@ -48,9 +47,12 @@ def test_compile_refuses_to_write_over_its_input(tmp_path: Path, capsys, link: s
 @pytest.mark.parametrize("command", ["train", "scene-rrd", "scene-mjcf"])
 def test_train_and_scene_refuse_to_write_over_their_inputs(tmp_path: Path, capsys, command: str) -> None:
     durations = tmp_path / "thesis.toml"
-    layout = tmp_path / "yumi_cell.xml"  # named as the scene's MJCF output, to collide with --mjcf
+    # The shaker's files beside it (its press's MJCF); the product file named as the scene's MJCF
+    # output, to collide with --mjcf.
+    layout = tmp_path / "yumi_cell.xml"
     shutil.copy(THESIS_DURATIONS, durations)
-    shutil.copy(LAYOUT, layout)
+    shutil.copy(PRODUCTS / "shaker" / "product.toml", layout)
+    shutil.copy(PRODUCTS / "shaker" / "hand_press.xml", tmp_path)
     argv, victim = {
         "train": (["train", str(SHAKER), "--durations", str(durations), "--algorithm", "q-learning",
                    "--episodes", "2", "--seeds", "1", "--jobs", "1", "--rrd", str(durations)], durations),

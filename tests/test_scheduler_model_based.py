@@ -16,8 +16,8 @@ from twin.durations import read_durations, reward_model
 from twin.mdp import AssemblyMDP, compile_workflow
 
 ASSETS = Path(__file__).resolve().parents[1] / "assets"
-SHAKER = ASSETS / "workflows" / "shaker.drawio"
-THESIS = ASSETS / "durations" / "thesis.toml"
+SHAKER = ASSETS / "products" / "shaker" / "workflow.drawio"
+THESIS = ASSETS / "products" / "shaker" / "reference.toml"
 
 
 @pytest.fixture(scope="module")

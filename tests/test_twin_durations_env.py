@@ -66,7 +66,7 @@ def test_samples_are_seeded_truncated_gaussians(shaker, thesis_rewards):
     ("[Weld]\nYuMiR = { mean = 3.2, var = 0.01 }\n", r"\[Weld\]: sub-action is not in workflow"),
     # A misspelt sub-agent used to be dropped silently, and with it the user's number.
     ("[Place_C1]\nHumna = { mean = 3.9, var = 0.25 }\n",
-     r"\[Place_C1\] Humna: sub-agent Humna is not in workflow .*shaker.drawio.*: Place_C1 is "
+     r"\[Place_C1\] Humna: sub-agent Humna is not in workflow .*workflow.drawio.*: Place_C1 is "
      r"executed by YuMiR, Human"),
     # YuMiL is in the workflow, but no panel of Place_C1 selects it: the number would be unused.
     ("[Place_C1]\nYuMiL = { mean = 3.2, var = 0.01 }\n",

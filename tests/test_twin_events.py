@@ -22,9 +22,9 @@ from twin.events import EventSchedule, EventTwin
 from twin.mdp import compile_workflow
 
 ROOT = Path(__file__).resolve().parents[1]
-SHAKER = ROOT / "assets" / "workflows" / "shaker.drawio"
-THESIS = ROOT / "assets" / "durations" / "thesis.toml"
-CALIBRATED = ROOT / "assets" / "durations" / "calibrated.toml"
+SHAKER = ROOT / "assets" / "products" / "shaker" / "workflow.drawio"
+THESIS = ROOT / "assets" / "products" / "shaker" / "reference.toml"
+CALIBRATED = ROOT / "assets" / "products" / "shaker" / "calibrated.toml"
 # Table 5.1's means have four decimals: in units of 0.1 ms CP-SAT's integers hold them exactly.
 TABLE_SCALE = 10_000
 

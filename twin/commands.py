@@ -6,11 +6,14 @@ import sys
 from twin.atomic import validate_output, write_text_atomic
 from twin.json_output import json_text
 from twin.mdp import DEFAULT_MAX_STATES, AssemblyMDP, compile_workflow
+from twin.products import add_product_argument
 
 
 def add_workflow_arguments(parser: argparse.ArgumentParser) -> None:
-    """The workflow argument and the options that choose how it is read (compile, plan, train)."""
-    parser.add_argument("workflow", help="the .drawio file")
+    """The product, its workflow (the product's unless given) and the options that choose how it
+    is read (compile, plan, train, adapt, play)."""
+    add_product_argument(parser)
+    parser.add_argument("workflow", nargs="?", default=None, help="the .drawio file (default: the product's)")
     parser.add_argument("--page", metavar="NAME_OR_INDEX",
                         help="the page of a multi-page drawing: its name, or its number (1 is the "
                              "first, the default)")
@@ -37,11 +40,16 @@ def _seed(text: str) -> int:
 def compile_from_args(args: argparse.Namespace) -> AssemblyMDP:
     """Compile the workflow the arguments name; say on stderr which pages were left unread."""
     mdp = compile_workflow(args.workflow, page=args.page, max_states=args.max_states)
+    warn_ignored_pages(args, mdp)
+    return mdp
+
+
+def warn_ignored_pages(args: argparse.Namespace, mdp: AssemblyMDP) -> None:
+    """One line on stderr naming the pages of a multi-page drawing that were not read."""
     if mdp.ignored_pages:
         others = ", ".join(f"'{name}'" for name in mdp.ignored_pages)
         print(f"yumi-cell {args.command}: warning: {mdp.source}: read page '{mdp.page}', ignored "
               f"pages {others} (choose one with --page)", file=sys.stderr)
-    return mdp
 
 
 def _compile(args: argparse.Namespace) -> int:
