@@ -9,6 +9,9 @@ from twin.errors import InputFileError
 from twin.mdp import robot_arms
 
 SIDES = {"R": "right", "L": "left"}
+# Who builds the WIP a calibration run starts from: the human kinematically, or the robots in physics
+# where the workflow lets them (cell/calibration.py).
+BUILDERS = ("human", "robot")
 
 
 @dataclass(frozen=True)

@@ -3,10 +3,16 @@ cell, from the WIP it needs; the simulated times become a durations table that `
 read unchanged.
 
 The WIP a sub-action starts from is the first state of the compiled MDP in which the workflow
-admits it; the cell is brought there by applying the sub-actions on the way kinematically (the
-human hand of `cell/human.py`), which takes simulated time that is not counted. The runs of one
-cell and run number share their setups: the state after each setup step is built once, kept, and
-restored for every later run that starts with the same steps.
+admits it, reached by a shortest path of the MDP's steps, and built two ways (the setup's
+simulated time is not counted):
+- by the human, kinematically (the hand of `cell/human.py`): every sub-action on the way applied
+  as its result says, an ideal setup;
+- by the robots, in physics, where the workflow lets an arm do a step's sub-actions (the human's
+  the others, kinematically), each step as a step of a played schedule: a skill that works only
+  from an ideal setup fails here, as it would in playback. Where no arm builds anything on the way
+  (the first sub-actions) the two setups are one, and run once.
+The runs of one cell and run number share their setups: the state after each setup step is built
+once, kept, and restored for every later run that starts with the same steps.
 """
 
 import time
@@ -17,7 +23,7 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
-from cell.agents import CellAgents
+from cell.agents import BUILDERS, CellAgents
 from cell.executor import Execution, execute_step
 from cell.layout import Layout
 from cell.simulation import CellSim, CellState
@@ -26,23 +32,29 @@ from twin.durations import DurationTable, read_durations
 from twin.mdp import WAIT, AssemblyMDP
 from twin.parallel import parallel_map
 from twin.rrd import record_in_memory
-# Each piece the setup carries takes this long: fast, since the setup is not timed.
+
+# Each piece the human carries in a setup takes this long: fast, since the setup is not timed.
 SETUP_SECONDS_PER_SUB_ACTION = 1.5
 SETTLE_SECONDS = 0.3
+
+# A setup: its steps, each the (sub-agent, sub-action) pairs that start together.
+Setup = tuple[tuple[tuple[str, str], ...], ...]
 
 
 @dataclass(frozen=True)
 class RunTask:
-    """One calibration run: a sub-action by its arm(s), in one cell, the `run`-th time there."""
+    """One calibration run: a sub-action by its arm(s), in one cell, the `run`-th time there, from
+    the WIP `setup` builds (`built_by` the human or the robots)."""
 
     sub_action: str
     agents: tuple[str, ...]
     cell: int
     run: int
-    setup: tuple[tuple[str, ...], ...]
+    setup: Setup
     perturb_mm: float
     perturb_deg: float
     seed: int
+    built_by: str = "human"
 
 
 @dataclass
@@ -56,17 +68,20 @@ class RunResult:
 
 @dataclass
 class CalibrationRow:
-    """One sub-action and arm over every run: the durations table's row and what went wrong."""
+    """One sub-action and arm over every run: the durations table's row (both setups' runs), each
+    setup's durations apart, and what went wrong."""
 
     sub_action: str
     agent: str
     durations: list[float] = field(default_factory=list)
     runs: int = 0
     failures: list[dict[str, object]] = field(default_factory=list)
+    by_setup: dict[str, list[float]] = field(default_factory=dict)
+    runs_by_setup: dict[str, int] = field(default_factory=dict)
 
     @property
     def mean(self) -> float | None:
-        return float(np.mean(self.durations)) if self.durations else None
+        return _mean(self.durations)
 
     @property
     def var(self) -> float | None:
@@ -74,10 +89,18 @@ class CalibrationRow:
             return None
         return float(np.var(self.durations, ddof=1)) if len(self.durations) > 1 else 0.0
 
+    def setup_means(self) -> dict[str, float | None]:
+        """The mean duration from each kind of setup that ran."""
+        return {builder: _mean(self.by_setup.get(builder, [])) for builder in self.runs_by_setup}
 
-def setup_path(mdp: AssemblyMDP, sub_action: str, agents: tuple[str, ...]) -> tuple[tuple[str, ...], ...]:
-    """The sub-actions, step by step, of a shortest path of the MDP to a state that admits
-    `sub_action` by `agents` (breadth first from the null WIP)."""
+
+def _mean(durations: list[float]) -> float | None:
+    return float(np.mean(durations)) if durations else None
+
+
+def setup_actions(mdp: AssemblyMDP, sub_action: str, agents: tuple[str, ...]) -> list[int]:
+    """The actions of a shortest path of the MDP (breadth first from the null WIP) to a state that
+    admits `sub_action` by `agents`."""
     columns = [mdp.sub_agents.index(agent) for agent in agents]
     parents: dict[int, tuple[int, int] | None] = {mdp.initial_state: None}
     queue = deque([mdp.initial_state])
@@ -86,16 +109,54 @@ def setup_path(mdp: AssemblyMDP, sub_action: str, agents: tuple[str, ...]) -> tu
         for action in mdp.admissible_actions(state):
             vector = mdp.action_vector(int(action))
             if all(vector[c] == sub_action for c in columns):
-                steps = []
+                actions = []
                 while parents[state] is not None:
                     state, previous = parents[state]
-                    steps.append(tuple(s for s in mdp.action_vector(previous) if s != WAIT))
-                return tuple(dict.fromkeys(steps[::-1]))
+                    actions.append(previous)
+                return actions[::-1]
             successor = int(mdp.successor[state, action])
             if successor not in parents:
                 parents[successor] = (state, int(action))
                 queue.append(successor)
     raise KeyError(f"the workflow never admits {sub_action} by {', '.join(agents)}")
+
+
+def _sub_actions(mdp: AssemblyMDP, action: int) -> list[str]:
+    """A step's sub-actions, each once (a bimanual one fills both arms' places in the vector)."""
+    return list(dict.fromkeys(s for s in mdp.action_vector(action) if s != WAIT))
+
+
+def setup_path(mdp: AssemblyMDP, sub_action: str, agents: tuple[str, ...]) -> tuple[tuple[str, ...], ...]:
+    """The sub-actions, step by step, of the shortest path to the WIP that admits `sub_action` by
+    `agents` (`setup_actions`)."""
+    return tuple(dict.fromkeys(tuple(_sub_actions(mdp, a)) for a in setup_actions(mdp, sub_action, agents)))
+
+
+def human_setup(mdp: AssemblyMDP, sub_action: str, agents: tuple[str, ...], hand: str) -> Setup:
+    """The WIP built by the human: every sub-action on the way, one after the other, by `hand`."""
+    return tuple(((hand, name),) for step in setup_path(mdp, sub_action, agents) for name in step)
+
+
+def robot_setup(mdp: AssemblyMDP, sub_action: str, agents: tuple[str, ...],
+                cell_agents: CellAgents) -> Setup | None:
+    """The same WIPs built as a schedule would build them: each step of the path by the action of
+    the workflow that leads to the same WIP and gives the arms the most of its sub-actions (the
+    other sub-agents' are the human's, kinematically); None where no arm builds anything."""
+    steps, state, arms_work = [], mdp.initial_state, False
+    for action in setup_actions(mdp, sub_action, agents):
+        following = int(mdp.successor[state, action])
+        options = [int(a) for a in mdp.admissible_actions(state) if int(mdp.successor[state, a]) == following]
+
+        def by_arms(option: int) -> int:
+            return sum(name != WAIT for agent, name in zip(mdp.sub_agents, mdp.action_vector(option))
+                       if agent in cell_agents.arms)
+
+        chosen = max(options, key=lambda option: (by_arms(option), -options.index(option)))
+        arms_work = arms_work or by_arms(chosen) > 0
+        steps.append(tuple((agent, name) for agent, name in zip(mdp.sub_agents, mdp.action_vector(chosen))
+                           if name != WAIT))
+        state = following
+    return tuple(steps) if arms_work else None
 
 
 def perturb_pieces(cell: CellSim, product: int, max_mm: float, max_deg: float,
@@ -127,7 +188,8 @@ SetupKey = tuple[object, ...]
 
 def _setup_key(task: RunTask, steps: int) -> SetupKey:
     """What the cell is after the first `steps` setup steps of a task: the same for every task of
-    its cell and run (the same pieces, perturbed alike) whose setup starts with those steps."""
+    its cell and run (the same pieces, perturbed alike) whose setup starts with the same steps by
+    the same sub-agents."""
     return task.cell, task.run, task.perturb_mm, task.perturb_deg, task.seed, task.setup[:steps]
 
 
@@ -155,15 +217,16 @@ def run_task(cell: CellSim, book: SkillBook, task: RunTask,
         cell.restore(built[_setup_key(task, built_steps)])
         simulated_from = cell.data.time
     for steps, step in enumerate(task.setup[built_steps:], start=built_steps + 1):
-        for name in step:
-            hand = cell.agents.setup_agent
-            done = execute_step(cell, book, {hand: name}, task.cell, {hand: SETUP_SECONDS_PER_SUB_ACTION})[0]
-            if not done.ok:  # the WIP could not be built: the run says so instead of timing anything
-                failed = [Execution(agent, task.sub_action, task.cell, cell.data.time) for agent in task.agents]
-                for execution in failed:
-                    execution.fail("setup", f"the human's {name} before it: {done.cause}: {done.detail}",
-                                   cell.data.time)
-                return RunResult(task, failed, 0.0, 0.0, cell.data.time - simulated_from)
+        assignment = dict(step)
+        humans = {agent: SETUP_SECONDS_PER_SUB_ACTION for agent in assignment if cell.agents.side(agent) is None}
+        done = next((e for e in execute_step(cell, book, assignment, task.cell, humans) if not e.ok), None)
+        if done is not None:  # the WIP could not be built: the run says so instead of timing anything
+            who = "the human's" if cell.agents.side(done.agent) is None else f"{done.agent}'s"
+            failed = [Execution(agent, task.sub_action, task.cell, cell.data.time) for agent in task.agents]
+            for execution in failed:
+                execution.fail("setup", f"{who} {done.sub_action} before it: {done.cause}: {done.detail}",
+                               cell.data.time)
+            return RunResult(task, failed, 0.0, 0.0, cell.data.time - simulated_from)
         if built is not None:
             built[_setup_key(task, steps)] = cell.save()
     _settle(cell, SETTLE_SECONDS)
@@ -173,15 +236,21 @@ def run_task(cell: CellSim, book: SkillBook, task: RunTask,
                      cell.data.time - simulated_from)
 
 
-def calibration_tasks(mdp: AssemblyMDP, runs: list[tuple[str, tuple[str, ...]]], cells: list[int],
-                      runs_per_cell: int, perturb: tuple[float, float], seed: int) -> list[RunTask]:
-    """The runs of each (sub-action, arms) of `runs` (`SkillBook.robot_runs`), in each cell."""
+def calibration_tasks(mdp: AssemblyMDP, agents: CellAgents, runs: list[tuple[str, tuple[str, ...]]],
+                      cells: list[int], runs_per_cell: int, perturb: tuple[float, float], seed: int,
+                      builders: tuple[str, ...] = BUILDERS) -> list[RunTask]:
+    """The runs of each (sub-action, arms) of `runs` (`SkillBook.robot_runs`), in each cell, from
+    the WIP each of `builders` builds (the robots' only where it differs from the human's)."""
     tasks = []
-    for sub_action, agents in runs:
-        setup = setup_path(mdp, sub_action, agents)
-        for cell in cells:
-            for run in range(runs_per_cell):
-                tasks.append(RunTask(sub_action, agents, cell, run, setup, *perturb, seed))
+    for sub_action, arms in runs:
+        setups = {"human": human_setup(mdp, sub_action, arms, agents.setup_agent),
+                  "robot": robot_setup(mdp, sub_action, arms, agents)}
+        for builder in builders:
+            if setups[builder] is None:
+                continue
+            for cell in cells:
+                for run in range(runs_per_cell):
+                    tasks.append(RunTask(sub_action, arms, cell, run, setups[builder], *perturb, seed, builder))
     return tasks
 
 
@@ -189,14 +258,17 @@ def summarise(results: list[RunResult]) -> list[CalibrationRow]:
     """One row per sub-action and arm, in the order the tasks came."""
     rows: dict[tuple[str, str], CalibrationRow] = {}
     for result in results:
+        builder = result.task.built_by
         for execution in result.executions:
             key = (execution.sub_action, execution.agent)
             row = rows.setdefault(key, CalibrationRow(*key))
             row.runs += 1
+            row.runs_by_setup[builder] = row.runs_by_setup.get(builder, 0) + 1
             if execution.ok:
                 row.durations.append(float(execution.duration))
+                row.by_setup.setdefault(builder, []).append(float(execution.duration))
             else:
-                row.failures.append({"cell": result.task.cell, "run": result.task.run,
+                row.failures.append({"cell": result.task.cell, "run": result.task.run, "setup": builder,
                                      "cause": execution.cause, "detail": execution.detail})
     return list(rows.values())
 
@@ -246,7 +318,7 @@ def _run_indexed(index: int, task: RunTask, built: dict[SetupKey, CellState] | N
         cell.reset()
         recorder = PoseRecorder(cell.model, cell.data, recording, time_offset=index * RECORDING_SLOT_SECONDS)
         recorder.annotate("runs", f"{task.sub_action} by {'+'.join(task.agents)}, cell {task.cell}, "
-                                  f"run {task.run + 1}", 0.0)
+                                  f"run {task.run + 1}, from the WIP the {task.built_by} built", 0.0)
         cell.recorder = recorder
         try:
             result = run_task(cell, book, task)

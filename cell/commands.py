@@ -15,6 +15,8 @@ from twin.json_output import json_text
 from twin.parallel import add_ray_argument
 from twin.products import add_product_argument
 
+from cell.agents import BUILDERS
+
 if TYPE_CHECKING:
     from cell.product import Product
 
@@ -47,6 +49,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     calibrate.add_argument("--sub-actions", type=lambda text: text.split(","), default=None, metavar="LIST",
                            help="only these robot sub-actions of the skills file, comma-separated (default: every one)")
     calibrate.add_argument("--runs-per-cell", type=_positive_int, default=1, metavar="N")
+    calibrate.add_argument("--setup", choices=("both", *BUILDERS), default="both",
+                           help="who builds the WIP each run starts from: the human kinematically, the robots "
+                                "in physics where the workflow lets them (as a played schedule does), or both "
+                                "(default; the table's rows over both)")
     calibrate.add_argument("--perturb", type=float, nargs=2, default=(0.0, 0.0), metavar=("MM", "DEG"),
                            help="move each piece up to MM in the table plane and turn it up to DEG in its cell")
     add_seed_argument(calibrate, "the perturbations")
@@ -201,7 +207,8 @@ def run_calibrate(args: argparse.Namespace) -> int:
                                 f"{nearest(name, set(names))}")
     if args.sub_actions:
         runs = [(name, agents) for name, agents in runs if name in args.sub_actions]
-    tasks = calibration_tasks(mdp, runs, cells, args.runs_per_cell, (mm, deg), args.seed)
+    tasks = calibration_tasks(mdp, product.agents, runs, cells, args.runs_per_cell, (mm, deg), args.seed,
+                              BUILDERS if args.setup == "both" else (args.setup,))
     inputs = product.inputs
     outputs = [p for p in (args.out, args.rrd) if p is not None]
     for path in outputs:
@@ -210,9 +217,11 @@ def run_calibrate(args: argparse.Namespace) -> int:
         results, wall_time = run_calibration(layout, product.agents, book, tasks, args.jobs,
                                              parts if args.rrd is not None else None)
         rows = summarise(results)
+        setups = {"both": "WIPs built by the human and by the robots", "human": "WIPs built by the human",
+                  "robot": "WIPs built by the robots"}[args.setup]
         header = (f"Robot durations of the {product.files.name} simulated by `yumi-cell calibrate` in cells "
-                  f"{','.join(map(str, cells))}, {args.runs_per_cell} run(s) each, perturbation {mm} mm {deg} deg, "
-                  f"seed {args.seed}.\nHuman rows from {_shown(product.human)}.")
+                  f"{','.join(map(str, cells))}, {args.runs_per_cell} run(s) each from {setups}, perturbation "
+                  f"{mm} mm {deg} deg, seed {args.seed}.\nHuman rows from {_shown(product.human)}.")
         unmeasured = [f"{r.sub_action} ({r.agent})" for r in rows if r.mean is None]
         if args.out is not None and unmeasured:
             # A table without these rows is one `plan` refuses: better none than an unusable one.
@@ -233,24 +242,30 @@ def run_calibrate(args: argparse.Namespace) -> int:
         print(json_text({
             "rows": [{"sub_action": r.sub_action, "agent": r.agent, "runs": r.runs,
                       "successes": len(r.durations), "mean": r.mean, "var": r.var, "failures": r.failures,
+                      "by_setup": {builder: {"runs": r.runs_by_setup[builder],
+                                             "successes": len(r.by_setup.get(builder, [])), "mean": mean}
+                                   for builder, mean in r.setup_means().items()},
                       **({"reference_mean": reference.get((r.sub_action, r.agent))} if reference is not None else {})}
                      for r in rows],
             "sim_time": sim_time, "wall_time": wall_time, "out": args.out,
         }))
     else:
         print(f"{'sub-action':<20}{'agent':<7}{'runs':>5}{'ok':>4}{'mean s':>9}{'var s2':>10}"
+              f"{'human-built s':>15}{'robot-built s':>15}"
               + (f"{'reference s':>12}{'ratio':>7}" if reference is not None else ""))
         for r in rows:
             mean = f"{r.mean:9.3f}" if r.mean is not None else f"{'-':>9}"
             var = f"{r.var:10.5f}" if r.var is not None else f"{'-':>10}"
-            columns = ""
+            by_setup = r.setup_means()
+            columns = "".join(f"{by_setup[b]:15.3f}" if by_setup.get(b) is not None else f"{'-':>15}"
+                              for b in BUILDERS)
             if reference is not None:
                 expected = reference.get((r.sub_action, r.agent))
                 ratio = f"{r.mean / expected:7.2f}" if r.mean is not None and expected else f"{'-':>7}"
-                columns = f"{expected if expected is not None else '-':>12}{ratio}"
+                columns += f"{expected if expected is not None else '-':>12}{ratio}"
             print(f"{r.sub_action:<20}{r.agent:<7}{r.runs:>5}{len(r.durations):>4}{mean}{var}{columns}")
             for f in r.failures:
-                print(f"    cell {f['cell']} run {f['run'] + 1}: {f['cause']}: {f['detail']}")
+                print(f"    cell {f['cell']} run {f['run'] + 1} ({f['setup']}-built): {f['cause']}: {f['detail']}")
         print(f"simulated {sim_time:.1f} s in {wall_time:.1f} s wall ({sim_time / wall_time:.1f}x real time)")
         if args.out:
             print(f"durations written to {args.out}")

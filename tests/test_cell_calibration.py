@@ -9,7 +9,8 @@ import numpy as np
 import pytest
 import rerun as rr
 
-from cell.calibration import CalibrationRow, RunTask, durations_toml, reference_means, run_groups, run_task, setup_path
+from cell.calibration import (CalibrationRow, RunTask, calibration_tasks, durations_toml, human_setup, reference_means,
+                              robot_setup, run_groups, run_task, setup_path)
 from cell.product import Product, load_product
 from cell.simulation import CellSim
 from conftest import CALIBRATED, SHAKER, THESIS_DURATIONS
@@ -17,7 +18,7 @@ from scheduler.cli import main
 from twin.durations import read_durations, reward_model
 from twin.mdp import WAIT, AssemblyMDP
 
-ROW_KEYS = {"sub_action", "agent", "runs", "successes", "mean", "var", "reference_mean", "failures"}
+ROW_KEYS = {"sub_action", "agent", "runs", "successes", "mean", "var", "reference_mean", "failures", "by_setup"}
 HUMAN_TABLE = SHAKER.with_name("human.toml")
 # One cheap robot sub-action, whose WIP is the null one (no human setup).
 PLACE_C1_ONLY = ("--sub-actions", "Place_C1")
@@ -64,6 +65,25 @@ def test_place_inbox_starts_from_the_product_complete_but_for_it(mdp: AssemblyMD
         assert done.index(before) < done.index(after)
 
 
+def test_the_robots_build_the_same_wips_where_the_workflow_lets_them(shaker: Product, mdp: AssemblyMDP) -> None:
+    """Press_Leash's WIP (both caps on the support) built by the human, kinematically, or by the right
+    arm, which the workflow gives Place_C1 and Place_C2; Place_C1 starts from the null WIP, so it has
+    no robot-built setup of its own."""
+    assert human_setup(mdp, "Press_Leash", ("YuMiR",), "Human") == ((("Human", "Place_C1"),), (("Human", "Place_C2"),))
+    robots = robot_setup(mdp, "Press_Leash", ("YuMiR",), shaker.agents)
+    assert [dict(step) for step in robots] == [{"YuMiR": "Place_C1"}, {"YuMiR": "Place_C2"}]
+    assert robot_setup(mdp, "Place_C1", ("YuMiR",), shaker.agents) is None
+    # A step that only the human can do (Place_Glass) stays the human's; one the arms share is theirs.
+    steps = [dict(step) for step in robot_setup(mdp, "Place_inBox", ("YuMiL",), shaker.agents)]
+    assert {"Human": "Place_Glass"} in [{a: s for a, s in step.items() if s == "Place_Glass"} for step in steps]
+    assert any(step.get("YuMiR") == step.get("YuMiL") == "Press_VortexFilter" for step in steps) or \
+        any(step.get("YuMiR") == "Press_Vortex" for step in steps)
+    tasks = calibration_tasks(mdp, shaker.agents, [("Place_C1", ("YuMiR",)), ("Press_Leash", ("YuMiR",))], [1, 2], 1,
+                              (0.0, 0.0), 0)
+    assert [(t.sub_action, t.built_by) for t in tasks] == [("Place_C1", "human")] * 2 + \
+        [("Press_Leash", "human")] * 2 + [("Press_Leash", "robot")] * 2
+
+
 def test_a_sub_action_the_workflow_never_admits_by_that_arm_is_refused(mdp: AssemblyMDP) -> None:
     with pytest.raises(KeyError, match="never admits Place_C1 by YuMiL"):
         setup_path(mdp, "Place_C1", ("YuMiL",))
@@ -73,7 +93,7 @@ def test_a_run_from_a_shared_setup_gives_the_numbers_of_a_run_built_alone(shaker
     """Press_Vortex goes on from the state Press_Filter's run kept after the human's Place_C1,
     Place_C2 and Press_Leash (a leash tethered: attachments restored too), perturbed alike."""
     cell, book = CellSim(shaker.layout, shaker.agents), shaker.skills
-    filter_run, vortex_run = (RunTask(name, (agent,), 2, 0, setup_path(mdp, name, (agent,)), 1.0, 2.0, 3)
+    filter_run, vortex_run = (RunTask(name, (agent,), 2, 0, human_setup(mdp, name, (agent,), "Human"), 1.0, 2.0, 3)
                               for name, agent in (("Press_Filter", "YuMiL"), ("Press_Vortex", "YuMiR")))
     built: dict = {}
     run_task(cell, book, filter_run, built)
@@ -91,7 +111,7 @@ def test_a_run_from_a_shared_setup_gives_the_numbers_of_a_run_built_alone(shaker
 
 def test_runs_are_grouped_by_cell_and_run_and_split_to_keep_every_job_busy(shaker: Product, mdp: AssemblyMDP) -> None:
     book = shaker.skills
-    tasks = [RunTask(name, agents, cell, run, setup_path(mdp, name, agents), 0.0, 0.0, 0)
+    tasks = [RunTask(name, agents, cell, run, human_setup(mdp, name, agents, "Human"), 0.0, 0.0, 0)
              for name, agents in book.robot_runs() for cell in (1, 2) for run in range(2)]
     groups = run_groups(tasks, 2)
     assert len(groups) == 4 and sorted(i for g in groups for i in g) == list(range(len(tasks)))

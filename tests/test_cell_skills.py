@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from cell.assembly import THREAD_HOME as ROBOT_THREAD_HOME
-from cell.calibration import RunTask, reference_means, run_task, setup_path
+from cell.calibration import RunTask, human_setup, reference_means, run_task, setup_path
 from cell.executor import Execution, execute_step
 from cell.product import Product, load_product
 from cell.simulation import CellSim
@@ -256,7 +256,7 @@ def _outcome(outcomes: Outcomes, cell: CellSim, book: SkillBook, mdp: AssemblyMD
     """One run per sub-action and cell, shared by the tests that look at it."""
     key = (name, agents, product)
     if key not in outcomes.runs:
-        task = RunTask(name, agents, product, 0, setup_path(mdp, name, agents), 0.0, 0.0, 0)
+        task = RunTask(name, agents, product, 0, human_setup(mdp, name, agents, HUMAN), 0.0, 0.0, 0)
         result = run_task(cell, book, task, outcomes.setups)
         outcomes.runs[key] = Outcome(result.executions,
                                      _result_problems(cell, book, book.sub_action(name), product, agents[0]))

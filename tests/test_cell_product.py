@@ -1,0 +1,156 @@
+"""Products as data (cell/product.py, cell/subactions.py check_skills): every mistake in a product's
+files is one line naming the file and the key, exit 2, before anything is simulated; a product
+folder given by its path works like a bundled one."""
+
+import shutil
+from pathlib import Path
+
+import pytest
+
+from cell import simulation
+from cell.product import load_product
+from conftest import PRODUCTS
+from scheduler.cli import main
+
+
+@pytest.fixture
+def shaker_copy(tmp_path: Path) -> Path:
+    folder = tmp_path / "mine"
+    shutil.copytree(PRODUCTS / "shaker", folder)
+    return folder
+
+
+@pytest.fixture
+def no_physics(monkeypatch: pytest.MonkeyPatch) -> None:
+    """Any simulation started fails the test: the mistakes are found before."""
+    def refuse(*args: object, **kwargs: object) -> None:
+        raise AssertionError("a simulation was started")
+
+    monkeypatch.setattr(simulation.CellSim, "__init__", refuse)
+
+
+def _edit(folder: Path, name: str, old: str, new: str) -> Path:
+    path = folder / name
+    text = path.read_text(encoding="utf-8")
+    assert old in text, old
+    path.write_text(text.replace(old, new, 1), encoding="utf-8")
+    return path
+
+
+def _one_line_error(capsys: pytest.CaptureFixture[str], argv: list[str]) -> str:
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1, err
+    return err.strip()
+
+
+PLACE_C1_PICK = '{ do = "finger_pick", piece = "small_cap", from = "cell.small_caps" }'
+
+
+@pytest.mark.parametrize(("old", "new", "parts"), [
+    # A frame that does not exist, with the nearest names.
+    ('{ do = "place", piece = "small_cap", at = "caps_support.small_cap_seat" }',
+     '{ do = "place", piece = "small_cap", at = "caps_support.small_cap_sea" }',
+     ["[Place_C1.YuMiR] step 2 place", "'at': no frame 'caps_support.small_cap_sea'",
+      "(nearest: caps_support.small_cap_seat"]),
+    # A piece kind that does not exist.
+    (PLACE_C1_PICK, PLACE_C1_PICK.replace('piece = "small_cap"', 'piece = "smallcap"'),
+     ["[Place_C1.YuMiR] step 1 finger_pick", "no piece named 'smallcap'", "(nearest: small_cap"]),
+    # A fixture that does not exist.
+    ('at = "hand_press.knob"', 'at = "handpress.knob"', ["[Press_Glass.YuMiL] step 1 press",
+                                                          "no frame 'handpress.knob'", "hand_press.knob"]),
+    # An attachment that does not exist: the leash is the small cap's to the large cap, not the reverse.
+    ('force = 25, attaches = ["small_cap", "large_cap"] }', 'force = 25, attaches = ["large_cap", "small_cap"] }',
+     ["[Press_Leash.YuMiR] step 1 press", "declares no press fit or tether of large_cap to small_cap"]),
+    ('result = [{ piece = "small_cap", attached_to = "large_cap" }]',
+     'result = [{ piece = "small_cap", attached_to = "glass" }]',
+     ["[Press_Leash] result[0]", "no press fit or tether of small_cap to glass"]),
+    # A thread that does not exist.
+    ('{ do = "screw", piece = "small_cap", thread = "large_cap.spout" }',
+     '{ do = "screw", piece = "small_cap", thread = "large_cap.spot" }',
+     ["[Screw_C1.YuMiR] step 6 screw", "no thread 'large_cap.spot'", "(nearest: large_cap.spout)"]),
+    # A robot panel of the workflow with no steps in the skills.
+    ('[Place_C1.YuMiR]\nsteps = [\n  ' + PLACE_C1_PICK + ',\n'
+     '  { do = "place", piece = "small_cap", at = "caps_support.small_cap_seat" },\n]\n', '',
+     ["[Place_C1.YuMiR]", "selects YuMiR for Place_C1, and the skills file has no steps for it"]),
+    # A sub-action of the workflow the skills file lacks entirely: no row skipped in silence.
+    ("[Screw_C2]\n", "[Screw_Cap]\n", ["[Screw_C2]", "has this sub-action and the skills file has no table for it"]),
+    # A sub-action in the skills file that the workflow lacks.
+    ("[checks]", '[Polish_Glass]\nresult = [{ piece = "glass", at = "cell.glasses" }]\n\n[checks]',
+     ["[Polish_Glass]", "has no panel Polish_Glass"]),
+    # An arm the workflow does not select for that sub-action.
+    ("[Place_C2]\n", "[Place_C1.YuMiL]\nsteps = [" + PLACE_C1_PICK + "]\n\n[Place_C2]\n",
+     ["[Place_C1.YuMiL]", "no panel of Place_C1 in the workflow", "selects YuMiL"]),
+    # An arm waited on that is not an arm of the workflow.
+    ('{ do = "wait_for", presented_by = "YuMiL" }', '{ do = "wait_for", presented_by = "YuMiM" }',
+     ["[Screw_C1.YuMiR] step 1 wait_for", "'YuMiM' is not an arm", "(nearest: YuMiR, YuMiL)"]),
+    # A press with a tool the gripper does not have.
+    ('force = 20, attaches = ["filter", "large_cap"], tool = "vacuum" }',
+     'force = 20, attaches = ["filter", "large_cap"], tool = "laser" }',
+     ["[Press_Filter.YuMiL] step 3 press", "'tool' is one of fingers, vacuum"]),
+    # A pick from a warehouse whose piece is another.
+    (PLACE_C1_PICK, PLACE_C1_PICK.replace("cell.small_caps", "cell.large_caps"),
+     ["[Place_C1.YuMiR] step 1 finger_pick", "cell.large_caps holds large_cap pieces, not the small_cap"]),
+    # A check tolerance that would fail every run.
+    ("position_mm = 4.0", "position_mm = -1", ["[checks]", "'position_mm' must be positive"]),
+])
+def test_a_skills_mistake_is_one_line_before_any_physics(shaker_copy: Path, capsys, no_physics, old: str, new: str,
+                                                         parts: list[str]) -> None:
+    skills = _edit(shaker_copy, "skills.toml", old, new)
+    err = _one_line_error(capsys, ["calibrate", "--product", str(shaker_copy), "--cells", "1"])
+    assert err.startswith(f"yumi-cell calibrate: error: {skills}: "), err
+    for part in parts:
+        assert part in err, err
+
+
+@pytest.mark.parametrize(("old", "new", "parts"), [
+    # An attachment whose parent site is missing.
+    ('site = "cup"', 'site = "cupp"', ["press_fits[0].site: no site 'cupp' on the large_cap", "(nearest: cup)"]),
+    # A warehouse an arm picks from without a target for it (which `reach` would check).
+    ('pitch = [0.08, 0.08]\ntargets = [{ arm = "right", at = [0, 0, 0], yaw = -30, tool = "vacuum" }]',
+     "pitch = [0.08, 0.08]", ["the right arm picks from cell.vortexes", "warehouses.vortexes.targets"]),
+    # A fixture an arm works at without a target for it.
+    ('targets = [{ arm = "left", site = "knob", yaw = -60 }]', "",
+     ["the left arm works at hand_press.knob", "fixtures.hand_press.targets"]),
+    ('targets = [{ arm = "left", at = [0, 0, 0.13], yaw = 60 }]', "", ["the left arm works at box.slot", "box.targets"]),
+])
+def test_a_product_file_mistake_is_one_line_before_any_physics(shaker_copy: Path, capsys, no_physics, old: str,
+                                                               new: str, parts: list[str]) -> None:
+    _edit(shaker_copy, "product.toml", old, new)
+    err = _one_line_error(capsys, ["play", "--product", str(shaker_copy), "--rrd", str(shaker_copy / "out.rrd")])
+    assert str(shaker_copy) in err
+    for part in parts:
+        assert part in err, err
+    assert not (shaker_copy / "out.rrd").exists()
+
+
+def test_a_workflow_of_another_robot_is_refused(shaker_copy: Path, capsys, no_physics) -> None:
+    workflow = shaker_copy / "workflow.drawio"
+    workflow.write_text(workflow.read_text(encoding="utf-8").replace("YuMi", "IRB"), encoding="utf-8")
+    err = _one_line_error(capsys, ["reach", "--product", str(shaker_copy)])
+    assert f"{workflow}: sub-agents: IRBR and IRBL are the arms of a robot 'IRB'" in err
+    assert "this cell's robot is 'YuMi'" in err
+
+
+def test_an_unknown_product_names_the_known_ones(capsys) -> None:
+    err = _one_line_error(capsys, ["compile", "--product", "shakr"])
+    assert "--product shakr: no such product folder" in err and "bracket, shaker" in err
+
+
+def test_a_product_without_a_calibrated_table_says_how_to_make_one(shaker_copy: Path, capsys) -> None:
+    (shaker_copy / "calibrated.toml").unlink()
+    err = _one_line_error(capsys, ["plan", "--product", str(shaker_copy)])
+    assert "has no calibrated.toml yet" in err and f"yumi-cell calibrate --product {shaker_copy} --out" in err
+
+
+def test_a_product_folder_by_its_path_is_the_product(shaker_copy: Path) -> None:
+    product = load_product(shaker_copy)
+    assert product.files.folder == shaker_copy and product.layout.path == shaker_copy / "product.toml"
+    assert product.skills.source == shaker_copy / "skills.toml"
+    assert (product.agents.arms, product.agents.humans) == ({"YuMiR": "right", "YuMiL": "left"}, ("Human",))
+
+
+def test_the_products_counts_come_from_its_data() -> None:
+    """Six cells per shaker warehouse and six box slots; the bracket's warehouses have four cells."""
+    assert load_product().layout.max_products == 6
+    assert load_product("bracket").layout.max_products == 4
