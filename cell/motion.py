@@ -15,7 +15,7 @@ import mujoco
 import numpy as np
 import ruckig
 
-from cell.reach import LIMIT_MARGIN_RAD, arm_joint_names, freeze_all_but_arm, tcp_frame_task, tcp_site
+from cell.reach import LIMIT_MARGIN_RAD, arm_joint_names, converge, freeze_all_but_arm, tcp_frame_task, tcp_site
 
 # ABB IRB 14000 datasheet, reproduced in the thesis (§4.1 and appendix).
 TCP_MAX_VELOCITY = 1.5  # m/s
@@ -24,14 +24,12 @@ TCP_RAMP_TIME = 0.12  # s from 0 to 1 m/s
 # A jerk-limited ramp to v at acceleration limit a takes v/a + a/J: 1/11 + 11/J = 0.12 s, J ≈ 378 m/s³.
 TCP_MAX_JERK = TCP_MAX_ACCELERATION / (TCP_RAMP_TIME - 1.0 / TCP_MAX_ACCELERATION)
 
-# IK: per iteration mink integrates a QP velocity over IK_DT (VelocityLimit bounds that step).
-IK_DT = 0.05
+# IK (cell.reach.converge): iterations for a pose, and for each waypoint of a line (seeded close).
 IK_POSE_ITERATIONS = 300
 IK_WAYPOINT_ITERATIONS = 50
 # Tight tolerances keep the waypoints smooth enough to differentiate along the path.
 IK_POSITION_TOLERANCE_M = 1e-6
 IK_ORIENTATION_TOLERANCE_RAD = 1e-5
-POSTURE_COST = 1e-3
 # A pose or waypoint further than this from its target fails (issue 4's criteria).
 MAX_POSITION_ERROR_M = 1e-3
 MAX_ORIENTATION_ERROR_RAD = np.radians(1.0)
@@ -193,28 +191,11 @@ class ArmIK:
 
     def _converge(self, arm: str, position: np.ndarray, rotation: np.ndarray, iterations: int,
                   posture: bool, site: str | None) -> tuple[float, float]:
-        """Iterate from the loaded configuration; returns the final position and orientation errors."""
-        configuration = self.configuration
-        frame = tcp_frame_task(arm, position, rotation, site)
-        freeze = freeze_all_but_arm(self.model, arm)
-        posture_task = mink.PostureTask(self.model, cost=POSTURE_COST)
-        posture_task.set_target_from_configuration(configuration)
-        for iteration in range(iterations):
-            error = frame.compute_error(configuration)
-            if (np.linalg.norm(error[:3]) < IK_POSITION_TOLERANCE_M
-                    and np.linalg.norm(error[3:]) < IK_ORIENTATION_TOLERANCE_RAD):
-                break
-            # As in cell.reach: the posture keeps a long solve near its seed (no arm flip) during
-            # the first half, then is dropped so that it cannot bias the pose.
-            tasks = [frame, posture_task] if posture and iteration < iterations // 2 else [frame]
-            try:
-                velocity = mink.solve_ik(configuration, tasks, IK_DT, "daqp", damping=1e-6,
-                                         limits=self.limits, constraints=[freeze])
-            except mink.NoSolutionFound:
-                break
-            configuration.integrate_inplace(velocity, IK_DT)
-        error = frame.compute_error(configuration)
-        return float(np.linalg.norm(error[:3])), float(np.linalg.norm(error[3:]))
+        """Iterate from the loaded configuration (the posture held for the first half of a long
+        solve); returns the final position and orientation errors."""
+        return converge(self.configuration, tcp_frame_task(arm, position, rotation, site), self.limits,
+                        [freeze_all_but_arm(self.model, arm)], iterations, IK_POSITION_TOLERANCE_M,
+                        IK_ORIENTATION_TOLERANCE_RAD, iterations // 2 if posture else 0)
 
     def solve_pose(self, q_seed_full: np.ndarray, arm: str, position: np.ndarray,
                    rotation: np.ndarray, site: str | None = None) -> np.ndarray:

@@ -21,14 +21,15 @@ MAX_ORIENTATION_ERROR_DEG = 1.0
 ARM_AXES = (1, 2, 7, 3, 4, 5, 6)  # chain order
 SIDE = {"right": "r", "left": "l"}
 
-# Solver settings: mink integrates a QP velocity for IK_DT per iteration. The posture task keeps
-# the solution near `home` (no arm flips) during the first half and is then dropped so that it
-# cannot bias the final pose.
+# IK (`converge`, for these targets and cell.motion's ArmIK): per iteration mink integrates a QP
+# velocity over IK_DT (a VelocityLimit, where given, bounds that step); the posture task's cost
+# against the frame task's 1.
 IK_DT = 0.05
+POSTURE_COST = 1e-3
+# A target's solve, from `home`: the posture keeps it near `home` (no arm flips) for the first half.
 IK_ITERATIONS = 300
 IK_POSITION_TOLERANCE_M = 5e-5
 IK_ORIENTATION_TOLERANCE_RAD = np.radians(0.05)
-POSTURE_COST = 1e-3
 # Joints kept this far (rad) from their limits; a finger at home is 12.5 mm from either end.
 LIMIT_MARGIN_RAD = 0.01
 # Clearance kept between the moving arm and everything it must not touch.
@@ -146,6 +147,31 @@ def tcp_frame_task(arm: str, position: np.ndarray, rotation: np.ndarray, site: s
     return task
 
 
+def converge(configuration: mink.Configuration, frame: mink.FrameTask, limits: list[mink.Limit],
+             constraints: list[mink.Task], iterations: int, position_tolerance: float,
+             orientation_tolerance: float, posture_iterations: int) -> tuple[float, float]:
+    """Iterate mink IK from `configuration` (updated in place) towards the frame task, at most
+    `iterations` times, until its error is within the tolerances (m, rad); returns the final position
+    and orientation errors. A posture task holds the start for the first `posture_iterations` (a long
+    solve stays near its seed: no arm flip) and is then dropped so that it cannot bias the pose. A
+    step without a feasible solution ends the solve where it is."""
+    posture = mink.PostureTask(configuration.model, cost=POSTURE_COST)
+    posture.set_target_from_configuration(configuration)
+    for iteration in range(iterations):
+        error = frame.compute_error(configuration)
+        if np.linalg.norm(error[:3]) < position_tolerance and np.linalg.norm(error[3:]) < orientation_tolerance:
+            break
+        tasks = [frame, posture] if iteration < posture_iterations else [frame]
+        try:
+            velocity = mink.solve_ik(configuration, tasks, IK_DT, "daqp", damping=1e-6,
+                                     limits=limits, constraints=constraints)
+        except mink.NoSolutionFound:
+            break
+        configuration.integrate_inplace(velocity, IK_DT)
+    error = frame.compute_error(configuration)
+    return float(np.linalg.norm(error[:3])), float(np.linalg.norm(error[3:]))
+
+
 def subtree_bodies(model: mujoco.MjModel, root: str) -> set[int]:
     """The body named `root` and every body below it."""
     root_id = model.body(root).id
@@ -205,24 +231,11 @@ class ReachSolver:
             q = configuration.q.copy()
             q[model.jnt_qposadr[model.joint(vacuum_stroke_joint(target.arm)).id]] = VACUUM_EXTENDED
             configuration.update(q)
-        # The other arm and the fingers stay where home put them.
-        freeze = freeze_all_but_arm(model, target.arm)
-        frame = tcp_frame_task(target.arm, target.position, target.rotation, target.site)
-        posture = mink.PostureTask(model, cost=POSTURE_COST)
-        posture.set_target_from_configuration(configuration)
-        limits = [self.configuration_limit, self._collision_limit(target)]
-        for iteration in range(IK_ITERATIONS):
-            error = frame.compute_error(configuration)
-            if (np.linalg.norm(error[:3]) < IK_POSITION_TOLERANCE_M
-                    and np.linalg.norm(error[3:]) < IK_ORIENTATION_TOLERANCE_RAD):
-                break
-            tasks = [frame, posture] if iteration < IK_ITERATIONS // 2 else [frame]
-            try:
-                velocity = mink.solve_ik(configuration, tasks, IK_DT, "daqp", damping=1e-6,
-                                         limits=limits, constraints=[freeze])
-            except mink.NoSolutionFound:
-                break  # the last feasible configuration is reported, and fails its checks
-            configuration.integrate_inplace(velocity, IK_DT)
+        # The other arm and the fingers stay where home put them; a solve without a feasible step
+        # reports the last configuration, which fails its checks.
+        converge(configuration, tcp_frame_task(target.arm, target.position, target.rotation, target.site),
+                 [self.configuration_limit, self._collision_limit(target)], [freeze_all_but_arm(model, target.arm)],
+                 IK_ITERATIONS, IK_POSITION_TOLERANCE_M, IK_ORIENTATION_TOLERANCE_RAD, IK_ITERATIONS // 2)
         return self.check(target, configuration.q)
 
     def check(self, target: ReachTarget, robot_qpos: np.ndarray) -> ReachResult:
