@@ -312,22 +312,16 @@ def _run_indexed(index: int, task: RunTask, built: dict[SetupKey, CellState] | N
     if recording_dir is None:
         return run_task(cell, book, task, built)
 
-    def record(recording: "object") -> RunResult:
-        from cell.recorder import PoseRecorder
+    def record(stream: "object") -> RunResult:
+        from cell.recorder import recording
 
         cell.reset()
-        recorder = PoseRecorder(cell.model, cell.data, recording, time_offset=index * RECORDING_SLOT_SECONDS)
-        recorder.annotate("runs", f"{task.sub_action} by {'+'.join(task.agents)}, cell {task.cell}, "
-                                  f"run {task.run + 1}, from the WIP the {task.built_by} built", 0.0)
-        cell.recorder = recorder
-        try:
+        with recording(cell, stream, time_offset=index * RECORDING_SLOT_SECONDS) as recorder:
+            recorder.annotate("runs", f"{task.sub_action} by {'+'.join(task.agents)}, cell {task.cell}, "
+                                      f"run {task.run + 1}, from the WIP the {task.built_by} built", 0.0)
             result = run_task(cell, book, task)
-        finally:
-            cell.recorder = None
-            recorder.flush()
         for execution in result.executions:
-            verdict = "ok" if execution.ok else f"FAILED: {execution.cause}: {execution.detail}"
-            recorder.annotate(f"agents/{execution.agent}", f"{execution.sub_action} {verdict}",
+            recorder.annotate(f"agents/{execution.agent}", f"{execution.sub_action} {execution.verdict}",
                               execution.end if execution.end is not None else cell.data.time)
         return result
 

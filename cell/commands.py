@@ -170,6 +170,22 @@ def _cell_list(text: str) -> list[int]:
     return sorted(set(cells))
 
 
+def check_outputs(outputs: dict[str, str | None], inputs: list[Path]) -> list[str]:
+    """The outputs given (by option), each checked before any work: not one of the command's inputs
+    (the product's files included, defaults and all), not a directory, device or FIFO."""
+    from twin.atomic import validate_output
+
+    given = [(option, path) for option, path in outputs.items() if path is not None]
+    for option, path in given:
+        validate_output(path, inputs, option)
+    return [path for _, path in given]
+
+
+def real_time(sim_time: float, wall_time: float) -> str:
+    """The last line of a physics command: how much it simulated, in how much wall time."""
+    return f"simulated {sim_time:.1f} s in {wall_time:.1f} s wall ({sim_time / max(wall_time, 1e-9):.1f}x real time)"
+
+
 def _shown(path: Path) -> str:
     """A path as the user would write it: relative to the current folder where it is under it."""
     try:
@@ -185,7 +201,7 @@ def run_calibrate(args: argparse.Namespace) -> int:
     from cell.calibration import (calibration_tasks, durations_toml, reference_means, run_calibration,
                                   summarise)
     from cell.layout import nearest
-    from twin.atomic import atomic_outputs, validate_output
+    from twin.atomic import atomic_outputs
     from twin.rrd import merge_recordings
     from twin.durations import read_durations
 
@@ -210,9 +226,7 @@ def run_calibrate(args: argparse.Namespace) -> int:
     tasks = calibration_tasks(mdp, product.agents, runs, cells, args.runs_per_cell, (mm, deg), args.seed,
                               BUILDERS if args.setup == "both" else (args.setup,))
     inputs = product.inputs
-    outputs = [p for p in (args.out, args.rrd) if p is not None]
-    for path in outputs:
-        validate_output(path, inputs)
+    outputs = check_outputs({"--out": args.out, "--rrd": args.rrd}, inputs)
     with tempfile.TemporaryDirectory(prefix="yumi-cell-calibration-") as parts:
         results, wall_time = run_calibration(layout, product.agents, book, tasks, args.jobs,
                                              parts if args.rrd is not None else None)
@@ -266,7 +280,7 @@ def run_calibrate(args: argparse.Namespace) -> int:
             print(f"{r.sub_action:<20}{r.agent:<7}{r.runs:>5}{len(r.durations):>4}{mean}{var}{columns}")
             for f in r.failures:
                 print(f"    cell {f['cell']} run {f['run'] + 1} ({f['setup']}-built): {f['cause']}: {f['detail']}")
-        print(f"simulated {sim_time:.1f} s in {wall_time:.1f} s wall ({sim_time / wall_time:.1f}x real time)")
+        print(real_time(sim_time, wall_time))
         if args.out:
             print(f"durations written to {args.out}")
         if args.rrd:

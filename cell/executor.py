@@ -42,6 +42,11 @@ class Execution:
         if self.cause is None:
             self.ok, self.cause, self.detail, self.end = False, cause, detail, time
 
+    @property
+    def verdict(self) -> str:
+        """How it ended, as the recordings and the tables say it."""
+        return "done" if self.ok else f"FAILED ({self.cause}: {self.detail})"
+
 
 def pose_error(cell: CellSim, body: int, frame: str, height: float, product: int,
                 agent: str, flipped: bool) -> tuple[float, float]:

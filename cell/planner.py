@@ -25,6 +25,9 @@ VIA_HEIGHT = 0.15
 HOLD_OUT_CLEARANCE = 0.025
 # Room a screwing arm's joints (the flange's excepted) keep to their limits where the elbow allows.
 JOINT_ROOM = np.radians(20.0)
+# Turns about the tool's axis whose IK solutions seed a pose that IK does not find from the arm's
+# seeds (rad), nearest first.
+SEED_TURNS = np.radians([10.0, -10.0, 20.0, -20.0])
 
 
 def samples(trajectory: JointTrajectory, period: float = 0.02) -> list[np.ndarray]:
@@ -206,11 +209,30 @@ class ArmPlanner:
         if len(found) == 2 and np.allclose(first, second, atol=1e-2):
             found = found[:1]
         if not found:
+            # mink's solve can stall in a narrow band of tool turns where its limits meet (the left
+            # arm over a glasses cell, the fingers at -10 to -6 degrees): from home it reaches the
+            # pose turned a little about the tool's axis, and from there the pose itself.
+            found = [q for q in (self._solve_by_way_of_turn(home_seed, position, rotation, site, turn)
+                                 for turn in SEED_TURNS) if q is not None][:1]
+        if not found:
             raise SkillFailure("ik", str(errors[-1]))
         if first_clear:
             yield from found[1:]
         else:
             yield from sorted(found, key=lambda q: self.hit([q]) is not None)
+
+    def _solve_by_way_of_turn(self, seed: np.ndarray, position: np.ndarray, rotation: np.ndarray, site: str | None,
+                              turn: float) -> np.ndarray | None:
+        """The pose solved from the solution (from `seed`) of the same pose turned `turn` rad about
+        the tool's axis; None where either fails."""
+        try:
+            turned = self.cell.ik.solve_pose(seed, self.arm.side, position,
+                                             rotation @ _about(np.array([0.0, 0.0, 1.0]), turn), site=site)
+            via = seed.copy()
+            via[self.arm.qpos_adr] = turned
+            return self.cell.ik.solve_pose(via, self.arm.side, position, rotation, site=site)
+        except MotionError:
+            return None
 
     def solve_or_none(self, position: np.ndarray, rotation: np.ndarray, site: str | None) -> np.ndarray | None:
         """The arm's joints for a tool pose (site by name, the TCP's by default), solved from where

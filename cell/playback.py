@@ -10,13 +10,16 @@ The schedule comes as plain data: the cell never knows how it was chosen.
 
 import sys
 import time
+from collections.abc import Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 
 import numpy as np
+import rerun as rr
 
 from cell.executor import Execution, Job, execute_jobs, result_problem, sub_action_groups
 from cell.layout import BOX_SLOT
-from cell.recorder import PoseRecorder
+from cell.recorder import PoseRecorder, recording
 from cell.simulation import CellSim
 from cell.subactions import SkillBook
 
@@ -146,21 +149,20 @@ def _annotate(recorder: PoseRecorder, execution: Execution, job: PlannedJob) -> 
     """Each sub-agent's timeline: what it starts, and how it ended."""
     entity = f"agents/{execution.agent}"
     recorder.annotate(entity, f"product {execution.product} {job.label}: {execution.sub_action}", execution.start)
-    verdict = "done" if execution.ok else f"FAILED ({execution.cause}: {execution.detail})"
-    recorder.annotate(entity, f"{execution.sub_action} {verdict} after {execution.duration or 0.0:.2f} s "
+    recorder.annotate(entity, f"{execution.sub_action} {execution.verdict} after {execution.duration or 0.0:.2f} s "
                               f"(planned {job.planned_end - job.planned_start:.2f} s)",
                       execution.end if execution.end is not None else execution.start)
 
 
 def play(cell: CellSim, book: SkillBook, jobs: list[PlannedJob], products: list[int],
-         agents: list[str], recorder: PoseRecorder | None = None,
+         agents: list[str], stream: rr.RecordingStream | None = None,
          progress: bool = True) -> list[PlayedProduct]:
-    """Play the schedule once per product (product k from warehouse cells k); a failed sub-action
-    ends what waits for it, and the cycle ends when nothing runs any more."""
-    cell.recorder = recorder
+    """Play the schedule once per product (product k from warehouse cells k), recorded into
+    `stream`; a failed sub-action ends what waits for it, and the cycle ends when nothing runs any
+    more."""
     played = []
     started = time.perf_counter()
-    try:
+    with recording(cell, stream) as recorder, _progress_line(progress):
         for product_number in products:
             if progress:
                 print(f"\rplay: product {product_number} of {len(products)} (simulated {cell.data.time:.1f} s, "
@@ -187,10 +189,14 @@ def play(cell: CellSim, book: SkillBook, jobs: list[PlannedJob], products: list[
                 recorder.annotate("products", f"product {product_number}: {product.cycle_time:.2f} s, "
                                               f"{product.verdict}", product.end)
             played.append(product)
-    finally:
-        cell.recorder = None
-        if recorder is not None:
-            recorder.flush()
-        if progress:
-            print(file=sys.stderr)
     return played
+
+
+@contextmanager
+def _progress_line(shown: bool) -> Iterator[None]:
+    """The progress line on stderr ends (a newline) however the playback ends."""
+    try:
+        yield
+    finally:
+        if shown:
+            print(file=sys.stderr)

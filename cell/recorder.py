@@ -5,6 +5,9 @@ move (anything not welded to the world) gets its world pose on `cell/<body>` at 
 simulated time, so the viewer composes the two. Time line: `sim_time`.
 """
 
+from collections.abc import Iterator
+from contextlib import contextmanager
+
 import mujoco
 import numpy as np
 import rerun as rr
@@ -100,3 +103,17 @@ class PoseRecorder:
         """A number on a plot over simulated time (a cycle time, a step's duration)."""
         self.recording.set_time(TIMELINE, duration=self.time_offset + time)
         self.recording.log(entity, rr.Scalars(value))
+
+
+@contextmanager
+def recording(cell: "object", stream: rr.RecordingStream | None, time_offset: float = 0.0) -> Iterator[PoseRecorder | None]:
+    """While in the block, every physics step of `cell` (a CellSim) is logged to `stream` (nothing
+    without one); the poses kept are sent at its end, however it ends."""
+    recorder = None if stream is None else PoseRecorder(cell.model, cell.data, stream, time_offset=time_offset)
+    cell.recorder = recorder
+    try:
+        yield recorder
+    finally:
+        cell.recorder = None
+        if recorder is not None:
+            recorder.flush()

@@ -46,6 +46,10 @@ FACING_UP = np.cos(np.radians(25.0))
 RELEASE_BACKOFF = 0.02
 # How long a piece may take to settle in the hand before it is aimed with (s).
 SETTLE_TIMEOUT = 0.5
+# How much further out along its frame's axis a piece is held for a hand-off where the arm finds no
+# clear pose at the frame itself (m): the shaker's large cap over a glass stood on its foot in the
+# warehouse, 25 mm taller than a glass alone, which the left arm's elbow met.
+HOLD_OUT_RISES = (0.0, 0.035, 0.07, 0.105)
 SCREW_MAX_STROKES = 10
 
 
@@ -154,14 +158,19 @@ class ArmSkills:
 
     def finger_pick(self, piece: str, grasp_height: float = DEFAULT_GRASP_HEIGHT,
                     yaw: float | None = None, offset: float = 0.0, lift: float = LIFT,
-                    **where: str) -> Skill:
+                    relative_to: str | None = None, **where: str) -> Skill:
         """Fingers straddle the piece's axis (or, `offset` from it along the fingers' opening, a
-        wall: the rim of a glass), tips `grasp_height` above its bottom; close; lift it `lift`
-        (over whatever stands around it). With `from`, the piece must be at that frame."""
+        wall: the rim of a glass), tips `grasp_height` above its bottom, their opening at `yaw`
+        degrees from world x (from the x axis of piece `relative_to`: a grasp that holds a product
+        the same way whatever way it stands); close; lift it `lift` (over whatever stands around
+        it). With `from`, the piece must be at that frame."""
         body = self.piece(piece)
         self._check_present(body, where.get("from"))
         position, rotation = self.piece_pose(body)
-        tool = tool_down(np.radians(yaw) if yaw is not None else self.cell.pick_yaw(self.arm.side, piece))
+        yaw_rad = np.radians(yaw) if yaw is not None else self.cell.pick_yaw(self.arm.side, piece)
+        if relative_to is not None:
+            yaw_rad += yaw_of(self.piece_pose(self.piece(relative_to))[1])
+        tool = tool_down(yaw_rad)
         grasp = position + rotation[:, 2] * grasp_height + tool[:, 0] * offset
         yield from fingers_to(self.arm, self.data, FINGER_OPEN)
         yield from self.move_to(grasp + [0.0, 0.0, CLEARANCE], tool, avoiding=body)
@@ -377,10 +386,15 @@ class ArmSkills:
         site = self._held_site()
         position, rotation = self._release_pose(body, site, at, None, 0.0, flipped)
         frame_z = self.cell.frame(at, self.product, self.agent)[1][:, 2]
-        held_out = self.planner.hold_out(position, rotation, frame_z, site)
-        if held_out is None:
+        # Where no pose at the frame keeps the arm clear (a tall piece standing below its elbow),
+        # a little further out along the frame's axis.
+        for rise in HOLD_OUT_RISES:
+            held_out = self.planner.hold_out(position + rise * frame_z, rotation, frame_z, site)
+            if held_out is not None:
+                break
+        else:
             raise SkillFailure("ik", f"{self.arm.side} arm cannot hold {self.model.body(body).name} out at {at}")
-        yield from self.move_to(position, held_out, site=site)
+        yield from self.move_to(position + rise * frame_z, held_out, site=site)
         yield from self._settle_in_hand(body)
         self.cell.presented[self.arm.side] = body
 

@@ -20,7 +20,7 @@ from twin.mdp import WAIT, AssemblyMDP
 
 # Each primitive with its required and optional keys (beyond `do`).
 PRIMITIVES: dict[str, tuple[frozenset[str], frozenset[str]]] = {
-    "finger_pick": (frozenset({"piece"}), frozenset({"grasp_height", "yaw", "offset", "lift", "from"})),
+    "finger_pick": (frozenset({"piece"}), frozenset({"grasp_height", "yaw", "offset", "lift", "from", "relative_to"})),
     "vacuum_pick": (frozenset({"piece"}), frozenset({"at", "offset", "pull", "lift", "from"})),
     "release": (frozenset(), frozenset({"retreat"})),
     "acc_set": (frozenset({"fraction"}), frozenset()),
@@ -45,7 +45,7 @@ DEFAULT_TILT_TOLERANCE_DEG = 5.0
 # How `press` touches what it presses: with the closed fingertips or the suction cup's face.
 PRESS_TOOLS = ("fingers", "vacuum")
 # The keys of each primitive that name a piece, a frame (a site of the scene) or a pair of pieces.
-PIECE_KEYS = ("piece", "by")
+PIECE_KEYS = ("piece", "by", "relative_to")
 FRAME_KEYS = ("at", "from")
 
 
@@ -163,7 +163,7 @@ def _step(path: Path, element: str, raw: object) -> Step:
     if primitive == "press" and args.get("tool", "fingers") not in PRESS_TOOLS:
         raise SkillsError(path, f"'tool' is one of {', '.join(PRESS_TOOLS)}, got {args['tool']!r}",
                           f"{element} {primitive}")
-    for key in ("piece", "by", "at", "from", "thread", *WAIT_KEYS[1:]):
+    for key in ("piece", "by", "relative_to", "at", "from", "thread", *WAIT_KEYS[1:]):
         if key in args and not isinstance(args[key], str):
             raise SkillsError(path, f"'{key}' must be a name, got {args[key]!r}", f"{element} {primitive}")
     for key in ("attaches", "attached"):

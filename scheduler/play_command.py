@@ -15,11 +15,11 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from cell.commands import add_product_arguments, load_product_of
+from cell.commands import add_product_arguments, check_outputs, load_product_of, real_time
 from scheduler.commands import add_dispatch_arguments, add_model_arguments
 from scheduler.policy_iteration import reference_optimum
 from scheduler.schedule import expected_cycle_time, format_event_schedule, format_schedule
-from twin.atomic import atomic_outputs, validate_output
+from twin.atomic import atomic_outputs
 from twin.commands import add_seed_argument
 from twin.durations import RewardModel, human_agents, read_durations, reward_model, truncated_normal
 from twin.errors import YumiCellError
@@ -173,21 +173,19 @@ def _play(args: argparse.Namespace) -> int:
         twin = EventTwin(mdp, rewards)
         schedule = (read_event_schedule(args.schedule, twin) if args.schedule is not None
                     else twin.optimal_schedule(args.max_search_states))
-        validate_output(args.rrd, inputs, "--rrd")
         jobs = planned_events(mdp, rewards, schedule, args.products, args.seed)
         planned_cycle, table = schedule.cycle_time, format_event_schedule(mdp.sub_agents, schedule)
     else:
         path = read_schedule(args.schedule, mdp) if args.schedule is not None else reference_optimum(mdp, rewards).path
-        validate_output(args.rrd, inputs, "--rrd")
         jobs = planned_steps(mdp, rewards, path, args.products, args.seed)
         planned_cycle, table = expected_cycle_time(path, rewards), format_schedule(mdp, path, rewards)
+    check_outputs({"--rrd": args.rrd}, inputs)
     if not args.json:
         print(table)
         print(f"\nplanned cycle time {planned_cycle:.2f} s ({args.dispatch} dispatch); "
               f"playing {args.products} product(s) in the cell")
 
     from cell.playback import play
-    from cell.recorder import PoseRecorder
     from cell.simulation import CellSim
     from twin.rrd import write_recording
 
@@ -196,8 +194,7 @@ def _play(args: argparse.Namespace) -> int:
     started = time.perf_counter()
     with atomic_outputs([args.rrd], inputs) as (output,):
         played = write_recording(output, PLAYBACK_APPLICATION_ID, lambda recording: play(
-            cell, book, jobs, list(range(1, args.products + 1)), list(mdp.sub_agents),
-            PoseRecorder(cell.model, cell.data, recording)))
+            cell, book, jobs, list(range(1, args.products + 1)), list(mdp.sub_agents), recording))
     wall_time = time.perf_counter() - started
     records = [{"product": p.product, "label": job.label, "agent": e.agent, "sub_action": e.sub_action,
                 "start": e.start, "end": e.end, "planned_start": job.planned_start, "planned_end": job.planned_end,
@@ -227,7 +224,6 @@ def _play(args: argparse.Namespace) -> int:
         for job in never:
             print(f"    product {job['product']} {job['label']} {' + '.join(job['agents'])} {job['sub_action']}: "
                   "never started (what it waits for failed)")
-        print(f"simulated {cell.data.time:.1f} s in {wall_time:.1f} s wall "
-              f"({cell.data.time / wall_time:.1f}x real time)")
+        print(real_time(cell.data.time, wall_time))
         print(f"recording written to {args.rrd}: open it with `rerun {args.rrd}`")
     return 0 if all(p.ok for p in played) else 1

@@ -26,7 +26,8 @@ TARGET_RATIO = 20.0
 
 def bench(product: Product, cells: list[int], runs_per_cell: int, jobs: int) -> tuple[list[RunResult], float]:
     """Run the calibration; the results and the wall time (s)."""
-    tasks = calibration_tasks(product.mdp, product.skills.robot_runs(), cells, runs_per_cell, (0.0, 0.0), 0)
+    tasks = calibration_tasks(product.mdp, product.agents, product.skills.robot_runs(), cells, runs_per_cell,
+                              (0.0, 0.0), 0)
     return run_calibration(product.layout, product.agents, product.skills, tasks, jobs)
 
 

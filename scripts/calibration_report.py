@@ -18,6 +18,7 @@ import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from cell.agents import BUILDERS
 from cell.calibration import (CalibrationRow, calibration_tasks, durations_toml, reference_means, run_calibration,
                               summarise)
 from cell.commands import _cell_list
@@ -87,15 +88,19 @@ class ReportRow:
     var: float | None
     durations: list[float] = field(default_factory=list)
     failures: list[dict[str, object]] = field(default_factory=list)
+    # The mean from each kind of setup that ran (cell/calibration.py: the human's and the robots' WIPs).
+    setup_means: dict[str, float | None] = field(default_factory=dict)
 
 
 def rows_from_calibration(rows: list[CalibrationRow]) -> list[ReportRow]:
-    return [ReportRow(r.sub_action, r.agent, r.runs, r.mean, r.var, list(r.durations), r.failures) for r in rows]
+    return [ReportRow(r.sub_action, r.agent, r.runs, r.mean, r.var, list(r.durations), r.failures, r.setup_means())
+            for r in rows]
 
 
 def rows_from_json(path: Path) -> list[ReportRow]:
     document = json.loads(path.read_text(encoding="utf-8"))
-    return [ReportRow(r["sub_action"], r["agent"], r["runs"], r["mean"], r["var"], [], r["failures"])
+    return [ReportRow(r["sub_action"], r["agent"], r["runs"], r["mean"], r["var"], [], r["failures"],
+                      {builder: setup["mean"] for builder, setup in r["by_setup"].items()})
             for r in document["rows"]]
 
 
@@ -150,14 +155,40 @@ def schedule_section(mdp: AssemblyMDP, table: DurationTable) -> list[str]:
     return lines
 
 
+# What the two kinds of setup are, and why their numbers differ where they do.
+SETUPS = """Each robot sub-action runs from the WIP the workflow needs, built two ways: by the human,
+kinematically (every piece on the way carried to exactly where its result says, an ideal setup),
+and by the robots in physics, as a played schedule builds it (each step of the same path by the
+workflow's action that gives the arms the most of it; the human's sub-actions stay kinematic). A
+sub-action whose WIP no arm builds (the first ones) runs once. The table's rows are the mean over
+both. The robots leave pieces where their skills put them: within the result's tolerance, not on it
+(a cap a millimetre off its seat, a glass anywhere in its 86 mm pocket), and what they built settles
+as it would in a playback. A skill that needs the ideal setup fails here from the robots' WIP."""
+
+
+def setup_differences(rows: list[ReportRow]) -> list[str]:
+    """The rows whose means from the two setups differ, the largest first."""
+    both = [(row, row.setup_means["robot"] - row.setup_means["human"]) for row in rows
+            if row.setup_means.get("robot") is not None and row.setup_means.get("human") is not None]
+    if not both:
+        return ["No row ran from both setups."]
+    both.sort(key=lambda item: -abs(item[1]))
+    lines = [f"Robot-built minus human-built mean, {len(both)} rows that ran from both: "
+             + ", ".join(f"{row.sub_action} ({row.agent}) {difference:+.3f} s" for row, difference in both) + "."]
+    largest = max(abs(d) / row.setup_means["human"] for row, d in both)
+    lines += ["", f"The largest difference is {100 * largest:.1f} % of its row's human-built mean."]
+    return lines
+
+
 def report(rows: list[ReportRow], facts: str, command: str) -> str:
     thesis = reference_means(THESIS_DURATIONS)
     lines = ["# Duration calibration", "",
              "The robot sub-actions of the shaker executed in physics (`yumi-cell calibrate`), against thesis "
              "table 5.1 (RobotStudio). Written by `scripts/calibration_report.py`:", "",
              f"    {command}", "", facts, "",
-             "| Sub-action | Arm | Runs | OK | Mean s | Var s² | Min–max s | Thesis s | Ratio |",
-             "|---|---|---:|---:|---:|---:|---:|---:|---:|"]
+             "| Sub-action | Arm | Runs | OK | Mean s | Var s² | Min–max s | Human-built s | Robot-built s | "
+             "Thesis s | Ratio |",
+             "|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|"]
     explained = []
     for row in rows:
         reference = thesis.get((row.sub_action, row.agent))
@@ -166,16 +197,20 @@ def report(rows: list[ReportRow], facts: str, command: str) -> str:
         mean = f"{row.mean:.2f}" if row.mean is not None else "–"
         var = f"{row.var:.4f}" if row.var is not None else "–"
         ratio = row.mean / reference if row.mean is not None and reference else None
-        lines.append(f"| {row.sub_action} | {row.agent} | {row.runs} | {ok} | {mean} | {var} | {spread} | "
+        by_setup = " | ".join(f"{row.setup_means[b]:.2f}" if row.setup_means.get(b) is not None else "–"
+                              for b in BUILDERS)
+        lines.append(f"| {row.sub_action} | {row.agent} | {row.runs} | {ok} | {mean} | {var} | {spread} | {by_setup} | "
                      f"{reference if reference is not None else '–'} | {f'{ratio:.2f}' if ratio else '–'} |")
         if ratio is not None and not CLOSE_ENOUGH[0] <= ratio <= CLOSE_ENOUGH[1]:
             explained.append(f"- **{row.sub_action}** ({row.agent}, {ratio:.2f}×): "
                              f"{EXPLANATIONS.get(row.sub_action, 'no explanation written yet')}.")
         for failure in row.failures:
-            explained.append(f"- **{row.sub_action}** ({row.agent}) failed in cell {failure['cell']}: "
-                             f"{failure['cause']}" + (f" ({failure['detail']})" if failure.get("detail") else ""))
+            explained.append(f"- **{row.sub_action}** ({row.agent}) failed in cell {failure['cell']}, from the "
+                             f"{failure['setup']}-built WIP: {failure['cause']}"
+                             + (f" ({failure['detail']})" if failure.get("detail") else ""))
     lines += ["", f"## Large differences (ratio outside {CLOSE_ENOUGH[0]}–{CLOSE_ENOUGH[1]}) and failures", "",
               *(explained or ["None."])]
+    lines += ["", "## The two kinds of setup", "", SETUPS, "", *setup_differences(rows)]
     mdp = SHAKER.mdp
     table, missing = calibrated_table(rows)
     lines += ["", "## Schedule", "",
@@ -203,8 +238,8 @@ def main(argv: list[str] | None = None) -> int:
         facts = (f"Rows read from `{args.json}` (written by `yumi-cell calibrate --json`; its cells, runs and "
                  f"seed are those of that command). Per-run durations are not in that file: no spread.")
     else:
-        tasks = calibration_tasks(SHAKER.mdp, SHAKER.skills.robot_runs(), args.cells, args.runs_per_cell,
-                                  (0.0, 0.0), args.seed)
+        tasks = calibration_tasks(SHAKER.mdp, SHAKER.agents, SHAKER.skills.robot_runs(), args.cells,
+                                  args.runs_per_cell, (0.0, 0.0), args.seed)
         results, _ = run_calibration(SHAKER.layout, SHAKER.agents, SHAKER.skills, tasks, args.jobs)
         rows = rows_from_calibration(summarise(results))
         facts = (f"Cells {','.join(map(str, args.cells))}, {args.runs_per_cell} run(s) per cell, no perturbation, "

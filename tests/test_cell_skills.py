@@ -395,3 +395,21 @@ def test_a_malformed_skills_file_names_the_file_and_the_sub_action(tmp_path: Pat
         load_skills(path, ARMS)
     assert str(error.value).startswith(f"{path}: {element}: ")
     assert message in str(error.value)
+
+
+def test_a_human_job_dropped_mid_carry_leaves_the_pieces_colliding_and_a_restore_puts_back_the_model(
+        cell: CellSim, book: SkillBook) -> None:
+    """The human's hand switches a carried piece's collisions off while it carries it: a job dropped
+    on the way (here at its timeout) switches them on again, and a saved state restores them too."""
+    cap = cell.piece_body("small_cap", PRODUCT, HUMAN)
+    geoms = [g for g in range(cell.model.ngeom) if cell.model.geom_bodyid[g] == cap]
+    built = cell.model.geom_contype[geoms].copy()
+    assert built.all()
+    saved = cell.save()
+    [execution] = execute_step(cell, book, {HUMAN: "Place_C1"}, PRODUCT, {HUMAN: 5.0}, timeout=0.5)
+    assert (execution.ok, execution.cause) == (False, "timeout")
+    np.testing.assert_array_equal(cell.model.geom_contype[geoms], built)
+    # Switched off by hand (as a carry in progress has them) and then restored from the saved state.
+    cell.model.geom_contype[geoms] = 0
+    cell.restore(saved)
+    np.testing.assert_array_equal(cell.model.geom_contype[geoms], built)
