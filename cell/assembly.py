@@ -149,8 +149,8 @@ class Assembly:
         self.events: list[Event] = []
         self._initial = AssemblyState(model.eq_data.copy(), model.eq_obj2id.copy(), model.tendon_range.copy())
         body, eq = (lambda name: model.body(name).id), (lambda name: model.equality(name).id)
-        self._fits = [_Fit(eq(f.eq), body(f.child), body(f.parent), model.site(f.site).id, f.force, f.position_m,
-                           f.tilt_rad) for f in attachments.fits]
+        self._fits = [_Fit(eq(f.eq), body(f.child), body(f.parent), model.site(f.site).id, f.fit.force,
+                           f.fit.position_m, f.fit.tilt_rad) for f in attachments.fits]
         self.threads: dict[str, Thread] = {}
         for weld in attachments.threads:
             if weld.carrier not in self.threads:

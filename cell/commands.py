@@ -114,12 +114,14 @@ def run_scene(args: argparse.Namespace) -> int:
         raise YumiCellError("nothing to write; give --rrd FILE and/or --mjcf DIR")
     import mujoco
 
+    from cell.product import load_scene_of
     from cell.scene import ROBOT_XML, build_scene_spec, compile_scene_spec
     from twin.atomic import atomic_outputs, refuse_empty_path, validate_output
 
-    product = load_product_of(args)
-    layout = product.layout
-    inputs = [*product.inputs, ROBOT_XML]
+    # The scene needs no skills: a product's layout can be looked at before its skills are written.
+    _, layout, mdp, agents = load_scene_of(args.product, layout=args.layout)
+    inputs = [layout.path, layout.cell_path, Path(mdp.source), ROBOT_XML,
+              *[fixture.mjcf for fixture in layout.fixtures.values() if fixture.mjcf is not None]]
     outputs = {}
     if args.mjcf is not None:
         refuse_empty_path(args.mjcf, "--mjcf")
@@ -129,7 +131,7 @@ def run_scene(args: argparse.Namespace) -> int:
     for option, path in outputs.items():
         validate_output(path, inputs, f"--{option}")
 
-    spec = build_scene_spec(layout, human_hands=product.agents.hands)
+    spec = build_scene_spec(layout, human_hands=agents.hands)
     model = compile_scene_spec(spec, layout)
     with atomic_outputs(list(outputs.values()), inputs) as pending:
         files = dict(zip(outputs, pending))

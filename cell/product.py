@@ -41,10 +41,19 @@ def load_product(name_or_folder: str | Path | None = None, *, layout: str | Path
                  page: str | None = None, max_states: int = DEFAULT_MAX_STATES) -> Product:
     """A product by its name or folder (the default product when None), its files overridden by
     the ones given, read and checked: the layout, then the workflow, then the skills against both."""
-    files = product_files(name_or_folder)
-    composed = load_layout(layout or files.layout, cell or CELL_FILE)
-    mdp = compile_workflow(workflow or files.workflow, page, max_states)
-    agents = cell_agents(mdp.sub_agents, composed.robot_name, mdp.source)
+    files, composed, mdp, agents = load_scene_of(name_or_folder, layout=layout, workflow=workflow, cell=cell,
+                                                 page=page, max_states=max_states)
     book = load_skills(skills or files.skills, robot_agents(composed.robot_name))
     check_skills(book, composed, mdp, agents)
     return Product(files, composed, mdp, book, agents, Path(human or files.human))
+
+
+def load_scene_of(name_or_folder: str | Path | None = None, *, layout: str | Path | None = None,
+                  workflow: str | Path | None = None, cell: str | Path | None = None, page: str | None = None,
+                  max_states: int = DEFAULT_MAX_STATES) -> tuple[ProductFiles, Layout, AssemblyMDP, CellAgents]:
+    """What the scene of a product needs, read and checked: its layout in the cell, and its workflow's
+    sub-agents (a hand for each human)."""
+    files = product_files(name_or_folder)
+    composed = load_layout(layout or files.layout, cell or CELL_FILE)
+    mdp = compile_workflow(workflow or files.workflow, page, max_states)
+    return files, composed, mdp, cell_agents(mdp.sub_agents, composed.robot_name, mdp.source)

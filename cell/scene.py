@@ -16,6 +16,7 @@ from cell.layout import (
     Fixture,
     Layout,
     LayoutError,
+    PressFit,
     ThreadSpec,
     Warehouse,
     default_layout,
@@ -236,16 +237,15 @@ def piece_bodies_of(layout: Layout, kind: str, product: int) -> list[str]:
 
 @dataclass(frozen=True)
 class FitWeld:
-    """The inactive weld of a press fit: `child` body snaps onto `parent` body at `site`."""
+    """The inactive weld of a press fit (`fit`) between two bodies of one product: `child` snaps onto
+    `parent` at the parent's `site`."""
 
     product: int
     eq: str
     child: str
     parent: str
     site: str
-    force: float
-    position_m: float
-    tilt_rad: float
+    fit: PressFit
 
 
 @dataclass(frozen=True)
@@ -300,8 +300,7 @@ def scene_attachments(layout: Layout) -> Attachments:
         for fit in layout.press_fits:
             for child in piece_bodies_of(layout, fit.child, product):
                 for parent in piece_bodies_of(layout, fit.parent, product):
-                    fits.append(FitWeld(product, f"fit_{child}_{parent}", child, parent, f"{parent}_{fit.site}", fit.force,
-                                        fit.position_m, fit.tilt_rad))
+                    fits.append(FitWeld(product, f"fit_{child}_{parent}", child, parent, f"{parent}_{fit.site}", fit))
         for thread in layout.threads:
             for parent in piece_bodies_of(layout, thread.parent, product):
                 carrier = thread_carrier(parent, thread)

@@ -2,7 +2,6 @@
 that are not the shaker's: a plate taking two press-fit children beside its axis, each at its own
 site, a nut on a bolt's thread and a tag tethered to the plate, all declared in a product file."""
 
-from pathlib import Path
 
 import mujoco
 import numpy as np

@@ -239,7 +239,7 @@ def _result_problems(cell: CellSim, book: SkillBook, sub_action: SubAction, prod
         if result.at is not None:
             position, rotation = cell.frame(result.at, product, agent)
             error_mm = np.linalg.norm(cell.data.xpos[body] - position - result.height * rotation[:, 2]) * 1e3
-            if error_mm > (result.position_mm or book.position_tolerance_mm):
+            if error_mm > (book.position_tolerance_mm if result.position_mm is None else result.position_mm):
                 problems.append(f"{result.piece} {error_mm:.1f} mm from {result.at}")
         if result.attached_to is not None and not cell.assembly.is_attached(
                 body, cell.piece_body(result.attached_to, product, agent)):
