@@ -141,17 +141,17 @@ def robot_setup(mdp: AssemblyMDP, sub_action: str, agents: tuple[str, ...],
                 cell_agents: CellAgents) -> Setup | None:
     """The same WIPs built as a schedule would build them: each step of the path by the action of
     the workflow that leads to the same WIP and gives the arms the most of its sub-actions (the
-    other sub-agents' are the human's, kinematically); None where no arm builds anything."""
+    first such action; the other sub-agents' are the human's, kinematically); None where no arm
+    builds anything."""
+    def by_arms(action: int) -> int:
+        return sum(name != WAIT for agent, name in zip(mdp.sub_agents, mdp.action_vector(action))
+                   if agent in cell_agents.arms)
+
     steps, state, arms_work = [], mdp.initial_state, False
     for action in setup_actions(mdp, sub_action, agents):
         following = int(mdp.successor[state, action])
         options = [int(a) for a in mdp.admissible_actions(state) if int(mdp.successor[state, a]) == following]
-
-        def by_arms(option: int) -> int:
-            return sum(name != WAIT for agent, name in zip(mdp.sub_agents, mdp.action_vector(option))
-                       if agent in cell_agents.arms)
-
-        chosen = max(options, key=lambda option: (by_arms(option), -options.index(option)))
+        chosen = max(options, key=by_arms)  # max keeps the first of equals
         arms_work = arms_work or by_arms(chosen) > 0
         steps.append(tuple((agent, name) for agent, name in zip(mdp.sub_agents, mdp.action_vector(chosen))
                            if name != WAIT))

@@ -51,6 +51,9 @@ SETTLE_TIMEOUT = 0.5
 # warehouse, 25 mm taller than a glass alone, which the left arm's elbow met.
 HOLD_OUT_RISES = (0.0, 0.035, 0.07, 0.105)
 SCREW_MAX_STROKES = 10
+# A regrasp takes the piece again at its first grasp's depth where it lies further than this from
+# it along the thread (m); nearer, the fingers close where they are.
+REGRASP_DEPTH_TOLERANCE = 0.002
 
 
 @dataclass
@@ -331,6 +334,9 @@ class ArmSkills:
         self._require_held(body)
         yield from self._onto_thread_start(body, carrier)
         screwing = Screwing(self.cell.assembly, self.arm, self.data, carrier)
+        # Where along the thread's axis the fingers hold the piece (from its origin): each regrasp
+        # takes it there again.
+        depth = float((self.data.site_xpos[self.arm.tcp_site] - self.data.xpos[body]) @ screwing.axis)
         for _ in range(SCREW_MAX_STROKES):
             seated = yield from screwing.stroke()
             if not self.cell.assembly.is_engaged(carrier, self.data):
@@ -344,7 +350,7 @@ class ArmSkills:
             self.held = None
             if seated:
                 break
-            yield from self._regrasp(body, screwing)
+            yield from self._regrasp(body, screwing, depth)
         else:
             raise SkillFailure("timeout", f"{thread} not at its end after {SCREW_MAX_STROKES} strokes")
         position, _ = self.arm.site_pose(self.data, self.arm.tcp_site)
@@ -360,16 +366,22 @@ class ArmSkills:
         goal, _ = self._thread_start_tool_pose(body, carrier)
         yield from self.line_to(goal)
 
-    def _regrasp(self, body: int, screwing: Screwing) -> Skill:
+    def _regrasp(self, body: int, screwing: Screwing, depth: float) -> Skill:
         """The wrist alone turns back over the released piece (the TCP is on its axis: the open
-        fingers turn about the piece without pushing it) and takes it again."""
+        fingers turn about the piece without pushing it) and takes it again, `depth` along the axis
+        from its origin where it has slipped that far from the fingertips."""
         yield from self._follow(self.planner.first_clear([[screwing.turned_back()]]))
         # Over the piece's axis again (the thread has centred it on its own), then take it.
         tcp = self.data.site_xpos[self.arm.tcp_site].copy()
-        off_axis = tcp - self.data.xpos[body]
-        off_axis -= (off_axis @ screwing.axis) * screwing.axis
-        if np.linalg.norm(off_axis) >= MIN_LINE_LENGTH_M:  # less, the closing fingers centre it
-            yield from self.line_to(tcp - off_axis)
+        offset = tcp - self.data.xpos[body]
+        along = offset @ screwing.axis
+        correction = along * screwing.axis - offset
+        # A piece that dropped down its thread as the fingers let go (the arm had held it back) would
+        # be missed by fingers closing where they are.
+        if abs(along - depth) > REGRASP_DEPTH_TOLERANCE:
+            correction += (depth - along) * screwing.axis
+        if np.linalg.norm(correction) >= MIN_LINE_LENGTH_M:  # less, the closing fingers centre it
+            yield from self.line_to(tcp + correction)
         yield from self._close_on(body)
         self.held = Held(body, "fingers")
 

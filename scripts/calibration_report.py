@@ -33,6 +33,8 @@ REPORT = Path(__file__).resolve().parents[1] / "docs" / "calibration.md"
 # The shaker: thesis table 5.1 is its reference table.
 SHAKER = load_product()
 THESIS_DURATIONS = SHAKER.reference
+# Differences between the two setups' means above this (s) are explained.
+SETUP_NOTED_S = 0.2
 # Ratios (simulated / thesis) outside this band are explained below the table.
 CLOSE_ENOUGH = (0.75, 1.33)
 # What makes our execution of each sub-action longer or shorter than RobotStudio's, from its steps in
@@ -161,9 +163,19 @@ kinematically (every piece on the way carried to exactly where its result says, 
 and by the robots in physics, as a played schedule builds it (each step of the same path by the
 workflow's action that gives the arms the most of it; the human's sub-actions stay kinematic). A
 sub-action whose WIP no arm builds (the first ones) runs once. The table's rows are the mean over
-both. The robots leave pieces where their skills put them: within the result's tolerance, not on it
-(a cap a millimetre off its seat, a glass anywhere in its 86 mm pocket), and what they built settles
-as it would in a playback. A skill that needs the ideal setup fails here from the robots' WIP."""
+both. The robots leave pieces where their skills put them: within each result's tolerance, not
+exactly on it (a glass on its foot anywhere in its 86 mm pocket), and what they built settles as it
+would in a playback. A skill that needs the ideal setup fails here from the robots' WIP."""
+
+
+# What makes a row's robot-built runs longer or shorter than its human-built ones, where it differs.
+SETUP_EXPLANATIONS = {
+    "Place_inBox": "the robots' Screw_C1 leaves the upper part turned 4–8° from where the human's "
+                   "kinematic one does; the left arm takes the shaker by its small cap at a yaw from the "
+                   "large cap's leash (so that it holds the shaker the same way), but in cell 2 IK finds "
+                   "that grasp only by way of a pose turned about the tool's axis and the arm takes a "
+                   "longer route there (8.63 s against 6.74 s from the human's WIP)",
+}
 
 
 def setup_differences(rows: list[ReportRow]) -> list[str]:
@@ -176,7 +188,10 @@ def setup_differences(rows: list[ReportRow]) -> list[str]:
     lines = [f"Robot-built minus human-built mean, {len(both)} rows that ran from both: "
              + ", ".join(f"{row.sub_action} ({row.agent}) {difference:+.3f} s" for row, difference in both) + "."]
     largest = max(abs(d) / row.setup_means["human"] for row, d in both)
-    lines += ["", f"The largest difference is {100 * largest:.1f} % of its row's human-built mean."]
+    lines += ["", f"The largest difference is {100 * largest:.1f} % of its row's human-built mean.", ""]
+    lines += [f"- **{row.sub_action}** ({row.agent}, {difference:+.2f} s): "
+              f"{SETUP_EXPLANATIONS.get(row.sub_action, 'no explanation written yet')}."
+              for row, difference in both if abs(difference) >= SETUP_NOTED_S]
     return lines
 
 
