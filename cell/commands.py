@@ -77,12 +77,12 @@ def add_product_arguments(parser: argparse.ArgumentParser, skills: bool = False,
                             help="the sub-actions as data (default: the product's skills.toml)")
 
 
-def load_product_of(args: argparse.Namespace, workflow: str | Path | None = None) -> "Product":
+def load_product_of(args: argparse.Namespace) -> "Product":
     """The product the arguments name, every file of it read and checked before any simulation."""
     from cell.product import load_product
 
     product = load_product(args.product, layout=args.layout, skills=getattr(args, "skills", None),
-                           workflow=workflow or getattr(args, "workflow", None), human=getattr(args, "human", None),
+                           workflow=getattr(args, "workflow", None), human=getattr(args, "human", None),
                            page=getattr(args, "page", None),
                            max_states=getattr(args, "max_states", DEFAULT_MAX_STATES))
     warn_ignored_pages(args, product.mdp)
@@ -114,14 +114,13 @@ def run_scene(args: argparse.Namespace) -> int:
         raise YumiCellError("nothing to write; give --rrd FILE and/or --mjcf DIR")
     import mujoco
 
-    from cell.product import load_scene_of
+    from cell.product import load_scene_of, scene_inputs
     from cell.scene import ROBOT_XML, build_scene_spec, compile_scene_spec
     from twin.atomic import atomic_outputs, refuse_empty_path, validate_output
 
     # The scene needs no skills: a product's layout can be looked at before its skills are written.
     _, layout, mdp, agents = load_scene_of(args.product, layout=args.layout)
-    inputs = [layout.path, layout.cell_path, Path(mdp.source), ROBOT_XML,
-              *[fixture.mjcf for fixture in layout.fixtures.values() if fixture.mjcf is not None]]
+    inputs = [*scene_inputs(layout, mdp), ROBOT_XML]
     outputs = {}
     if args.mjcf is not None:
         refuse_empty_path(args.mjcf, "--mjcf")

@@ -30,9 +30,15 @@ class Product:
     @property
     def inputs(self) -> list[Path]:
         """Every file the product was read from: no output may be written over one of them."""
-        return [self.layout.path, self.layout.cell_path, Path(self.mdp.source), self.skills.source, self.human,
-                *[path for path in (self.reference,) if path is not None],
-                *[fixture.mjcf for fixture in self.layout.fixtures.values() if fixture.mjcf is not None]]
+        return [*scene_inputs(self.layout, self.mdp), self.skills.source, self.human,
+                *[path for path in (self.reference,) if path is not None]]
+
+
+def scene_inputs(layout: Layout, mdp: AssemblyMDP) -> list[Path]:
+    """The files a product's scene is read from: the product file, the cell file, the workflow and
+    the fixtures' MJCF files."""
+    return [layout.path, layout.cell_path, Path(mdp.source),
+            *[fixture.mjcf for fixture in layout.fixtures.values() if fixture.mjcf is not None]]
 
 
 def load_product(name_or_folder: str | Path | None = None, *, layout: str | Path | None = None,
