@@ -15,8 +15,12 @@ The runs of one cell and run number share their setups: the state after each set
 once, kept, and restored for every later run that starts with the same steps.
 """
 
+import shutil
+import tempfile
 import time
 from collections import deque
+from collections.abc import Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -29,6 +33,7 @@ from cell.layout import Layout
 from cell.simulation import CellSim, CellState
 from cell.subactions import SkillBook
 from twin.durations import DurationTable, read_durations
+from twin.errors import OutputFileError
 from twin.mdp import WAIT, AssemblyMDP
 from twin.parallel import parallel_map
 from twin.rrd import record_in_memory
@@ -300,16 +305,51 @@ CALIBRATION_APPLICATION_ID = "yumi_cell_calibration"
 _worker: dict[str, object] = {}
 
 
-def _start_worker(layout: Layout, agents: CellAgents, book: SkillBook, recording_dir: str | None) -> None:
+@dataclass(frozen=True)
+class RecordingParts:
+    """The folder where each run's recording is written before they are merged into `output` (as
+    the user named it): beside the output, on the disk the user chose for it, so that a full disk
+    is reported as the output's and no temporary folder elsewhere is needed."""
+
+    folder: Path
+    output: str
+
+    def write(self, index: int, data: bytes) -> None:
+        try:
+            (self.folder / f"run-{index:05d}.rrd").write_bytes(data)
+        except OSError as error:
+            raise OutputFileError(self.output, f"cannot be written (the recording of run {index + 1}: "
+                                               f"{error.strerror or error})") from None
+
+    def paths(self) -> list[Path]:
+        return sorted(self.folder.glob("run-*.rrd"))
+
+
+@contextmanager
+def recording_parts(output: str) -> Iterator[RecordingParts]:
+    """A hidden folder beside `output` for the runs' recordings, removed afterwards whatever happens."""
+    target = Path(output).resolve()
+    try:
+        target.parent.mkdir(parents=True, exist_ok=True)
+        folder = Path(tempfile.mkdtemp(prefix=f".{target.name}.", suffix=".parts", dir=target.parent))
+    except OSError as error:
+        raise OutputFileError(output, f"cannot be written ({error.strerror or error})") from None
+    try:
+        yield RecordingParts(folder, output)
+    finally:
+        shutil.rmtree(folder, ignore_errors=True)
+
+
+def _start_worker(layout: Layout, agents: CellAgents, book: SkillBook, parts: RecordingParts | None) -> None:
     """Per process: one cell simulation for all its runs."""
-    _worker.update(cell=CellSim(layout, agents), book=book, recording_dir=recording_dir)
+    _worker.update(cell=CellSim(layout, agents), book=book, parts=parts)
 
 
 def _run_indexed(index: int, task: RunTask, built: dict[SetupKey, CellState] | None) -> RunResult:
     """One run; with a recording directory, the run is recorded whole (its setup simulated anew) into
     a part file of its own."""
-    cell, book, recording_dir = _worker["cell"], _worker["book"], _worker["recording_dir"]
-    if recording_dir is None:
+    cell, book, parts = _worker["cell"], _worker["book"], _worker["parts"]
+    if parts is None:
         return run_task(cell, book, task, built)
 
     def record(stream: "object") -> RunResult:
@@ -326,7 +366,7 @@ def _run_indexed(index: int, task: RunTask, built: dict[SetupKey, CellState] | N
         return result
 
     data, result = record_in_memory(CALIBRATION_APPLICATION_ID, record, recording_id=CALIBRATION_APPLICATION_ID)
-    (Path(recording_dir) / f"run-{index:05d}.rrd").write_bytes(data)
+    parts.write(index, data)
     return result
 
 
@@ -353,13 +393,13 @@ def run_groups(tasks: list[RunTask], jobs: int) -> list[list[int]]:
 
 
 def run_calibration(layout: Layout, agents: CellAgents, book: SkillBook, tasks: list[RunTask], jobs: int,
-                    recording_dir: str | None = None) -> tuple[list[RunResult], float]:
+                    parts: RecordingParts | None = None) -> tuple[list[RunResult], float]:
     """Every task, over `jobs` processes; returns the results (in task order) and the wall time."""
     started = time.perf_counter()
     groups = run_groups(tasks, jobs)
     done = parallel_map(_run_group, [[(index, tasks[index]) for index in group] for group in groups], jobs,
                         "calibrate", f"groups of runs ({len(tasks)} runs)", initializer=_start_worker,
-                        initargs=(layout, agents, book, recording_dir))
+                        initargs=(layout, agents, book, parts))
     results: list[RunResult | None] = [None] * len(tasks)
     for group, group_results in zip(groups, done):
         for index, result in zip(group, group_results):

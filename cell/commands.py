@@ -5,6 +5,7 @@ MuJoCo, mink and rerun are imported inside the handlers, so that other sub-comma
 
 import argparse
 import sys
+from contextlib import nullcontext
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -46,9 +47,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                            help="the workflow whose WIPs the runs start from (default: the product's)")
     calibrate.add_argument("--cells", type=_cell_list, default=None, metavar="LIST",
                            help="warehouse cells (products) to run in, e.g. 1,3-6 (default: every cell)")
-    calibrate.add_argument("--sub-actions", type=lambda text: text.split(","), default=None, metavar="LIST",
+    calibrate.add_argument("--sub-actions", type=_name_list, default=None, metavar="LIST",
                            help="only these robot sub-actions of the skills file, comma-separated (default: every one)")
-    calibrate.add_argument("--runs-per-cell", type=_positive_int, default=1, metavar="N")
+    calibrate.add_argument("--runs-per-cell", type=lambda text: _bounded_int(text, MAX_RUNS_PER_CELL), default=1,
+                           metavar="N", help=f"runs of each sub-action in each cell (default 1, at most {MAX_RUNS_PER_CELL})")
     calibrate.add_argument("--setup", choices=("both", *BUILDERS), default="both",
                            help="who builds the WIP each run starts from: the human kinematically, the robots "
                                 "in physics where the workflow lets them (as a played schedule does), or both "
@@ -56,7 +58,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     calibrate.add_argument("--perturb", type=float, nargs=2, default=(0.0, 0.0), metavar=("MM", "DEG"),
                            help="move each piece up to MM in the table plane and turn it up to DEG in its cell")
     add_seed_argument(calibrate, "the perturbations")
-    calibrate.add_argument("--jobs", type=_positive_int, default=1, help="worker processes")
+    calibrate.add_argument("--jobs", type=lambda text: _bounded_int(text, MAX_JOBS), default=1, metavar="J",
+                           help=f"worker processes (default 1, at most {MAX_JOBS})")
     calibrate.add_argument("--human", type=Path, default=None,
                            help="human durations copied into the table (default: the product's human.toml)")
     calibrate.add_argument("--out", default=None, metavar="TOML", help="write the durations table here")
@@ -115,20 +118,17 @@ def run_scene(args: argparse.Namespace) -> int:
     import mujoco
 
     from cell.product import load_scene_of, scene_inputs
-    from cell.scene import ROBOT_XML, build_scene_spec, compile_scene_spec
-    from twin.atomic import atomic_outputs, refuse_empty_path, validate_output
+    from cell.scene import build_scene_spec, compile_scene_spec
+    from twin.atomic import atomic_outputs, refuse_empty_path, validate_outputs
 
     # The scene needs no skills: a product's layout can be looked at before its skills are written.
     _, layout, mdp, agents = load_scene_of(args.product, layout=args.layout)
-    inputs = [*scene_inputs(layout, mdp), ROBOT_XML]
-    outputs = {}
+    inputs = scene_inputs(layout, mdp)
     if args.mjcf is not None:
         refuse_empty_path(args.mjcf, "--mjcf")
-        outputs["mjcf"] = Path(args.mjcf) / SCENE_MJCF_NAME
-    if args.rrd is not None:
-        outputs["rrd"] = args.rrd
-    for option, path in outputs.items():
-        validate_output(path, inputs, f"--{option}")
+    requested = {"mjcf": Path(args.mjcf) / SCENE_MJCF_NAME if args.mjcf is not None else None, "rrd": args.rrd}
+    validate_outputs({f"--{name}": path for name, path in requested.items()}, inputs)
+    outputs = {name: path for name, path in requested.items() if path is not None}
 
     spec = build_scene_spec(layout, human_hands=agents.hands)
     model = compile_scene_spec(spec, layout)
@@ -150,36 +150,48 @@ def run_scene(args: argparse.Namespace) -> int:
     return 0
 
 
-def _positive_int(text: str) -> int:
-    value = int(text)
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"must be at least 1, got {value}")
+# Bounds of calibrate's counts, checked before any work. A run is seconds of wall time: 1000 runs of
+# each sub-action in each cell is days of computing, far past what a mean and variance need; a
+# warehouse of more than 10 000 cells is no cell's; one worker per process holds a whole cell
+# simulation, and more workers than a cluster's CPUs only compete.
+MAX_RUNS_PER_CELL = 1000
+MAX_CELL_NUMBER = 10_000
+MAX_JOBS = 1024
+
+
+def _bounded_int(text: str, high: int) -> int:
+    """A whole number from 1 to `high`, for argparse."""
+    try:
+        value = int(text)
+    except ValueError:
+        value = None
+    if value is None or not 1 <= value <= high:
+        raise argparse.ArgumentTypeError(f"expected a whole number from 1 to {high}, got {text!r}")
     return value
 
 
 def _cell_list(text: str) -> list[int]:
     """`1,3-5` → [1, 3, 4, 5]: warehouse cells from 1 (the product's warehouses bound them)."""
-    cells: list[int] = []
-    try:
-        for part in text.split(","):
-            low, _, high = part.partition("-")
-            cells.extend(range(int(low), int(high or low) + 1))
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected cells like 1,3-6, got {text!r}") from None
-    if not cells or min(cells) < 1:
-        raise argparse.ArgumentTypeError(f"cells are numbered from 1, got {text!r}")
-    return sorted(set(cells))
+    cells: set[int] = set()
+    for part in text.split(","):
+        low, dash, high = part.strip().partition("-")
+        try:
+            first, last = _bounded_int(low, MAX_CELL_NUMBER), _bounded_int(high if dash else low, MAX_CELL_NUMBER)
+        except argparse.ArgumentTypeError:
+            raise argparse.ArgumentTypeError(f"expected cells numbered from 1 to {MAX_CELL_NUMBER}, like 1,3-6; "
+                                             f"got {part!r} in {text!r}") from None
+        if last < first:
+            raise argparse.ArgumentTypeError(f"the range {part!r} runs backwards; write {last}-{first}")
+        cells.update(range(first, last + 1))
+    return sorted(cells)
 
 
-def check_outputs(outputs: dict[str, str | None], inputs: list[Path]) -> list[str]:
-    """The outputs given (by option), each checked before any work: not one of the command's inputs
-    (the product's files included, defaults and all), not a directory, device or FIFO."""
-    from twin.atomic import validate_output
-
-    given = [(option, path) for option, path in outputs.items() if path is not None]
-    for option, path in given:
-        validate_output(path, inputs, option)
-    return [path for _, path in given]
+def _name_list(text: str) -> list[str]:
+    """`A,B` → ["A", "B"]; an empty name (`A,,B`, a trailing comma) is refused, not dropped."""
+    names = [name.strip() for name in text.split(",")]
+    if not all(names):
+        raise argparse.ArgumentTypeError(f"expected names separated by commas, got {text!r}")
+    return names
 
 
 def real_time(sim_time: float, wall_time: float) -> str:
@@ -197,14 +209,12 @@ def _shown(path: Path) -> str:
 
 def run_calibrate(args: argparse.Namespace) -> int:
     """Calibrate; exit 0 when every run succeeded, 1 when some failed (the table is written anyway)."""
-    import tempfile
-
-    from cell.calibration import (calibration_tasks, durations_toml, reference_means, run_calibration,
-                                  summarise)
+    from cell.calibration import (calibration_tasks, durations_toml, recording_parts, reference_means,
+                                  run_calibration, summarise)
     from cell.layout import nearest
-    from twin.atomic import atomic_outputs
+    from twin.atomic import atomic_outputs, validate_outputs
     from twin.rrd import merge_recordings
-    from twin.durations import read_durations
+    from twin.durations import check_coverage, human_agents, read_durations
 
     mm, deg = args.perturb
     if not (0 <= mm <= 20 and 0 <= deg <= 45):
@@ -212,6 +222,8 @@ def run_calibrate(args: argparse.Namespace) -> int:
     product = load_product_of(args)
     layout, book, mdp = product.layout, product.skills, product.mdp
     human = read_durations(product.human)
+    # Checked here, not by `plan` after the whole calibration: the table copies these rows as they are.
+    check_coverage(mdp, human, human_agents(mdp), "human")
     cells = args.cells or list(range(1, layout.max_products + 1))
     if max(cells) > layout.max_products:
         raise YumiCellError(f"--cells: the product {product.files.name} has {layout.max_products} cells (its "
@@ -227,10 +239,9 @@ def run_calibrate(args: argparse.Namespace) -> int:
     tasks = calibration_tasks(mdp, product.agents, runs, cells, args.runs_per_cell, (mm, deg), args.seed,
                               BUILDERS if args.setup == "both" else (args.setup,))
     inputs = product.inputs
-    outputs = check_outputs({"--out": args.out, "--rrd": args.rrd}, inputs)
-    with tempfile.TemporaryDirectory(prefix="yumi-cell-calibration-") as parts:
-        results, wall_time = run_calibration(layout, product.agents, book, tasks, args.jobs,
-                                             parts if args.rrd is not None else None)
+    outputs = validate_outputs({"--out": args.out, "--rrd": args.rrd}, inputs)
+    with recording_parts(args.rrd) if args.rrd is not None else nullcontext() as parts:
+        results, wall_time = run_calibration(layout, product.agents, book, tasks, args.jobs, parts)
         rows = summarise(results)
         setups = {"both": "WIPs built by the human and by the robots", "human": "WIPs built by the human",
                   "robot": "WIPs built by the robots"}[args.setup]
@@ -249,7 +260,7 @@ def run_calibrate(args: argparse.Namespace) -> int:
                 if path is args.out:
                     output.write_text(durations_toml(rows, human, header))
                 else:
-                    merge_recordings(sorted(Path(parts).glob("run-*.rrd")), output)
+                    merge_recordings(parts.paths(), output)
     sim_time = sum(r.sim_time for r in results)
     # The reference columns only where the product has a reference table (the shaker's: thesis 5.1).
     reference = reference_means(product.reference) if product.reference is not None else None

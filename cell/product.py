@@ -7,6 +7,7 @@ from pathlib import Path
 
 from cell.agents import CellAgents, cell_agents, robot_agents
 from cell.layout import Layout, load_layout
+from cell.scene import ROBOT_XML
 from cell.subactions import SkillBook, check_skills, load_skills
 from twin.mdp import DEFAULT_MAX_STATES, AssemblyMDP, compile_workflow
 from twin.products import CELL_FILE, ProductFiles, product_files
@@ -35,9 +36,9 @@ class Product:
 
 
 def scene_inputs(layout: Layout, mdp: AssemblyMDP) -> list[Path]:
-    """The files a product's scene is read from: the product file, the cell file, the workflow and
-    the fixtures' MJCF files."""
-    return [layout.path, layout.cell_path, Path(mdp.source),
+    """The files a product's scene is read from: the product file, the cell file, the workflow, the
+    robot's MJCF and the fixtures' MJCF files."""
+    return [layout.path, layout.cell_path, Path(mdp.source), ROBOT_XML,
             *[fixture.mjcf for fixture in layout.fixtures.values() if fixture.mjcf is not None]]
 
 

@@ -35,13 +35,56 @@ PRIMITIVES: dict[str, tuple[frozenset[str], frozenset[str]]] = {
 }
 # What a `wait_for` waits on: a pair of pieces attached, or another arm (held, released, idle, presented).
 WAIT_KEYS = ("attached", "held_by", "released_by", "idle", "presented_by")
-NUMERIC_KEYS = frozenset({"force", "grasp_height", "yaw", "release_height", "height", "offset", "pull",
-                          "approach", "fraction", "lift", "settle_above", "frame_yaw"})
-POSITIVE_KEYS = frozenset({"force", "fraction", "lift", "approach"})
 RESULT_KEYS = frozenset({"piece", "at", "height", "attached_to", "screwed_on", "yaw", "flipped", "position_mm",
                          "tilt_deg"})
 DEFAULT_POSITION_TOLERANCE_MM = 3.0
 DEFAULT_TILT_TOLERANCE_DEG = 5.0
+# One arm reaches 559 mm (IRB 14000 datasheet, thesis appendix; ../shared/facts/yumi.md): no length
+# in a step or a result goes past it.
+REACH_M = 0.559
+
+
+@dataclass(frozen=True)
+class Bound:
+    """The range of one number of the file, in its unit; `open_low`: the low end itself excluded
+    (a force of 0 presses nothing)."""
+
+    low: float
+    high: float
+    unit: str
+    open_low: bool = False
+
+    def check(self, path: Path, element: str, key: str, value: object) -> float:
+        number = _number(path, element, key, value)
+        if not (self.low < number if self.open_low else self.low <= number) or number > self.high:
+            interval = f"{'(' if self.open_low else '['}{self.low:g}, {self.high:g}]"
+            raise SkillsError(path, f"'{key}' must be in {interval} {self.unit}, got {number:g}", element)
+        return number
+
+
+LENGTH = Bound(-REACH_M, REACH_M, "m")
+ANGLE = Bound(-360.0, 360.0, "deg")
+# A press past 100 N is no press fit's of a collaborative arm's cell (the bundled products' are
+# 5-25 N; ABB publishes no joint torque limits to take a bound from).
+STEP_BOUNDS = {
+    "force": Bound(0.0, 100.0, "N", open_low=True),
+    "fraction": Bound(0.0, 1.0, "(of the arm's limits)", open_low=True),
+    "grasp_height": Bound(0.0, REACH_M, "m"), "release_height": LENGTH, "height": LENGTH, "offset": LENGTH,
+    "pull": Bound(0.0, REACH_M, "m"), "settle_above": Bound(0.0, REACH_M, "m"),
+    "approach": Bound(0.0, REACH_M, "m", open_low=True), "lift": Bound(0.0, REACH_M, "m", open_low=True),
+    "yaw": ANGLE, "frame_yaw": ANGLE,
+}
+# Keys that are several lengths: (x, y) in a face's plane, a retreat's (x, y, z); and the flags.
+VECTOR_KEYS = {("vacuum_pick", "offset"): 2, ("press", "offset"): 2, ("release", "retreat"): 3}
+FLAG_KEYS = {("vacuum_pick", "lift"), ("place", "flipped"), ("present", "flipped")}
+# The file's tolerances, for every result: wider would pass a piece beside its seat (the shaker's
+# small cap is 17 mm in radius) or tipped half over, a check that cannot fail. One result may be
+# looser, for a piece that lies loose in a container (the shaker's manual in its glass: 35 mm, 50
+# degrees), but not past a piece off its fixture altogether or upside down.
+TOLERANCE_BOUNDS = {"position_mm": Bound(0.0, 20.0, "mm", open_low=True),
+                    "tilt_deg": Bound(0.0, 30.0, "deg", open_low=True)}
+RESULT_BOUNDS = {"height": LENGTH, "yaw": ANGLE, "position_mm": Bound(0.0, 100.0, "mm", open_low=True),
+                 "tilt_deg": Bound(0.0, 90.0, "deg", open_low=True)}
 # How `press` touches what it presses: with the closed fingertips or the suction cup's face.
 PRESS_TOOLS = ("fingers", "vacuum")
 # The keys of each primitive that name a piece, a frame (a site of the scene) or a pair of pieces.
@@ -134,43 +177,33 @@ def _step(path: Path, element: str, raw: object) -> Step:
     if primitive not in PRIMITIVES:
         raise SkillsError(path, f"unknown primitive '{primitive}' (known: {', '.join(PRIMITIVES)})", element)
     args = {key: value for key, value in raw.items() if key != "do"}
+    element = f"{element} {primitive}"
     required, optional = PRIMITIVES[primitive]
-    _check_keys(path, f"{element} {primitive}", args, required, optional)
+    _check_keys(path, element, args, required, optional)
     if {"yaw", "frame_yaw"} <= set(args):
-        raise SkillsError(path, "give 'yaw' (from world x) or 'frame_yaw' (from the frame's x), not both",
-                          f"{element} {primitive}")
+        raise SkillsError(path, "give 'yaw' (from world x) or 'frame_yaw' (from the frame's x), not both", element)
     if primitive == "wait_for" and len(args) != 1:
-        raise SkillsError(path, "wait_for takes one of attached, held_by, released_by, idle, presented_by",
-                          f"{element} {primitive}")
-    # Numbers (vacuum_pick's `offset` is an (x, y) pair; its `lift` a flag).
-    numeric = NUMERIC_KEYS - ({"offset", "lift"} if primitive == "vacuum_pick" else set())
-    if "retreat" in args:
-        retreat = args["retreat"]
-        if (not isinstance(retreat, list) or len(retreat) != 3
-                or any(isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) for v in retreat)):
-            raise SkillsError(path, f"'retreat' must be 3 numbers (m), got {retreat!r}", f"{element} {primitive}")
-    for key in numeric & set(args):
-        args[key] = _number(path, f"{element} {primitive}", key, args[key])
-    for key in POSITIVE_KEYS & numeric & set(args):
-        if args[key] <= 0:
-            raise SkillsError(path, f"'{key}' must be positive, got {args[key]}", f"{element} {primitive}")
-    for key in ("lift", "flipped") if primitive != "finger_pick" else ("flipped",):
-        if key in args and not isinstance(args[key], bool):
-            raise SkillsError(path, f"'{key}' must be true or false, got {args[key]!r}", f"{element} {primitive}")
-    if primitive == "acc_set" and args["fraction"] > 1:
-        raise SkillsError(path, f"'fraction' is at most 1 (the arm's limits), got {args['fraction']}",
-                          f"{element} {primitive}")
+        raise SkillsError(path, "wait_for takes one of attached, held_by, released_by, idle, presented_by", element)
+    for key in list(args):
+        size = VECTOR_KEYS.get((primitive, key))
+        if (primitive, key) in FLAG_KEYS:
+            if not isinstance(args[key], bool):
+                raise SkillsError(path, f"'{key}' must be true or false, got {args[key]!r}", element)
+        elif size is not None:
+            if not isinstance(args[key], list) or len(args[key]) != size:
+                raise SkillsError(path, f"'{key}' must be {size} numbers (m), got {args[key]!r}", element)
+            args[key] = [LENGTH.check(path, element, key, value) for value in args[key]]
+        elif key in STEP_BOUNDS:
+            args[key] = STEP_BOUNDS[key].check(path, element, key, args[key])
     if primitive == "press" and args.get("tool", "fingers") not in PRESS_TOOLS:
-        raise SkillsError(path, f"'tool' is one of {', '.join(PRESS_TOOLS)}, got {args['tool']!r}",
-                          f"{element} {primitive}")
+        raise SkillsError(path, f"'tool' is one of {', '.join(PRESS_TOOLS)}, got {args['tool']!r}", element)
     for key in ("piece", "by", "relative_to", "at", "from", "thread", *WAIT_KEYS[1:]):
         if key in args and not isinstance(args[key], str):
-            raise SkillsError(path, f"'{key}' must be a name, got {args[key]!r}", f"{element} {primitive}")
+            raise SkillsError(path, f"'{key}' must be a name, got {args[key]!r}", element)
     for key in ("attaches", "attached"):
         if key in args and (not isinstance(args[key], list) or len(args[key]) != 2
                             or not all(isinstance(v, str) for v in args[key])):
-            raise SkillsError(path, f"'{key}' must be two piece names [child, parent], got {args[key]!r}",
-                              f"{element} {primitive}")
+            raise SkillsError(path, f"'{key}' must be two piece names [child, parent], got {args[key]!r}", element)
     return Step(primitive, args)
 
 
@@ -180,20 +213,15 @@ def _result(path: Path, element: str, raw: object) -> PieceResult:
     _check_keys(path, element, raw, frozenset({"piece"}), RESULT_KEYS - {"piece"})
     if not any(key in raw for key in ("at", "attached_to", "screwed_on")):
         raise SkillsError(path, "a result needs `at`, `attached_to` or `screwed_on`", element)
-    yaw = _number(path, element, "yaw", raw["yaw"]) if "yaw" in raw else None
-    height = _number(path, element, "height", raw.get("height", 0.0))
-    position, tilt = (_number(path, element, key, raw[key]) if key in raw else None
-                      for key in ("position_mm", "tilt_deg"))
+    yaw, height, position, tilt = (RESULT_BOUNDS[key].check(path, element, key, raw[key]) if key in raw else None
+                                   for key in ("yaw", "height", "position_mm", "tilt_deg"))
     flipped = raw.get("flipped", False)
     if not isinstance(flipped, bool):
         raise SkillsError(path, f"'flipped' must be true or false, got {flipped!r}", element)
     for key in ("piece", "at", "attached_to", "screwed_on"):
         if key in raw and not isinstance(raw[key], str):
             raise SkillsError(path, f"'{key}' must be a name, got {raw[key]!r}", element)
-    for key, value in (("position_mm", position), ("tilt_deg", tilt)):
-        if value is not None and value <= 0:
-            raise SkillsError(path, f"'{key}' must be positive, got {value:g}", element)
-    return PieceResult(str(raw["piece"]), raw.get("at"), height, yaw, raw.get("attached_to"),
+    return PieceResult(str(raw["piece"]), raw.get("at"), height or 0.0, yaw, raw.get("attached_to"),
                        raw.get("screwed_on"), position, tilt, flipped)
 
 
@@ -234,12 +262,9 @@ def load_skills(path: str | Path, arms: tuple[str, ...]) -> SkillBook:
         sub_actions[name] = SubAction(name, results, by_arm)
     if not sub_actions:
         raise SkillsError(path, "no sub-actions in the file")
-    tolerances = {key: _number(path, "[checks]", key, checks.get(key, default))
+    tolerances = {key: TOLERANCE_BOUNDS[key].check(path, "[checks]", key, checks.get(key, default))
                   for key, default in (("position_mm", DEFAULT_POSITION_TOLERANCE_MM),
                                        ("tilt_deg", DEFAULT_TILT_TOLERANCE_DEG))}
-    for key, value in tolerances.items():
-        if value <= 0:
-            raise SkillsError(path, f"'{key}' must be positive, got {value:g}", "[checks]")
     return SkillBook(source=path, sub_actions=sub_actions, position_tolerance_mm=tolerances["position_mm"],
                      tilt_tolerance_deg=tolerances["tilt_deg"])
 

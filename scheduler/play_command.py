@@ -15,11 +15,11 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from cell.commands import add_product_arguments, check_outputs, load_product_of, real_time
+from cell.commands import add_product_arguments, load_product_of, real_time
 from scheduler.commands import add_dispatch_arguments, add_model_arguments
 from scheduler.policy_iteration import reference_optimum
 from scheduler.schedule import expected_cycle_time, format_event_schedule, format_schedule
-from twin.atomic import atomic_outputs
+from twin.atomic import atomic_outputs, validate_outputs
 from twin.commands import add_seed_argument
 from twin.durations import RewardModel, human_agents, read_durations, reward_model, truncated_normal
 from twin.errors import YumiCellError
@@ -179,7 +179,7 @@ def _play(args: argparse.Namespace) -> int:
         path = read_schedule(args.schedule, mdp) if args.schedule is not None else reference_optimum(mdp, rewards).path
         jobs = planned_steps(mdp, rewards, path, args.products, args.seed)
         planned_cycle, table = expected_cycle_time(path, rewards), format_schedule(mdp, path, rewards)
-    check_outputs({"--rrd": args.rrd}, inputs)
+    validate_outputs({"--rrd": args.rrd}, inputs)
     if not args.json:
         print(table)
         print(f"\nplanned cycle time {planned_cycle:.2f} s ({args.dispatch} dispatch); "

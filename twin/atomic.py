@@ -39,6 +39,9 @@ def validate_output(path: PathArg, inputs: Sequence[PathArg] = (), option: str =
     A symbolic link is followed: the file it points to is replaced and the link kept.
     """
     refuse_empty_path(path, option)
+    if os.fspath(path).endswith(("/", os.sep)):
+        # Path() drops the slash: `--out results/` would otherwise become a file named `results`.
+        raise OutputFileError(path, "ends in / and so names a folder; give the file's name")
     try:
         target = Path(path).resolve()
     except (OSError, RuntimeError) as error:  # RuntimeError: a symbolic link loop
@@ -50,6 +53,19 @@ def validate_output(path: PathArg, inputs: Sequence[PathArg] = (), option: str =
             raise OutputFileError(path, f"is the input {source}; refusing to overwrite it")
     _probe_folder(path, target)
     return target
+
+
+def validate_outputs(outputs: dict[str, PathArg | None], inputs: Sequence[PathArg] = ()) -> list[PathArg]:
+    """The outputs given (`None`: not asked for), keyed by their option, all checked before any work:
+    each as by `validate_output`, and no file given twice (also through links), which would keep
+    only the last one written."""
+    given = [(option, path) for option, path in outputs.items() if path is not None]
+    targets = [validate_output(path, inputs, option) for option, path in given]
+    for i, (option, path) in enumerate(given):
+        for (other, _), target in zip(given[:i], targets[:i]):
+            if _same_file(targets[i], target):
+                raise OutputFileError(path, f"is given as both {other} and {option}; give two files")
+    return [path for _, path in given]
 
 
 def _probe_folder(path: PathArg, target: Path) -> None:

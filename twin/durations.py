@@ -151,32 +151,43 @@ def _executors(mdp: AssemblyMDP) -> dict[str, list[str]]:
             for i, name in enumerate(mdp.sub_actions) if name != WAIT}
 
 
-def reward_model(mdp: AssemblyMDP, table: DurationTable, human_var: float | None = None) -> RewardModel:
-    """Durations of every action of `mdp`: the table must list exactly the (sub-action, sub-agent)
-    pairs the MDP uses, neither fewer nor more."""
-    if human_var is not None:
-        table = table.with_variance(human_agents(mdp), human_var)
-    executors = _executors(mdp)
+def check_coverage(mdp: AssemblyMDP, table: DurationTable, agents: set[str] | None = None,
+                   whose: str = "") -> None:
+    """The table lists exactly the (sub-action, sub-agent) pairs the MDP uses, neither fewer nor more;
+    with `agents`, only those sub-agents' pairs (`whose` says which in the error: "human")."""
+    executors = {name: [agent for agent in executing if agents is None or agent in agents]
+                 for name, executing in _executors(mdp).items()}
     # Every number in the file must be used: a misspelt name would silently drop the user's duration.
     for name, agent in table.entries:
         if name not in executors:
             raise DurationsError(table.source, f"sub-action is not in workflow {mdp.source}",
                                  f"[{name}]")
-        who = ", ".join(executors[name])
+        who = ", ".join(executors[name]) or f"no {whose} sub-agent"
         if agent not in mdp.sub_agents:
             raise DurationsError(table.source, f"sub-agent {agent} is not in workflow {mdp.source} "
                                                f"({', '.join(mdp.sub_agents)}): {name} is executed "
                                                f"by {who}", f"[{name}] {agent}")
+        if agents is not None and agent not in agents:
+            raise DurationsError(table.source, f"{agent} is not a {whose} sub-agent of workflow {mdp.source}: "
+                                               f"this table lists only {whose} durations", f"[{name}] {agent}")
         if agent not in executors[name]:
             raise DurationsError(table.source, f"workflow {mdp.source} does not let {agent} execute "
                                                f"{name} (only {who}), so this duration would be "
                                                f"unused", f"[{name}] {agent}")
-    for name, agents in executors.items():
-        for agent in agents:
+    for name, executing in executors.items():
+        for agent in executing:
             if (name, agent) not in table.entries:
                 raise DurationsError(table.source, f"no duration for sub-agent {agent}, which "
                                                    f"workflow {mdp.source} lets execute it",
                                      f"[{name}]")
+
+
+def reward_model(mdp: AssemblyMDP, table: DurationTable, human_var: float | None = None) -> RewardModel:
+    """Durations of every action of `mdp`: the table must list exactly the (sub-action, sub-agent)
+    pairs the MDP uses, neither fewer nor more."""
+    if human_var is not None:
+        table = table.with_variance(human_agents(mdp), human_var)
+    check_coverage(mdp, table)
     mean = np.zeros(mdp.action_table.shape)
     var = np.zeros(mdp.action_table.shape)
     for (a, k), index in np.ndenumerate(mdp.action_table):
