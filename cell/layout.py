@@ -395,9 +395,66 @@ WAREHOUSE_PLATE_THICKNESS = 0.01
 FOOTPRINT_TOLERANCE = 1e-9
 
 
-def _is_finite_number(value: object) -> bool:
-    # TOML has nan and inf; bool is an int to Python.
-    return not isinstance(value, bool) and isinstance(value, (int, float)) and math.isfinite(value)
+@dataclass(frozen=True)
+class Bound:
+    """The closed range a number read from a file must lie in, with its unit; errors state both."""
+
+    low: float
+    high: float
+    unit: str = ""
+
+    def __str__(self) -> str:
+        return f"at least {self.low:g} and at most {self.high:g}{' ' + self.unit if self.unit else ''}"
+
+    def holds(self, value: object) -> bool:
+        """Whether `value` is a finite number (not a bool: it is an int to Python) in the range."""
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            return False
+        try:
+            number = float(value)  # a TOML integer may have hundreds of digits
+        except OverflowError:
+            return False
+        return math.isfinite(number) and self.low <= number <= self.high
+
+
+# The ranges of what the files give. Beyond them a number is a typo, and far beyond them MuJoCo
+# overflows: a table top 1e300 m high compiled to a model of infinite extent that crashed
+# (a segmentation fault) on its first step.
+# The floor of cell/scene.py is 6 m across: every position in the cell is on it.
+CELL_HALF_EXTENT = 3.0
+CELL_POSITION = Bound(-CELL_HALF_EXTENT, CELL_HALF_EXTENT, "m")
+# Lengths down to 0.1 mm (a label alone is 0.1 mm thick, assets/products/shaker/product.toml).
+MIN_LENGTH = 1e-4
+CELL_LENGTH = Bound(MIN_LENGTH, 2 * CELL_HALF_EXTENT, "m")
+CELL_HEIGHT = Bound(MIN_LENGTH, CELL_HALF_EXTENT, "m")
+# A piece or a fixture is smaller than the table (1.2 m deep); its primitives' sizes (half
+# extents, radii) up to 1 m, and what is placed in its frame within 1 m of its origin.
+PART_SIZE = Bound(MIN_LENGTH, 1.0, "m")
+PART_POSITION = Bound(-1.0, 1.0, "m")
+# A piece weighs at most an arm's payload, 0.5 kg (ABB IRB 14000 datasheet, [DS] of
+# assets/yumi/README.md), and at least a milligram: MuJoCo's smallest mass of a moving body is
+# mjMINVAL (1e-15 kg), and a piece far lighter than a gram integrates unstably long before.
+PAYLOAD_KG = 0.5
+MASS = Bound(1e-6, PAYLOAD_KG, "kg")
+# A ring of 3 segments is a triangle; beyond 256 a "ring" is a typo, not a shape (and memory).
+RING_SEGMENTS = Bound(3, 256, "segments")
+# Places along one side of a warehouse or the box: one product per place, so a run's count.
+GRID_PLACES = Bound(1, 100, "places")
+ANGLE = Bound(-360.0, 360.0, "degrees")
+# A snap fit or a strap of a hand-held product takes tens of newtons; a kilonewton is beyond what
+# an arm or a person presses in this cell.
+FORCE = Bound(0.01, 1000.0, "N")
+# ISO 261 metric threads run from 0.25 mm (M1) to 6 mm (M64 coarse) per turn; a bottle's up to ~1 cm.
+THREAD_PITCH = Bound(1e-4, 0.01, "m per turn")
+THREAD_TURNS = Bound(0.05, 100.0, "turns")
+FIT_POSITION_MM = Bound(0.01, 100.0, "mm")
+FIT_TILT_DEG = Bound(0.01, 90.0, "degrees")
+# MuJoCo's smallest friction coefficient is mjMINMU (1e-5, mjmodel.h); rubber on dry plastic is
+# below 2, so 10 is a typo.
+FRICTION = Bound(1e-5, 10.0)
+UNIT_INTERVAL = Bound(0.0, 1.0)
+DIRECTION = Bound(-1.0, 1.0)
+INWARD = Bound(-1.0, 1.0)
 
 
 class _Section:
@@ -444,22 +501,28 @@ class _Section:
         for child in self.children:
             child.refuse_unknown_keys()
 
-    def number(self, key: str, positive: bool = False, default: float | None = None) -> float:
+    def number(self, key: str, bound: Bound, default: float | None = None) -> float:
+        """A finite number in `bound` (`default` where the key is absent and a default is given)."""
         if default is not None and not self.has(key):
             return default
         value = self._get(key)
-        if not _is_finite_number(value):
-            raise self.fail(key, f"expected a finite number, got {value!r}")
-        if positive and value <= 0:
-            raise self.fail(key, f"must be positive, got {value!r}")
+        if not bound.holds(value):
+            raise self.fail(key, f"expected a finite number, {bound}, got {value!r}")
         return float(value)
 
-    def vector(self, key: str, length: int, positive: bool = False) -> np.ndarray:
+    def integer(self, key: str, bound: Bound) -> int:
+        """A whole number in `bound` (TOML's 3.0 counts: a float that is whole)."""
         value = self._get(key)
-        if not isinstance(value, list) or len(value) != length or not all(map(_is_finite_number, value)):
-            raise self.fail(key, f"expected a list of {length} finite numbers, got {value!r}")
-        if positive and min(value) <= 0:
-            raise self.fail(key, f"every entry must be positive, got {value!r}")
+        if not bound.holds(value) or not float(value).is_integer():
+            raise self.fail(key, f"expected a whole number of {bound.unit}, {bound.low:g} or more and at most "
+                                 f"{bound.high:g}, got {value!r}")
+        return int(value)
+
+    def vector(self, key: str, length: int, bound: Bound) -> np.ndarray:
+        """A list of `length` finite numbers, each in `bound`."""
+        value = self._get(key)
+        if not isinstance(value, list) or len(value) != length or not all(map(bound.holds, value)):
+            raise self.fail(key, f"expected a list of {length} finite numbers, each {bound}, got {value!r}")
         return np.array(value, dtype=float)
 
     def text(self, key: str, choices: tuple[str, ...] | None = None) -> str:
@@ -476,11 +539,13 @@ class _Section:
         return value
 
     def grid(self, key: str) -> tuple[int, int]:
-        """A grid of places (cells along x, along y): positive whole numbers."""
-        grid = self.vector(key, 2, positive=True)
-        if not all(g.is_integer() for g in grid):
-            raise self.fail(key, f"expected two whole numbers of places, got {grid.tolist()}")
-        return int(grid[0]), int(grid[1])
+        """A grid of places (along x, along y): two positive whole numbers."""
+        value = self._get(key)
+        if (not isinstance(value, list) or len(value) != 2 or not all(map(GRID_PLACES.holds, value))
+                or not all(float(v).is_integer() for v in value)):
+            raise self.fail(key, f"expected two positive whole numbers of places, {GRID_PLACES.low:g} or more and "
+                                 f"at most {GRID_PLACES.high:g} each, got {value!r}")
+        return int(value[0]), int(value[1])
 
     def tables(self, key: str, required: bool = True) -> list["_Section"]:
         if not required and not self.has(key):
@@ -500,16 +565,14 @@ class _Section:
                 site = t.text("site")
                 if site not in sites:
                     raise t.fail("site", f"no site '{site}' on this fixture {nearest(site, set(sites))}")
-            at = t.vector("at", 3) if t.has("at") or sites is None else np.zeros(3)
-            targets.append(Target(arm=t.text("arm", ARMS), at=at, yaw_deg=t.number("yaw"),
+            at = t.vector("at", 3, PART_POSITION) if t.has("at") or sites is None else np.zeros(3)
+            targets.append(Target(arm=t.text("arm", ARMS), at=at, yaw_deg=t.number("yaw", ANGLE),
                                   tool=t.text("tool", TOOLS) if t.has("tool") else "tcp", site=site))
         return tuple(targets)
 
     def rgba(self) -> tuple[float, float, float, float]:
-        rgba = self.vector("rgba", 4)
-        if np.any(rgba < 0) or np.any(rgba > 1):
-            raise self.fail("rgba", f"each of red, green, blue and alpha is 0 to 1, got {rgba.tolist()}")
-        return tuple(rgba)
+        """Red, green, blue and alpha, each 0 to 1."""
+        return tuple(self.vector("rgba", 4, UNIT_INTERVAL))
 
 
 def _read_toml(path: Path) -> dict:
@@ -524,14 +587,11 @@ def _read_toml(path: Path) -> dict:
 def _ring_segments(geom: _Section) -> list[PieceGeom]:
     """A ring (inner radius, outer radius, half-height) as `segments` boxes around z; each box
     reaches the outer circle, so the wall has no gaps."""
-    inner, outer, half_height = geom.vector("size", 3, positive=True)
+    inner, outer, half_height = geom.vector("size", 3, PART_SIZE)
     if inner >= outer:
         raise geom.fail("size", "a ring's inner radius must be below its outer radius")
-    count = geom.number("segments", positive=True)
-    if not count.is_integer() or count < 3:
-        raise geom.fail("segments", f"a ring is built of 3 or more whole segments, got {count:g}")
-    count = int(count)
-    center, mass = geom.vector("pos", 3), geom.number("mass", positive=True)
+    count = geom.integer("segments", RING_SEGMENTS)
+    center, mass = geom.vector("pos", 3, PART_POSITION), geom.number("mass", MASS)
     radius, half_width = (inner + outer) / 2, outer * math.tan(math.pi / count)
     segments = []
     for k in range(count):
@@ -541,15 +601,8 @@ def _ring_segments(geom: _Section) -> list[PieceGeom]:
     return segments
 
 
-# The ring segments a piece may have: beyond this a "ring" is a typo, not a shape (and memory).
-MAX_RING_SEGMENTS = 256
-# MuJoCo's smallest mass of a moving body is 1e-15 kg (mjMINVAL); a piece of less than a
-# milligram would integrate unstably long before.
-MIN_PIECE_MASS_KG = 1e-6
-
-
 def _size(geom: _Section, kind: str) -> tuple[float, ...]:
-    return tuple(geom.vector("size", {"box": 3, "sphere": 1}.get(kind, 2), positive=True))
+    return tuple(geom.vector("size", {"box": 3, "sphere": 1}.get(kind, 2), PART_SIZE))
 
 
 def _piece(section: _Section, name: str) -> PieceKind:
@@ -557,25 +610,26 @@ def _piece(section: _Section, name: str) -> PieceKind:
     for geom in section.tables("geoms"):
         kind = geom.text("type", (*GEOM_TYPES, RING))
         if kind == RING:
-            if geom.number("segments", positive=True) > MAX_RING_SEGMENTS:
-                raise geom.fail("segments", f"at most {MAX_RING_SEGMENTS} segments")
             geoms.extend(_ring_segments(geom))
             continue
-        geoms.append(PieceGeom(kind, _size(geom, kind), geom.vector("pos", 3), geom.number("mass", positive=True)))
+        geoms.append(PieceGeom(kind, _size(geom, kind), geom.vector("pos", 3, PART_POSITION),
+                               geom.number("mass", MASS)))
     if not geoms:
         raise LayoutError(section.path, f"{section.name}.geoms", "a piece needs at least one geom")
-    if sum(g.mass for g in geoms) < MIN_PIECE_MASS_KG:
-        raise section.fail("geoms", f"a piece weighs at least {MIN_PIECE_MASS_KG * 1e3:g} g")
+    total = sum(g.mass for g in geoms)
+    if total > PAYLOAD_KG:
+        raise section.fail("geoms", f"the piece weighs {total:g} kg, more than an arm's {PAYLOAD_KG:g} kg payload")
     sites, site_normals = {}, {}
     for site in section.tables("sites", required=False):
         site_name = _name(site, "name")
         if site_name in sites:
             raise site.fail("name", f"a second site named '{site_name}' on this piece")
-        sites[site_name] = site.vector("pos", 3)
+        sites[site_name] = site.vector("pos", 3, PART_POSITION)
         # The site's z axis in the piece frame: out of the face it marks (up unless given).
-        normal = site.vector("normal", 3) if site.has("normal") else np.array([0.0, 0.0, 1.0])
-        if np.linalg.norm(normal) < 1e-9:
-            raise site.fail("normal", "must not be zero")
+        normal = site.vector("normal", 3, DIRECTION) if site.has("normal") else np.array([0.0, 0.0, 1.0])
+        # Shorter than this its direction is rounding (the unit vector is divided by it).
+        if np.linalg.norm(normal) < 1e-3:
+            raise site.fail("normal", f"must be a direction, at least 0.001 long, got {normal.tolist()}")
         site_normals[site_name] = normal / np.linalg.norm(normal)
     return PieceKind(name, section.rgba(), tuple(geoms), sites, site_normals)
 
@@ -587,8 +641,12 @@ def _name(section: _Section, key: str) -> str:
     return value
 
 
+def _is_name(value: str) -> bool:
+    return value.replace("_", "").isalnum() and value.isascii()
+
+
 def _check_name(section: _Section, key: str, value: str) -> None:
-    if not value.replace("_", "").isalnum() or not value.isascii():
+    if not _is_name(value):
         raise section.fail(key, f"'{value}': a name is letters, digits and underscores (it names MuJoCo elements)")
 
 
@@ -596,23 +654,27 @@ def _warehouse(section: _Section, name: str, pieces: dict[str, PieceKind]) -> Wa
     piece = section.text("piece")
     if piece not in pieces:
         raise section.fail("piece", f"no piece named '{piece}' in [pieces] {nearest(piece, set(pieces))}")
-    return Warehouse(name=name, piece=piece, center=section.vector("center", 2), grid=section.grid("grid"),
-                     pitch=section.vector("pitch", 2, positive=True), targets=section.targets())
+    return Warehouse(name=name, piece=piece, center=section.vector("center", 2, CELL_POSITION),
+                     grid=section.grid("grid"), pitch=section.vector("pitch", 2, CELL_LENGTH),
+                     targets=section.targets())
 
 
 def _fixture(section: _Section, name: str, folder: Path) -> Fixture:
-    center = section.vector("center", 2)
+    center = section.vector("center", 2, CELL_POSITION)
     if section.has("mjcf"):
         mjcf = folder / section.text("mjcf")
         top, site_names = _read_mjcf(section, mjcf)
-        return Fixture(name, f"{name}_{top}", center, section.vector("footprint", 2, positive=True),
+        return Fixture(name, f"{name}_{top}", center, section.vector("footprint", 2, CELL_LENGTH),
                        section.targets(site_names), mjcf=mjcf, site_names=site_names)
     geoms = []
     for index, geom in enumerate(section.tables("geoms")):
         kind = geom.text("type", GEOM_TYPES)
         geom_name = _name(geom, "name") if geom.has("name") else str(index)
-        friction = tuple(geom.vector("friction", 3, positive=True)) if geom.has("friction") else None
-        geoms.append(FixtureGeom(geom_name, kind, _size(geom, kind), geom.vector("pos", 3), geom.rgba(), friction))
+        if geom_name in (g.name for g in geoms):
+            raise geom.fail("name", f"a second geom named '{geom_name}' on this fixture")
+        friction = tuple(geom.vector("friction", 3, FRICTION)) if geom.has("friction") else None
+        geoms.append(FixtureGeom(geom_name, kind, _size(geom, kind), geom.vector("pos", 3, PART_POSITION),
+                                 geom.rgba(), friction))
     if not geoms:
         raise section.fail("geoms", "a fixture needs at least one geom (or an `mjcf` file)")
     sites = {}
@@ -620,10 +682,10 @@ def _fixture(section: _Section, name: str, folder: Path) -> Fixture:
         site_name = _name(site, "name")
         if site_name in sites:
             raise site.fail("name", f"a second site named '{site_name}' on this fixture")
-        sites[site_name] = site.vector("pos", 3)
+        sites[site_name] = site.vector("pos", 3, PART_POSITION)
     low, high = bounds(tuple(geoms))
     # What stands on the table: the extent of its primitives unless given.
-    footprint = section.vector("footprint", 2, positive=True) if section.has("footprint") else (high - low)[:2]
+    footprint = section.vector("footprint", 2, CELL_LENGTH) if section.has("footprint") else (high - low)[:2]
     return Fixture(name, name, center, footprint, section.targets(tuple(sites)), tuple(geoms), sites,
                    site_names=tuple(sites))
 
@@ -633,11 +695,72 @@ def top_bodies(spec: "object") -> list:
     return [body for body in spec.bodies if body.parent is not None and body.parent.name == "world"]
 
 
+# What a fixture's MJCF file may not do: pull in another file (an <include>, a <model> asset: unchecked
+# by what follows), load a plugin (<extension>), or declare a DOCTYPE (entities: a file's contents
+# or a billion laughs).
+MJCF_REFUSED_ELEMENTS = ("include", "model", "extension")
+# Attributes that name files (mesh, texture, hfield, skin: `file`, `fileright`, ...) or folders of
+# them (compiler: meshdir, texturedir, assetdir): within the product's folder.
+MJCF_DIR_ATTRIBUTES = ("meshdir", "texturedir", "assetdir")
+# Every other number in the file (stiffness, damping, gains, masses...): finite and below 1e6 in SI
+# units, far above any bench fixture's; MuJoCo's arithmetic overflows on the likes of 1e300.
+MJCF_NUMBER = Bound(-1e6, 1e6)
+# Attributes that place or size geometry, bounded as a product file's primitives are.
+MJCF_GEOMETRY_ATTRIBUTES = ("pos", "size", "fromto")
+# Attributes that hold names, never numbers (a site may be called 1).
+MJCF_NAME_ATTRIBUTES = ("name", "class", "childclass", "model")
+
+
+def _check_mjcf_file(section: _Section, path: Path) -> None:
+    """Refuse, before MuJoCo reads it, an MJCF fixture file that declares a DOCTYPE, includes a file,
+    names a file outside its folder or holds a number beyond its bound."""
+    from lxml import etree
+
+    # No entities, no DTD, no network (the project's rule for XML).
+    parser = etree.XMLParser(resolve_entities=False, load_dtd=False, no_network=True, dtd_validation=False,
+                             huge_tree=False, remove_comments=True)
+    try:
+        tree = etree.parse(str(path), parser)
+    except (etree.XMLSyntaxError, OSError) as error:
+        raise section.fail("mjcf", f"{path}: not readable XML: {error}") from None
+    if tree.docinfo.doctype:
+        raise section.fail("mjcf", f"{path}: a fixture's file declares no DOCTYPE (its entities are not read)")
+    folder = path.parent.resolve()
+    for element in tree.iter(tag=etree.Element):
+        where = f"{path}: line {element.sourceline}: <{element.tag}>"
+        if element.tag in MJCF_REFUSED_ELEMENTS:
+            raise section.fail("mjcf", f"{where}: a fixture is one file of plain MJCF; <{element.tag}> is not read")
+        for attribute, value in element.attrib.items():
+            if attribute.startswith("file") or attribute in MJCF_DIR_ATTRIBUTES:
+                if Path(value).is_absolute() or not (folder / value).resolve().is_relative_to(folder):
+                    raise section.fail("mjcf", f"{where} {attribute}='{value}': a file of a fixture is in its "
+                                               f"product's folder ({folder})")
+                continue
+            if attribute in MJCF_NAME_ATTRIBUTES:
+                continue
+            _check_mjcf_numbers(section, f"{where} {attribute}", value,
+                                PART_POSITION if attribute in MJCF_GEOMETRY_ATTRIBUTES else MJCF_NUMBER)
+
+
+def _check_mjcf_numbers(section: _Section, where: str, value: str, bound: Bound) -> None:
+    """Each number of an attribute (those whose every word reads as one) within `bound`."""
+    try:
+        numbers = [float(word) for word in value.split()]
+    except ValueError:
+        return  # words: a name, a type, a keyword
+    if not all(map(bound.holds, numbers)):
+        raise section.fail("mjcf", f"{where}='{value}': expected finite numbers, each {bound}")
+
+
 def _read_mjcf(section: _Section, path: Path) -> tuple[str, tuple[str, ...]]:
-    """The top body and the sites of an MJCF fixture, read with MuJoCo's parser (which resolves no
-    external entities); it has exactly one body under <worldbody>, named."""
+    """The top body and the sites of an MJCF fixture, checked (_check_mjcf_file), then read with
+    MuJoCo's parser; it has exactly one body under <worldbody>, named, and its sites' names are
+    names (each is the frame `<fixture>.<site>`)."""
     import mujoco
 
+    if not path.is_file():
+        raise section.fail("mjcf", f"{path}: MuJoCo cannot read it: no such file")
+    _check_mjcf_file(section, path)
     try:
         spec = mujoco.MjSpec.from_file(str(path))
     except (ValueError, OSError) as error:
@@ -647,7 +770,12 @@ def _read_mjcf(section: _Section, path: Path) -> tuple[str, tuple[str, ...]]:
     if len(tops) != 1 or not tops[0].name:
         raise section.fail("mjcf", f"{path}: a fixture's file has exactly one named body under <worldbody> "
                                    f"(the fixture), found {len(tops)}")
-    return tops[0].name, tuple(site.name for site in spec.sites if site.name)
+    sites = tuple(site.name for site in spec.sites if site.name)
+    for name in (tops[0].name, *sites):
+        if not _is_name(name):
+            raise section.fail("mjcf", f"{path}: '{name}': a name is letters, digits and underscores (it names "
+                                       "the fixture's frames)")
+    return tops[0].name, sites
 
 
 def _press_fit(section: _Section, pieces: dict[str, PieceKind]) -> PressFit:
@@ -655,9 +783,9 @@ def _press_fit(section: _Section, pieces: dict[str, PieceKind]) -> PressFit:
     site = section.text("site")
     if site not in pieces[parent].sites:
         raise section.fail("site", f"no site '{site}' on the {parent} {nearest(site, set(pieces[parent].sites))}")
-    return PressFit(child, parent, site, section.number("force", positive=True),
-                    section.number("position_mm", positive=True, default=DEFAULT_FIT_POSITION_MM) * 1e-3,
-                    np.radians(section.number("tilt_deg", positive=True, default=DEFAULT_FIT_TILT_DEG)))
+    return PressFit(child, parent, site, section.number("force", FORCE),
+                    section.number("position_mm", FIT_POSITION_MM, default=DEFAULT_FIT_POSITION_MM) * 1e-3,
+                    np.radians(section.number("tilt_deg", FIT_TILT_DEG, default=DEFAULT_FIT_TILT_DEG)))
 
 
 def _piece_name(section: _Section, key: str, pieces: dict[str, PieceKind]) -> str:
@@ -669,12 +797,12 @@ def _piece_name(section: _Section, key: str, pieces: dict[str, PieceKind]) -> st
 
 def _thread(section: _Section, pieces: dict[str, PieceKind]) -> ThreadSpec:
     parent = _piece_name(section, "parent", pieces)
-    inward = section.number("inward")
+    inward = section.number("inward", INWARD)
     if inward not in (1.0, -1.0):
         raise section.fail("inward", "must be 1 or -1")
-    return ThreadSpec(parent, _name(section, "name"), section.vector("pos", 3), int(inward),
-                      section.number("pitch", positive=True), section.number("turns", positive=True),
-                      _piece_name(section, "child", pieces), section.vector("child_face", 3),
+    return ThreadSpec(parent, _name(section, "name"), section.vector("pos", 3, PART_POSITION), int(inward),
+                      section.number("pitch", THREAD_PITCH), section.number("turns", THREAD_TURNS),
+                      _piece_name(section, "child", pieces), section.vector("child_face", 3, PART_POSITION),
                       section.flag("child_along"))
 
 
@@ -693,7 +821,7 @@ def _tether(section: _Section, pieces: dict[str, PieceKind]) -> Tether:
     source, source_site = _piece_site(section, "from", pieces)
     target, target_site = _piece_site(section, "to", pieces)
     return Tether(_name(section, "name"), source, source_site, target, target_site,
-                  section.number("force", positive=True), section.number("slack", positive=True))
+                  section.number("force", FORCE), section.number("slack", CELL_LENGTH))
 
 
 def load_layout(product_file: str | Path, cell_file: str | Path = CELL_FILE) -> Layout:
@@ -728,21 +856,21 @@ def load_layout(product_file: str | Path, cell_file: str | Path = CELL_FILE) -> 
         fixtures[name] = _fixture(fixtures_section.section(name), name, product_path.parent)
     box_use = product.section("box", required=False)
     box_grid = cell_box.grid("grid")
-    row_yaws = (tuple(map(float, box_use.vector("row_yaws", box_grid[1]))) if box_use.has("row_yaws")
+    row_yaws = (tuple(map(float, box_use.vector("row_yaws", box_grid[1], ANGLE))) if box_use.has("row_yaws")
                 else (0.0,) * box_grid[1])
     robot_name = robot.text("name")
     _check_name(robot, "name", robot_name)
     layout = Layout(
         path=product_path, cell_path=cell_path,
-        table=Table(table.number("top_height", positive=True), table.vector("center", 2),
-                    table.vector("size", 3, positive=True), table.number("leg_radius", positive=True)),
-        robot_base=robot.vector("base", 2), robot_name=robot_name,
-        human_area_center=human.vector("center", 2),
-        human_area_size=human.vector("size", 2, positive=True),
-        human_reach_over_edge=human.number("reach_over_edge", positive=True),
+        table=Table(table.number("top_height", CELL_HEIGHT), table.vector("center", 2, CELL_POSITION),
+                    table.vector("size", 3, CELL_LENGTH), table.number("leg_radius", PART_SIZE)),
+        robot_base=robot.vector("base", 2, CELL_POSITION), robot_name=robot_name,
+        human_area_center=human.vector("center", 2, CELL_POSITION),
+        human_area_size=human.vector("size", 2, CELL_LENGTH),
+        human_reach_over_edge=human.number("reach_over_edge", CELL_LENGTH),
         pieces=pieces, warehouses=warehouses, fixtures=fixtures,
-        box=Box(cell_box.vector("center", 2), cell_box.vector("size", 3, positive=True),
-                cell_box.number("wall", positive=True), box_grid, cell_box.vector("pitch", 2, positive=True),
+        box=Box(cell_box.vector("center", 2, CELL_POSITION), cell_box.vector("size", 3, CELL_LENGTH),
+                cell_box.number("wall", PART_SIZE), box_grid, cell_box.vector("pitch", 2, CELL_LENGTH),
                 row_yaws, box_use.targets()),
         press_fits=tuple(_press_fit(s, pieces) for s in product.tables("press_fits", required=False)),
         threads=tuple(_thread(s, pieces) for s in product.tables("threads", required=False)),
