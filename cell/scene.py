@@ -10,6 +10,7 @@ import mujoco
 import numpy as np
 
 from cell.layout import (
+    CELL_HALF_EXTENT,
     POCKET_WALL_HEIGHT,
     POCKET_WALL_THICKNESS,
     WAREHOUSE_PLATE_THICKNESS,
@@ -89,7 +90,8 @@ CELL_ELEMENTS = ("table", "box", "human_area", "floor")
 
 def _add_surroundings(spec: mujoco.MjSpec) -> None:
     spec.worldbody.add_light(name="overhead", pos=[0.4, 0.0, 3.0], dir=[0, 0, -1], diffuse=[0.8, 0.8, 0.8])
-    spec.worldbody.add_geom(name="floor", type=mujoco.mjtGeom.mjGEOM_PLANE, size=[3, 3, 0.05],
+    spec.worldbody.add_geom(name="floor", type=mujoco.mjtGeom.mjGEOM_PLANE,
+                            size=[CELL_HALF_EXTENT, CELL_HALF_EXTENT, 0.05],
                             rgba=[0.55, 0.57, 0.6, 1], contype=CELL_CONTYPE, conaffinity=CELL_CONAFFINITY)
 
 
@@ -371,6 +373,15 @@ def build_scene_spec(layout: Layout, free_pieces: bool = True, human_hands: int 
     scene puts it (MuJoCo fills a keyframe's missing qpos from qpos0).
     """
     spec = mujoco.MjSpec.from_file(str(ROBOT_XML))
+    try:
+        _compose(spec, layout, free_pieces, human_hands)
+    except ValueError as error:  # a name the product gives twice, after prefixing (MjSpec refuses it)
+        raise _refusal(layout, error, spec) from None
+    return spec
+
+
+def _compose(spec: mujoco.MjSpec, layout: Layout, free_pieces: bool, human_hands: int) -> None:
+    """The cell and the product on the robot file's spec (build_scene_spec)."""
     spec.modelname = "yumi_cell"
     spec.option.cone = mujoco.mjtCone.mjCONE_ELLIPTIC
     spec.option.impratio = IMPRATIO
@@ -390,30 +401,59 @@ def build_scene_spec(layout: Layout, free_pieces: bool = True, human_hands: int 
         _add_attachments(spec, scene_attachments(layout))
         for index in range(1, human_hands + 1):
             _add_human_hand(spec, index)
-    return spec
+
+
+def _refusal(layout: Layout, error: ValueError, spec: mujoco.MjSpec) -> LayoutError:
+    """MuJoCo's refusal of the scene as the one-line error of the file at fault: the robot file is
+    fixed, so the cell file for the table's elements and the product file for everything else,
+    naming the element MuJoCo names."""
+    message = str(error).removeprefix("Error: ")
+    found = re.search(r"Element name '([^']*)', id (\d+)", message)
+    repeated = re.search(r"repeated name '([^']*)'", message)
+    element = "scene"
+    if found and found.group(1):
+        element = f"scene element {found.group(1)}"
+    elif found and message.splitlines()[0].endswith("in geom"):
+        geom = spec.geoms[int(found.group(2))]  # unnamed: say whose geom it is
+        element = f"scene geom {found.group(2)} of body {geom.parent.name}"
+    elif repeated:  # the robot's and the cell's names come first: the product repeats one
+        return LayoutError(layout.path, f"scene element {repeated.group(1)}",
+                           f"MuJoCo refuses the scene: {message.splitlines()[0]} (a name given twice, or one "
+                           "of the robot's or the cell's)")
+    # The table, the box and the human's area are the cell's; everything else the product's.
+    path = layout.cell_path if element.split()[-1].startswith(CELL_ELEMENTS) else layout.path
+    return LayoutError(path, element, f"MuJoCo refuses the scene: {message.splitlines()[0]}")
+
+
+# A compiled cell reaches no further than this from its centre (MuJoCo's statistic; the shaker's
+# cell: 2.3 m). load_layout bounds every position and size; this is the last net for what it
+# cannot see (a fixture's mesh), as MuJoCo steps a model of infinite extent into a crash.
+MAX_MODEL_EXTENT = 4 * CELL_HALF_EXTENT
 
 
 def compile_scene_spec(spec: mujoco.MjSpec, layout: Layout) -> mujoco.MjModel:
     """Compile the cell built from `layout`.
 
-    load_layout refuses the sizes MuJoCo is known to reject; should MuJoCo still refuse the
-    scene, the cell or the product is at fault (the robot file is fixed), so the error names the
-    product file (the cell file for the table's elements) and the element MuJoCo names.
+    load_layout refuses what MuJoCo is known to reject or to crash on; should MuJoCo still refuse
+    the scene, or compile it to one beyond the cell's extent, the error names the product file (the
+    cell file for the table's elements) and the element.
     """
     try:
-        return spec.compile()
+        model = spec.compile()
     except ValueError as error:
-        message = str(error).removeprefix("Error: ")
-        found = re.search(r"Element name '([^']*)', id (\d+)", message)
-        element = "scene"
-        if found and found.group(1):
-            element = f"scene element {found.group(1)}"
-        elif found and message.splitlines()[0].endswith("in geom"):
-            geom = spec.geoms[int(found.group(2))]  # unnamed: say whose geom it is
-            element = f"scene geom {found.group(2)} of body {geom.parent.name}"
-        # The table, the box and the human's area are the cell's; everything else the product's.
-        path = layout.cell_path if element.split()[-1].startswith(CELL_ELEMENTS) else layout.path
-        raise LayoutError(path, element, f"MuJoCo refuses the scene: {message.splitlines()[0]}") from None
+        raise _refusal(layout, error, spec) from None
+    reach = np.concatenate([[model.stat.extent], model.geom_rbound, np.abs(model.body_pos).ravel(),
+                            np.abs(model.geom_pos).ravel()])
+    if not np.all(np.isfinite(reach) & (reach <= MAX_MODEL_EXTENT)):
+        far = (np.abs(model.geom_pos).max(axis=1) + model.geom_rbound
+               + np.abs(model.body_pos[model.geom_bodyid]).max(axis=1))
+        geom = int(np.argmax(np.nan_to_num(far, nan=np.inf)))
+        body = model.body(model.geom_bodyid[geom]).name
+        path = layout.cell_path if body.startswith(CELL_ELEMENTS) else layout.path
+        raise LayoutError(path, f"scene geom {model.geom(geom).name or geom} of body {body}",
+                          f"the scene reaches beyond {MAX_MODEL_EXTENT:g} m (the cell is "
+                          f"{2 * CELL_HALF_EXTENT:g} m across): a size or position out of bounds")
+    return model
 
 
 def compile_scene(layout: Layout | None = None, free_pieces: bool = True) -> mujoco.MjModel:
