@@ -16,7 +16,7 @@ from cell.layout import CELL_FRAME, Layout, PiecePlacement
 from cell.motion import ArmIK, arm_limits
 from cell.reach import COLLISION_CLEARANCE_M, COLLISION_DETECTION_M, SIDE, subtree_bodies
 from cell.recorder import PoseRecorder
-from cell.scene import build_scene_spec, scene_attachments, thread_carrier
+from cell.scene import build_scene_spec, compile_scene_spec, scene_attachments, thread_carrier
 
 # Room a planned arm move keeps to everything it must not touch (m), and the most any check asks:
 # the clearance and detection distance the reach check of issue 4 holds its IK solutions to.
@@ -60,10 +60,10 @@ class CellSim:
     def __init__(self, layout: Layout, agents: CellAgents) -> None:
         self.layout, self.agents = layout, agents
         self.spec = build_scene_spec(layout, human_hands=agents.hands)
-        self.model = self.spec.compile()
+        self.model = compile_scene_spec(self.spec, layout)
         self.data = mujoco.MjData(self.model)
         self.arms = {side: Arm.of(self.model, side) for side in ("right", "left")}
-        self.ik = ArmIK(build_scene_spec(layout, free_pieces=False).compile())
+        self.ik = ArmIK(compile_scene_spec(build_scene_spec(layout, free_pieces=False), layout))
         self.limits = {side: arm_limits(self.model, side) for side in self.arms}
         self.assembly = Assembly(self.model, scene_attachments(layout))
         self.recorder: PoseRecorder | None = None

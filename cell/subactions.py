@@ -8,13 +8,12 @@ slot of the box. `check_skills` holds a skills file against the product's layout
 before anything is simulated.
 """
 
-import math
 import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 
 from cell.agents import CellAgents
-from cell.layout import BOX_SLOT, CELL_FRAME, Layout, nearest
+from cell.layout import BOX_SLOT, CELL_FRAME, MIN_LENGTH, Bound, Layout, nearest
 from twin.errors import InputFileError
 from twin.mdp import WAIT, AssemblyMDP
 
@@ -44,34 +43,16 @@ DEFAULT_TILT_TOLERANCE_DEG = 5.0
 REACH_M = 0.559
 
 
-@dataclass(frozen=True)
-class Bound:
-    """The range of one number of the file, in its unit; `open_low`: the low end itself excluded
-    (a force of 0 presses nothing)."""
-
-    low: float
-    high: float
-    unit: str
-    open_low: bool = False
-
-    def check(self, path: Path, element: str, key: str, value: object) -> float:
-        number = _number(path, element, key, value)
-        if not (self.low < number if self.open_low else self.low <= number) or number > self.high:
-            interval = f"{'(' if self.open_low else '['}{self.low:g}, {self.high:g}]"
-            raise SkillsError(path, f"'{key}' must be in {interval} {self.unit}, got {number:g}", element)
-        return number
-
-
 LENGTH = Bound(-REACH_M, REACH_M, "m")
 ANGLE = Bound(-360.0, 360.0, "deg")
 # A press past 100 N is no press fit's of a collaborative arm's cell (the bundled products' are
 # 5-25 N; ABB publishes no joint torque limits to take a bound from).
 STEP_BOUNDS = {
-    "force": Bound(0.0, 100.0, "N", open_low=True),
-    "fraction": Bound(0.0, 1.0, "(of the arm's limits)", open_low=True),
+    "force": Bound(0.1, 100.0, "N"),
+    "fraction": Bound(0.01, 1.0, "(of the arm's limits)"),
     "grasp_height": Bound(0.0, REACH_M, "m"), "release_height": LENGTH, "height": LENGTH, "offset": LENGTH,
     "pull": Bound(0.0, REACH_M, "m"), "settle_above": Bound(0.0, REACH_M, "m"),
-    "approach": Bound(0.0, REACH_M, "m", open_low=True), "lift": Bound(0.0, REACH_M, "m", open_low=True),
+    "approach": Bound(MIN_LENGTH, REACH_M, "m"), "lift": Bound(MIN_LENGTH, REACH_M, "m"),
     "yaw": ANGLE, "frame_yaw": ANGLE,
 }
 # Keys that are several lengths: (x, y) in a face's plane, a retreat's (x, y, z); and the flags.
@@ -81,10 +62,9 @@ FLAG_KEYS = {("vacuum_pick", "lift"), ("place", "flipped"), ("present", "flipped
 # small cap is 17 mm in radius) or tipped half over, a check that cannot fail. One result may be
 # looser, for a piece that lies loose in a container (the shaker's manual in its glass: 35 mm, 50
 # degrees), but not past a piece off its fixture altogether or upside down.
-TOLERANCE_BOUNDS = {"position_mm": Bound(0.0, 20.0, "mm", open_low=True),
-                    "tilt_deg": Bound(0.0, 30.0, "deg", open_low=True)}
-RESULT_BOUNDS = {"height": LENGTH, "yaw": ANGLE, "position_mm": Bound(0.0, 100.0, "mm", open_low=True),
-                 "tilt_deg": Bound(0.0, 90.0, "deg", open_low=True)}
+TOLERANCE_BOUNDS = {"position_mm": Bound(0.01, 20.0, "mm"), "tilt_deg": Bound(0.01, 30.0, "deg")}
+RESULT_BOUNDS = {"height": LENGTH, "yaw": ANGLE, "position_mm": Bound(0.01, 100.0, "mm"),
+                 "tilt_deg": Bound(0.01, 90.0, "deg")}
 # How `press` touches what it presses: with the closed fingertips or the suction cup's face.
 PRESS_TOOLS = ("fingers", "vacuum")
 # The keys of each primitive that name a piece, a frame (a site of the scene) or a pair of pieces.
@@ -164,9 +144,10 @@ def _check_keys(path: Path, element: str, table: dict, required: frozenset[str],
         raise SkillsError(path, f"unknown key '{unknown[0]}' (known: {known})", element)
 
 
-def _number(path: Path, element: str, key: str, value: object) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
-        raise SkillsError(path, f"'{key}' must be a finite number, got {value!r}", element)
+def _bounded(path: Path, element: str, key: str, value: object, bound: Bound) -> float:
+    """`value` as a number within `bound`, or one SkillsError naming the key and the bound."""
+    if not bound.holds(value):
+        raise SkillsError(path, f"'{key}' must be a finite number, {bound}, got {value!r}", element)
     return float(value)
 
 
@@ -192,9 +173,9 @@ def _step(path: Path, element: str, raw: object) -> Step:
         elif size is not None:
             if not isinstance(args[key], list) or len(args[key]) != size:
                 raise SkillsError(path, f"'{key}' must be {size} numbers (m), got {args[key]!r}", element)
-            args[key] = [LENGTH.check(path, element, key, value) for value in args[key]]
+            args[key] = [_bounded(path, element, key, value, LENGTH) for value in args[key]]
         elif key in STEP_BOUNDS:
-            args[key] = STEP_BOUNDS[key].check(path, element, key, args[key])
+            args[key] = _bounded(path, element, key, args[key], STEP_BOUNDS[key])
     if primitive == "press" and args.get("tool", "fingers") not in PRESS_TOOLS:
         raise SkillsError(path, f"'tool' is one of {', '.join(PRESS_TOOLS)}, got {args['tool']!r}", element)
     for key in ("piece", "by", "relative_to", "at", "from", "thread", *WAIT_KEYS[1:]):
@@ -213,7 +194,7 @@ def _result(path: Path, element: str, raw: object) -> PieceResult:
     _check_keys(path, element, raw, frozenset({"piece"}), RESULT_KEYS - {"piece"})
     if not any(key in raw for key in ("at", "attached_to", "screwed_on")):
         raise SkillsError(path, "a result needs `at`, `attached_to` or `screwed_on`", element)
-    yaw, height, position, tilt = (RESULT_BOUNDS[key].check(path, element, key, raw[key]) if key in raw else None
+    yaw, height, position, tilt = (_bounded(path, element, key, raw[key], RESULT_BOUNDS[key]) if key in raw else None
                                    for key in ("yaw", "height", "position_mm", "tilt_deg"))
     flipped = raw.get("flipped", False)
     if not isinstance(flipped, bool):
@@ -262,7 +243,7 @@ def load_skills(path: str | Path, arms: tuple[str, ...]) -> SkillBook:
         sub_actions[name] = SubAction(name, results, by_arm)
     if not sub_actions:
         raise SkillsError(path, "no sub-actions in the file")
-    tolerances = {key: TOLERANCE_BOUNDS[key].check(path, "[checks]", key, checks.get(key, default))
+    tolerances = {key: _bounded(path, "[checks]", key, checks.get(key, default), TOLERANCE_BOUNDS[key])
                   for key, default in (("position_mm", DEFAULT_POSITION_TOLERANCE_MM),
                                        ("tilt_deg", DEFAULT_TILT_TOLERANCE_DEG))}
     return SkillBook(source=path, sub_actions=sub_actions, position_tolerance_mm=tolerances["position_mm"],

@@ -92,17 +92,17 @@ PLACE_C1_PICK = '{ do = "finger_pick", piece = "small_cap", from = "cell.small_c
     (PLACE_C1_PICK, PLACE_C1_PICK.replace("cell.small_caps", "cell.large_caps"),
      ["[Place_C1.YuMiR] step 1 finger_pick", "cell.large_caps holds large_cap pieces, not the small_cap"]),
     # A check tolerance that would fail every run, and one so wide that no run could fail it.
-    ("position_mm = 4.0", "position_mm = -1", ["[checks]", "'position_mm' must be in (0, 20] mm, got -1"]),
-    ("tilt_deg = 6.0", "tilt_deg = 180", ["[checks]", "'tilt_deg' must be in (0, 30] deg, got 180"]),
+    ("position_mm = 4.0", "position_mm = -1", ["[checks]", "'position_mm' must be a finite number, at least 0.01 and at most 20 mm, got -1"]),
+    ("tilt_deg = 6.0", "tilt_deg = 180", ["[checks]", "'tilt_deg' must be a finite number, at least 0.01 and at most 30 deg, got 180"]),
     ('position_mm = 35, tilt_deg = 50 }]', 'position_mm = 350, tilt_deg = 50 }]',
-     ["[Place_Manual] result[0]", "'position_mm' must be in (0, 100] mm"]),
+     ["[Place_Manual] result[0]", "'position_mm' must be a finite number, at least 0.01 and at most 100 mm"]),
     # Numbers past what the arm can do: a force no collaborative press gives, a length past the
     # arm's reach, an acceleration above the arm's limits, a yaw of many turns, a vector too short.
-    ("force = 25,", "force = 1e308,", ["[Press_Leash.YuMiR] step 1 press", "'force' must be in (0, 100] N"]),
+    ("force = 25,", "force = 1e308,", ["[Press_Leash.YuMiR] step 1 press", "'force' must be a finite number, at least 0.1 and at most 100 N"]),
     ("grasp_height = 0.095,", "grasp_height = 1e300,", ["[Press_Glass.YuMiL] step 5 finger_pick",
-                                                        "'grasp_height' must be in [0, 0.559] m"]),
-    ("fraction = 0.5 }", "fraction = 1e-400 }", ["[Press_Glass.YuMiL] step 4 acc_set", "'fraction' must be in (0, 1]"]),
-    ("yaw = -135 }", "yaw = 1e9 }", ["'yaw' must be in [-360, 360] deg, got 1e+09"]),
+                                                        "'grasp_height' must be a finite number, at least 0 and at most 0.559 m"]),
+    ("fraction = 0.5 }", "fraction = 1e-400 }", ["[Press_Glass.YuMiL] step 4 acc_set", "'fraction' must be a finite number, at least 0.01 and at most 1"]),
+    ("yaw = -135 }", "yaw = 1e9 }", ["'yaw' must be a finite number, at least -360 and at most 360 deg, got 1000000000.0"]),
     ("retreat = [0, 0.18, 0.08]", "retreat = [0, 0.18]", ["[Screw_C1.YuMiL] step 5 release", "'retreat' must be 3 numbers"]),
     ("retreat = [0, 0.18, 0.08]", "retreat = [0, 0.18, nan]", ["[Screw_C1.YuMiL] step 5 release", "'retreat' must be a finite number"]),
 ])

@@ -21,9 +21,13 @@ def record_in_memory(application_id: str, log: Callable[[rr.RecordingStream], Lo
     """The encoded recording of what `log` logs (footer included), and what `log` returns."""
     recording = rr.RecordingStream(application_id, recording_id=recording_id)
     stream = recording.binary_stream()
-    logged = log(recording)
-    data = stream.read()  # flushes every logged message first
-    recording.disconnect()
+    try:
+        logged = log(recording)
+    finally:
+        # Read out even when `log` fails: a stream dropped with data in it prints rerun's WARN line
+        # after the command's own error.
+        data = stream.read()  # flushes every logged message first
+        recording.disconnect()
     return data + (stream.read() or b""), logged
 
 

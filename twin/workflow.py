@@ -1,4 +1,4 @@
-"""Read a draw.io workflow (the drawing convention of ../shared/design.md) into typed dataclasses.
+"""Read a draw.io workflow (the drawing convention of thesis §6.2) into typed dataclasses.
 
 The four graphical elements of thesis §6.2 (figure 6.2): objects, action panels holding one circle
 per sub-agent, arrows (precedence) and dashed connectors (two panels leading to the same WIP).
