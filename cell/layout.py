@@ -15,6 +15,7 @@ from pathlib import Path
 import numpy as np
 
 from twin.errors import InputFileError
+from twin.inputs import read_input_text
 from twin.products import CELL_FILE, product_files
 
 ARMS = ("right", "left")
@@ -576,12 +577,11 @@ class _Section:
 
 
 def _read_toml(path: Path) -> dict:
+    text = read_input_text(path, lambda message: LayoutError(path, "file", message))
     try:
-        return tomllib.loads(path.read_text(encoding="utf-8"))
+        return tomllib.loads(text)
     except tomllib.TOMLDecodeError as error:
         raise LayoutError(path, "TOML", str(error)) from None
-    except (OSError, UnicodeDecodeError) as error:
-        raise LayoutError(path, "file", f"cannot be read ({getattr(error, 'strerror', None) or error})") from None
 
 
 def _ring_segments(geom: _Section) -> list[PieceGeom]:

@@ -15,6 +15,7 @@ from pathlib import Path
 from cell.agents import CellAgents
 from cell.layout import BOX_SLOT, CELL_FRAME, MIN_LENGTH, Bound, Layout, nearest
 from twin.errors import InputFileError
+from twin.inputs import read_input_text
 from twin.mdp import WAIT, AssemblyMDP
 
 # Each primitive with its required and optional keys (beyond `do`).
@@ -210,12 +211,11 @@ def load_skills(path: str | Path, arms: tuple[str, ...]) -> SkillBook:
     """Read a skills file whose arms are the sub-agents `arms`; every problem is one SkillsError
     naming the file and the sub-action."""
     path = Path(path)
+    text = read_input_text(path, lambda message: SkillsError(path, message))
     try:
-        raw = tomllib.loads(path.read_text(encoding="utf-8"))
+        raw = tomllib.loads(text)
     except tomllib.TOMLDecodeError as error:
         raise SkillsError(path, f"not valid TOML: {error}") from None
-    except (OSError, UnicodeDecodeError) as error:
-        raise SkillsError(path, f"cannot be read ({getattr(error, 'strerror', None) or error})") from None
     checks = raw.pop("checks", {})
     if not isinstance(checks, dict):
         raise SkillsError(path, "expected a table", "[checks]")

@@ -12,6 +12,7 @@ from pathlib import Path
 import numpy as np
 
 from twin.errors import DurationsError, YumiCellError
+from twin.inputs import read_input_text
 from twin.mdp import WAIT, AssemblyMDP, robot_arms
 
 # Bounds of a duration: a sum over any schedule, a Q-value or a whole learning run stays far from
@@ -79,12 +80,11 @@ def _number(value: object, path: str, element: str, field: str) -> float:
 def read_durations(path: str | Path) -> DurationTable:
     """Read a durations TOML file: one table per sub-action, `Agent = { mean = s, var = s² }`."""
     path = str(path)
+    text = read_input_text(path, lambda message: DurationsError(path, message))
     try:
-        document = tomllib.loads(Path(path).read_text(encoding="utf-8"))
+        document = tomllib.loads(text)
     except tomllib.TOMLDecodeError as error:
         raise DurationsError(path, f"not valid TOML: {error}") from None
-    except UnicodeDecodeError:
-        raise DurationsError(path, "not a UTF-8 text file") from None
     entries: dict[tuple[str, str], Duration] = {}
     for sub_action, agents in document.items():
         if sub_action == WAIT:

@@ -15,6 +15,7 @@ from pathlib import Path
 from lxml import etree, html
 
 from twin.errors import WorkflowError
+from twin.inputs import read_input
 
 # A draw.io page is a few hundred kB at most; refuse decompression bombs long before memory runs out.
 _MAX_DIAGRAM_BYTES = 64 * 1024 * 1024
@@ -321,7 +322,7 @@ def read_workflow(path: str | Path, page: str | None = None) -> Workflow:
     """Parse one page of a `.drawio` file (plain or compressed) into a `Workflow`: the page named or
     numbered by `page`, else the first. Bad input is a WorkflowError."""
     path = str(path)
-    data = Path(path).read_bytes()
+    data = read_input(path, lambda message: WorkflowError(path, message))
     if not data.strip():
         raise WorkflowError(path, "file is empty")
     model, page_name, ignored_pages = _graph_model(_parse_xml(data, path, "file"), path, page)
