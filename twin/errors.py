@@ -7,6 +7,17 @@ class YumiCellError(Exception):
     def __init__(self, message: str) -> None:
         super().__init__(" ".join(message.split()))
 
+    def __reduce__(self) -> tuple:
+        # Rebuilt from the finished message, not by calling __init__ again: the subclasses'
+        # __init__ take other arguments than args holds, and pickle (worker processes, Ray) would fail.
+        return _rebuild, (type(self), str(self)), self.__dict__ or None
+
+
+def _rebuild(cls: type[YumiCellError], message: str) -> YumiCellError:
+    error = cls.__new__(cls)
+    Exception.__init__(error, message)
+    return error
+
 
 class InputFileError(YumiCellError):
     """A problem in one input file, at one element of it (a cell, a table, a key) when known."""

@@ -45,13 +45,28 @@ class Progress:
             print(file=sys.stderr)
 
 
+# In a worker process: the user error its initializer raised, raised again by each of its items (from
+# the initializer itself, the pool would only report a broken pool and the worker's traceback).
+_initializer_error: list[YumiCellError] = []
+
+
 def _start_worker(initializer: Callable[..., None] | None, initargs: tuple) -> None:
     """Ctrl-C reaches the whole process group, but the main process decides; SIGTERM kills (a fork
     inherits the main process's handler, which would only raise)."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     signal.signal(signal.SIGTERM, signal.SIG_DFL)
     if initializer is not None:
-        initializer(*initargs)
+        try:
+            initializer(*initargs)
+        except YumiCellError as error:
+            _initializer_error.append(error)
+
+
+def _run_item(function: Callable[[Item], Result], item: Item) -> Result:
+    """`function(item)` in a worker process; its user errors reach the main process whole (they pickle)."""
+    if _initializer_error:
+        raise _initializer_error[0]
+    return function(item)
 
 
 @contextmanager
@@ -82,6 +97,7 @@ def add_ray_argument(parser: argparse.ArgumentParser) -> None:
 
 
 RAY_CONNECT_TIMEOUT_S = 5.0
+IGNORE_UNHANDLED_ERRORS = "RAY_IGNORE_UNHANDLED_ERRORS"
 # Inside `on_ray`, the ray module under "ray": parallel_map sends its items there (empty: local processes).
 _ray_cluster: dict[str, Any] = {}
 
@@ -95,17 +111,25 @@ def on_ray(address: str | None) -> Iterator[None]:
     except ImportError:
         raise YumiCellError("--ray needs Ray: python3 -m pip install -e '.[cluster]'") from None
     _refuse_unreachable(address)
+    # The error that stops a parallel_map is raised there; Ray would also log those of the items
+    # dropped with it.
+    set_here = IGNORE_UNHANDLED_ERRORS not in os.environ
+    os.environ.setdefault(IGNORE_UNHANDLED_ERRORS, "1")
     try:
-        ray.init(address=address, include_dashboard=False, log_to_driver=False, configure_logging=False)
-    except (ConnectionError, RuntimeError, ValueError) as error:
-        raise YumiCellError(f"--ray: cannot reach the Ray cluster at {address or 'a new local instance'} "
-                            f"({str(error).splitlines()[0] if str(error) else type(error).__name__})") from None
-    _ray_cluster["ray"] = ray
-    try:
-        yield
+        try:
+            ray.init(address=address, include_dashboard=False, log_to_driver=False, configure_logging=False)
+        except (ConnectionError, RuntimeError, ValueError) as error:
+            raise YumiCellError(f"--ray: cannot reach the Ray cluster at {address or 'a new local instance'} "
+                                f"({str(error).splitlines()[0] if str(error) else type(error).__name__})") from None
+        _ray_cluster["ray"] = ray
+        try:
+            yield
+        finally:
+            _ray_cluster.clear()
+            ray.shutdown()
     finally:
-        _ray_cluster.clear()
-        ray.shutdown()
+        if set_here:
+            os.environ.pop(IGNORE_UNHANDLED_ERRORS, None)
 
 
 def _refuse_unreachable(address: str | None) -> None:
@@ -128,10 +152,18 @@ class _RayWorker:
 
     def __init__(self, function: Callable, initializer: Callable[..., None] | None, initargs: tuple) -> None:
         self.function = function
+        # A user error of the initializer is raised by each item: from here, Ray would report the
+        # actor's death instead.
+        self.initializer_error: YumiCellError | None = None
         if initializer is not None:
-            initializer(*initargs)
+            try:
+                initializer(*initargs)
+            except YumiCellError as error:
+                self.initializer_error = error
 
     def run(self, item: Any) -> Any:
+        if self.initializer_error is not None:
+            raise self.initializer_error
         return self.function(item)
 
 
@@ -142,11 +174,21 @@ def _ray_map(ray: Any, function: Callable[[Item], Result], items: list[Item], jo
 
     workers = max(1, min(jobs, len(items), int(ray.cluster_resources().get("CPU", 1))))
     actor = ray.remote(num_cpus=1)(_RayWorker)
-    pool = ActorPool([actor.remote(function, initializer, initargs) for _ in range(workers)])
+    actors = [actor.remote(function, initializer, initargs) for _ in range(workers)]
     results = []
-    for result in pool.map(lambda worker, item: worker.run.remote(item), items):
-        results.append(result)
-        progress.advance()
+    try:
+        for result in ActorPool(actors).map(lambda worker, item: worker.run.remote(item), items):
+            results.append(result)
+            progress.advance()
+    except ray.exceptions.RayTaskError as error:
+        # Ray wraps a task's exception, its message the remote traceback: a user error is the user's one line.
+        if isinstance(error.cause, YumiCellError):
+            raise error.cause from None
+        raise
+    finally:
+        # Stopped by an error, the actors would live (and hold their CPUs) as long as its traceback.
+        for worker in actors:
+            ray.kill(worker)
     return results
 
 
@@ -172,7 +214,7 @@ def parallel_map(function: Callable[[Item], Result], items: Iterable[Item], jobs
         else:
             with _worker_pool(workers, initializer, initargs) as pool:
                 try:
-                    futures = {pool.submit(function, item): index for index, item in enumerate(items)}
+                    futures = {pool.submit(_run_item, function, item): index for index, item in enumerate(items)}
                 except OSError as error:  # fork refused: a process limit, or no memory
                     raise YumiCellError(f"could not start {workers} worker processes "
                                         f"({error.strerror or error}): lower --jobs") from None
