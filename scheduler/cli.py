@@ -1,19 +1,27 @@
-"""The `yumi-cell` command: one sub-command per user task, registered by the package that owns it."""
+"""The `yumi-cell` command: one sub-command per user task, registered by the package that owns it.
 
-import argparse
+This module imports almost nothing at its top: SIGINT and SIGTERM are handled first, and the
+commands' modules (numpy, MuJoCo, …) imported after, so that a signal during their import (the
+first second of a command) also gives the one line and 130 or 143.
+"""
+
 import os
 import signal
 import sys
 from collections.abc import Sequence
-from contextlib import nullcontext
+from typing import TYPE_CHECKING
 
 from twin.errors import YumiCellError
-from twin.parallel import on_ray
-from twin.products import fill_product_defaults
+from twin.interrupts import first_signal, raise_if_signalled, raise_signals, record_signals, saved
+
+if TYPE_CHECKING:
+    import argparse
 
 
-def build_parser() -> argparse.ArgumentParser:
+def build_parser() -> "argparse.ArgumentParser":
     """The argument parser with every sub-command of the three packages."""
+    import argparse
+
     # Imported here so that each package owns the sub-commands of its domain.
     from cell import commands as cell_commands
     from scheduler import commands as scheduler_commands
@@ -30,42 +38,71 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-class Terminated(KeyboardInterrupt):
-    """SIGTERM, raised in the main process so that it stops as on Ctrl-C, its workers included."""
+def _named(arguments: Sequence[str]) -> str:
+    """`yumi-cell <command>` for the lines of a signal that comes before `arguments` are parsed: the
+    command is their first word that is no option, if any."""
+    command = next((argument for argument in arguments if not argument.startswith("-")), None)
+    return f"yumi-cell {command}" if command else "yumi-cell"
 
 
-def _raise_terminated(signum: int, frame: object) -> None:
-    raise Terminated
+def _run(args: "argparse.Namespace") -> int:
+    from contextlib import nullcontext
+
+    from twin.parallel import on_ray
+    from twin.products import fill_product_defaults
+
+    fill_product_defaults(args)
+    # Sweeps go to a Ray cluster with --ray (train, adapt, calibrate), to local processes otherwise.
+    with on_ray(args.ray or None) if getattr(args, "ray", None) is not None else nullcontext():
+        return int(args.func(args) or 0)
 
 
-def main(argv: Sequence[str] | None = None) -> int:
-    """Run one sub-command; user errors are one line on stderr and exit code 2."""
-    args = build_parser().parse_args(argv)
-    previous = signal.signal(signal.SIGTERM, _raise_terminated)
-    try:
-        fill_product_defaults(args)
-        # Sweeps go to a Ray cluster with --ray (train, adapt, calibrate), to local processes otherwise.
-        with on_ray(args.ray or None) if getattr(args, "ray", None) is not None else nullcontext():
-            return int(args.func(args) or 0)
-    except YumiCellError as error:
-        print(f"yumi-cell {args.command}: error: {error}", file=sys.stderr)
-        return 2
-    except BrokenPipeError:
+def _report(name: str, error: YumiCellError | OSError) -> int:
+    """The one line of a user error, and the exit status."""
+    if isinstance(error, BrokenPipeError):
         # The reader (e.g. `| head`) has gone: stop quietly, as other command-line tools do.
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
         return 1
-    except OSError as error:
-        print(f"yumi-cell {args.command}: error: {error.filename or ''}: {error.strerror or error}",
+    if isinstance(error, OSError):
+        print(f"{name}: error: {error.filename or ''}: {error.strerror or error}", file=sys.stderr)
+    else:
+        print(f"{name}: error: {error}", file=sys.stderr)
+    return 2
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run one sub-command; a user error is one line on stderr and exit code 2, SIGINT and SIGTERM
+    one line and 130 or 143 (as a shell reports them), whenever they come."""
+    arguments = list(sys.argv[1:] if argv is None else argv)
+    name = _named(arguments)
+    restore = saved()
+    try:
+        raise_signals()
+        try:
+            args = build_parser().parse_args(arguments)
+            name = f"yumi-cell {args.command}"
+            code = _run(args)
+        except (YumiCellError, OSError) as error:
+            raise_if_signalled()  # a signal came first (its raise swallowed): it is what stopped the command
+            code = _report(name, error)
+        raise_if_signalled()
+        return code
+    except KeyboardInterrupt:
+        record_signals()  # a second signal must not break the one line
+        signum = first_signal() or signal.SIGINT
+        print(f"{name}: interrupted{' (SIGTERM)' if signum == signal.SIGTERM else ''}",
               file=sys.stderr)
-        return 2
-    except KeyboardInterrupt as interrupt:
-        terminated = isinstance(interrupt, Terminated)
-        print(f"yumi-cell {args.command}: interrupted{' (SIGTERM)' if terminated else ''}",
-              file=sys.stderr)
-        return 128 + (signal.SIGTERM if terminated else signal.SIGINT)  # as a shell reports it
+        return 128 + signum
     finally:
-        signal.signal(signal.SIGTERM, previous)
+        restore()
+
+
+def console() -> None:
+    """The console script and `python3 -m scheduler.cli`: exit with `main`'s status. A signal after
+    `main` (while the interpreter shuts down) is only recorded: the command has ended or said its line."""
+    record_signals()
+    sys.exit(main())
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    console()

@@ -1,4 +1,5 @@
-"""`yumi-cell train` stops at once on SIGINT (Ctrl-C) and SIGTERM, its worker processes included."""
+"""SIGINT (Ctrl-C) and SIGTERM stop a command at once whenever they come, its worker processes and
+Ray included: one line on stderr, exit status 130 or 143, nothing written after them."""
 
 import os
 import re
@@ -6,23 +7,29 @@ import signal
 import subprocess
 import sys
 import time
+import tomllib
+import weakref
 
 import psutil
 import pytest
 
 from conftest import ROOT, SHAKER, THESIS_DURATIONS
+from scheduler.cli import main
+from twin import atomic, commands
 
-pytestmark = pytest.mark.skipif((os.cpu_count() or 1) < 2, reason="train runs one worker per CPU")
+two_cpus = pytest.mark.skipif((os.cpu_count() or 1) < 2, reason="train runs one worker per CPU")
+SIGNALS = pytest.mark.parametrize(("signum", "exit_code", "line"), [
+    (signal.SIGINT, 130, "interrupted"), (signal.SIGTERM, 143, "interrupted (SIGTERM)")], ids=["SIGINT", "SIGTERM"])
+TRAIN = ["train", str(SHAKER), "--durations", str(THESIS_DURATIONS), "--algorithm", "q-learning", "--seeds", "8",
+         "--jobs", "2", "--episodes", "200000"]
 
 
+@two_cpus
 @pytest.mark.parametrize(("signum", "exit_code"), [(signal.SIGINT, 130), (signal.SIGTERM, 143)],
                          ids=["SIGINT", "SIGTERM"])
 def test_train_stops_its_workers_promptly_on_a_signal(signum, exit_code):
     # Long enough (8 seeds of 200000 episodes) that only the signal ends it within the test.
-    command = [sys.executable, "-m", "scheduler.cli", "train", str(SHAKER), "--durations",
-               str(THESIS_DURATIONS), "--algorithm", "q-learning", "--seeds", "8", "--jobs", "2",
-               "--episodes", "200000"]
-    process = subprocess.Popen(command, env={**os.environ, "PYTHONPATH": str(ROOT)},
+    process = subprocess.Popen([sys.executable, "-m", "scheduler.cli", *TRAIN], env={**os.environ, "PYTHONPATH": str(ROOT)},
                                stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
     workers: list[psutil.Process] = []
     try:
@@ -45,3 +52,77 @@ def test_train_stops_its_workers_promptly_on_a_signal(signum, exit_code):
             except (psutil.NoSuchProcess, ProcessLookupError):
                 pass
         process.wait()
+
+
+def _console_script() -> str:
+    """What the console script installed from pyproject.toml runs."""
+    with open(ROOT / "pyproject.toml", "rb") as handle:
+        module, function = tomllib.load(handle)["project"]["scripts"]["yumi-cell"].split(":")
+    return f"from {module} import {function}\nsys.exit({function}())"
+
+
+# A signal to the process itself as numpy starts to be imported: during the command's imports.
+SIGNAL_DURING_IMPORTS = """
+import os, sys
+
+class SignalOnImport:
+    def find_spec(self, name, path=None, target=None):
+        if name == "numpy":
+            sys.meta_path.remove(self)
+            os.kill(os.getpid(), {signum})
+
+sys.meta_path.insert(0, SignalOnImport())
+sys.argv = ["yumi-cell", "compile", {workflow!r}]
+{launch}
+"""
+
+
+@SIGNALS
+@pytest.mark.parametrize("launch", ["console script", "python3 -m scheduler.cli"])
+def test_a_signal_while_the_modules_import_is_the_one_line(signum, exit_code, line, launch):
+    code = _console_script() if launch == "console script" else \
+        "import runpy\nrunpy.run_module('scheduler.cli', run_name='__main__', alter_sys=True)"
+    result = subprocess.run([sys.executable, "-c", SIGNAL_DURING_IMPORTS.format(
+        signum=int(signum), workflow=str(SHAKER), launch=code)], env={**os.environ, "PYTHONPATH": str(ROOT)},
+        capture_output=True, text=True, timeout=60)
+    assert (result.returncode, result.stderr, result.stdout) == (exit_code, f"yumi-cell compile: {line}\n", "")
+
+
+def _swallowed_sigterm() -> None:
+    """SIGTERM's handler run inside a weakref callback, whose exception Python prints and drops (as in
+    importlib's module locks): the raise is swallowed."""
+
+    class Referent:
+        pass
+
+    referent = Referent()
+    reference = weakref.ref(referent, lambda _: signal.getsignal(signal.SIGTERM)(signal.SIGTERM, None))
+    del referent
+    assert reference() is None
+
+
+def test_a_swallowed_sigterm_while_an_output_is_written_commits_nothing(tmp_path, monkeypatch, capsys):
+    out = tmp_path / "mdp.json"
+    out.write_text("the user's\n")
+    write_bytes = atomic.PendingOutput.write_bytes
+
+    def write_then_sigterm(self, data: bytes) -> None:
+        write_bytes(self, data)
+        _swallowed_sigterm()
+
+    monkeypatch.setattr(atomic.PendingOutput, "write_bytes", write_then_sigterm)
+    assert main(["compile", str(SHAKER), "--out", str(out)]) == 143
+    assert out.read_text() == "the user's\n" and os.listdir(tmp_path) == ["mdp.json"]
+    assert capsys.readouterr().err == "yumi-cell compile: interrupted (SIGTERM)\n"
+
+
+def test_a_swallowed_sigterm_ends_the_command_with_143(monkeypatch, capsys):
+    compile_from_args = commands.compile_from_args
+
+    def compile_then_sigterm(args):
+        _swallowed_sigterm()
+        return compile_from_args(args)
+
+    monkeypatch.setattr(commands, "compile_from_args", compile_then_sigterm)
+    assert main(["compile", str(SHAKER)]) == 143
+    assert capsys.readouterr().err == "yumi-cell compile: interrupted (SIGTERM)\n"

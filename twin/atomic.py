@@ -13,6 +13,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from twin.errors import OutputFileError
+from twin.interrupts import raise_if_signalled
 
 PathArg = str | os.PathLike[str]
 
@@ -136,6 +137,7 @@ def atomic_outputs(paths: Sequence[PathArg], inputs: Sequence[PathArg] = ()) -> 
         for path, target in zip(paths, targets):
             outputs.append(_pending(os.fspath(path), target))
         yield outputs
+        raise_if_signalled()  # a signal whose raise was swallowed during the block: commit nothing
         for output in outputs:
             with output.naming_errors():
                 os.replace(output.tmp, output.target)
