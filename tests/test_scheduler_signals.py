@@ -54,6 +54,43 @@ def test_train_stops_its_workers_promptly_on_a_signal(signum, exit_code):
         process.wait()
 
 
+@two_cpus
+def test_sigterm_under_ray_is_the_one_line_and_143_with_the_ray_processes_gone():
+    """Ray's init puts in its own SIGTERM handling (exit 1 or 15, a C++ stack dump): the command's
+    is kept."""
+    pytest.importorskip("ray")
+    process = subprocess.Popen([sys.executable, "-m", "scheduler.cli", *TRAIN, "--ray"],
+                               env={**os.environ, "PYTHONPATH": str(ROOT)}, stdout=subprocess.DEVNULL,
+                               stderr=subprocess.PIPE, text=True)
+    descendants: list[psutil.Process] = []
+    try:
+        deadline = time.monotonic() + 60
+        while not any("_RayWorker.run" in _name(child) for child in descendants):  # the actors are training
+            assert process.poll() is None and time.monotonic() < deadline, "no Ray actor started"
+            time.sleep(0.1)
+            descendants = psutil.Process(process.pid).children(recursive=True)
+        process.send_signal(signal.SIGTERM)
+        _, err = process.communicate(timeout=30)
+        assert process.returncode == 143
+        assert err.splitlines()[-1] == "yumi-cell train: interrupted (SIGTERM)" and "SIGTERM received" not in err, err
+        _, alive = psutil.wait_procs(descendants, timeout=10)
+        assert not alive
+    finally:
+        for leftover in [process, *descendants]:
+            try:
+                leftover.kill()
+            except (psutil.NoSuchProcess, ProcessLookupError):
+                pass
+        process.wait()
+
+
+def _name(process: psutil.Process) -> str:
+    try:
+        return " ".join(process.cmdline())
+    except psutil.Error:  # gone meanwhile
+        return ""
+
+
 def _console_script() -> str:
     """What the console script installed from pyproject.toml runs."""
     with open(ROOT / "pyproject.toml", "rb") as handle:

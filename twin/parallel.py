@@ -116,11 +116,7 @@ def on_ray(address: str | None) -> Iterator[None]:
     set_here = IGNORE_UNHANDLED_ERRORS not in os.environ
     os.environ.setdefault(IGNORE_UNHANDLED_ERRORS, "1")
     try:
-        try:
-            ray.init(address=address, include_dashboard=False, log_to_driver=False, configure_logging=False)
-        except (ConnectionError, RuntimeError, ValueError) as error:
-            raise YumiCellError(f"--ray: cannot reach the Ray cluster at {address or 'a new local instance'} "
-                                f"({str(error).splitlines()[0] if str(error) else type(error).__name__})") from None
+        _init_ray(ray, address)
         _ray_cluster["ray"] = ray
         try:
             yield
@@ -130,6 +126,28 @@ def on_ray(address: str | None) -> Iterator[None]:
     finally:
         if set_here:
             os.environ.pop(IGNORE_UNHANDLED_ERRORS, None)
+
+
+def _init_ray(ray: Any, address: str | None) -> None:
+    """`ray.init`, the caller's handling of SIGINT and SIGTERM kept. Ray puts its own in (SIGTERM:
+    sys.exit(15), after its core worker's crash dump): the caller's are put back, and a SIGTERM
+    that Ray's caught during the init is handed to them. Nothing of a local instance outlives an
+    init that fails or is interrupted."""
+    previous = {signum: signal.getsignal(signum) for signum in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        ray.init(address=address, include_dashboard=False, log_to_driver=False, configure_logging=False)
+    except BaseException as error:
+        ray.shutdown()
+        for signum, handler in previous.items():
+            signal.signal(signum, handler)
+        if isinstance(error, SystemExit) and error.code == signal.SIGTERM:
+            signal.raise_signal(signal.SIGTERM)
+        if isinstance(error, (ConnectionError, RuntimeError, ValueError)):
+            raise YumiCellError(f"--ray: cannot reach the Ray cluster at {address or 'a new local instance'} "
+                                f"({str(error).splitlines()[0] if str(error) else type(error).__name__})") from None
+        raise
+    for signum, handler in previous.items():
+        signal.signal(signum, handler)
 
 
 def _refuse_unreachable(address: str | None) -> None:
