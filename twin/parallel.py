@@ -137,9 +137,9 @@ def _init_ray(ray: Any, address: str | None) -> None:
     try:
         ray.init(address=address, include_dashboard=False, log_to_driver=False, configure_logging=False)
     except BaseException as error:
-        ray.shutdown()
-        for signum, handler in previous.items():
+        for signum, handler in previous.items():  # first: Ray's would exit in the middle of the shutdown
             signal.signal(signum, handler)
+        ray.shutdown()
         if isinstance(error, SystemExit) and error.code == signal.SIGTERM:
             signal.raise_signal(signal.SIGTERM)
         if isinstance(error, (ConnectionError, RuntimeError, ValueError)):
