@@ -28,7 +28,14 @@ def build_parser() -> "argparse.ArgumentParser":
     from scheduler import adapt_command, play_command
     from twin import commands as twin_commands
 
-    parser = argparse.ArgumentParser(
+    class OneLineParser(argparse.ArgumentParser):
+        """argparse's refusals as the project's errors: one line and exit 2, without the usage block
+        (which `--help` shows)."""
+
+        def error(self, message: str) -> None:  # type: ignore[override]
+            self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
+
+    parser = OneLineParser(
         prog="yumi-cell",
         description="Simulation and RL scheduling of an ABB YuMi collaborative assembly cell.",
     )
