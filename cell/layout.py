@@ -15,7 +15,7 @@ from pathlib import Path
 import numpy as np
 
 from twin.errors import InputFileError
-from twin.inputs import read_input_text
+from twin.inputs import read_input, read_input_text
 from twin.products import CELL_FILE, product_files
 
 ARMS = ("right", "left")
@@ -719,9 +719,10 @@ def _check_mjcf_file(section: _Section, path: Path) -> None:
     # No entities, no DTD, no network (the project's rule for XML).
     parser = etree.XMLParser(resolve_entities=False, load_dtd=False, no_network=True, dtd_validation=False,
                              huge_tree=False, remove_comments=True)
+    data = read_input(path, lambda message: section.fail("mjcf", f"{path}: {message}"))
     try:
-        tree = etree.parse(str(path), parser)
-    except (etree.XMLSyntaxError, OSError) as error:
+        tree = etree.fromstring(data, parser).getroottree()
+    except etree.XMLSyntaxError as error:
         raise section.fail("mjcf", f"{path}: not readable XML: {error}") from None
     if tree.docinfo.doctype:
         raise section.fail("mjcf", f"{path}: a fixture's file declares no DOCTYPE (its entities are not read)")
