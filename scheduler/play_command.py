@@ -8,6 +8,7 @@ durations).
 
 import argparse
 import json
+import math
 import time
 from dataclasses import replace
 from pathlib import Path
@@ -16,14 +17,16 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from cell.commands import add_product_arguments, check_outputs, load_product_of, real_time
-from scheduler.commands import add_dispatch_arguments, add_model_arguments
+from scheduler.commands import DISPATCHES, add_dispatch_arguments, add_model_arguments
 from scheduler.policy_iteration import reference_optimum
 from scheduler.schedule import expected_cycle_time, format_event_schedule, format_schedule
 from twin.atomic import atomic_outputs
 from twin.commands import add_seed_argument
-from twin.durations import RewardModel, human_agents, read_durations, reward_model, truncated_normal
-from twin.errors import YumiCellError
+from twin.durations import (MAX_MEAN_S, RewardModel, human_agents, read_durations, reward_model,
+                            truncated_normal)
+from twin.errors import InputFileError, YumiCellError
 from twin.events import EventSchedule, EventTwin
+from twin.input_files import read_text_bounded
 from twin.json_output import json_text
 from twin.mdp import WAIT, AssemblyMDP
 
@@ -53,24 +56,43 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     play.set_defaults(func=_play)
 
 
+# A `plan --json` schedule is about 90 bytes per entry (the shaker's event-driven one: 13 entries,
+# 1.4 kB): 4 MiB holds some 45,000 entries, far more sub-actions than a cell's workflow has, and is
+# parsed in well under a second.
+MAX_SCHEDULE_BYTES = 4 * 2**20
+SCHEDULE_KEYS = {"agent", "sub_action", "start", "end"}
+
+
+def _refuse_constant(constant: str) -> float:
+    raise ValueError(f"{constant} is not a number JSON has (RFC 8259)")
+
+
 def _read_json(path: Path) -> object:
+    text = read_text_bounded(path, MAX_SCHEDULE_BYTES, "schedule file")
     try:
-        return json.loads(path.read_text(encoding="utf-8"))
-    except (OSError, UnicodeDecodeError) as error:
-        raise YumiCellError(f"{path}: cannot be read ({getattr(error, 'strerror', None) or error})") from None
-    except json.JSONDecodeError as error:
-        raise YumiCellError(f"{path}: not JSON ({error})") from None
+        return json.loads(text, parse_constant=_refuse_constant)
+    except RecursionError:
+        raise InputFileError(path, "nested too deeply to be a schedule (as `plan --json` writes it)") from None
+    except ValueError as error:  # JSONDecodeError, NaN or Infinity, an integer of over 4300 digits
+        raise InputFileError(path, f"not JSON ({error})") from None
 
 
 def _schedule_list(raw: object, path: Path, dispatch: str) -> list:
     """The `schedule` list of a `plan --json` object (or the list alone), of the dispatch asked for."""
     if isinstance(raw, dict) and raw.get("dispatch", "steps") != dispatch:
-        raise YumiCellError(f"{path}: a schedule of --dispatch {raw.get('dispatch')}, played with --dispatch "
-                            f"{dispatch}; pass the same --dispatch as the plan")
+        given = raw["dispatch"]
+        raise YumiCellError(f"{path}: a schedule of --dispatch {given if given in DISPATCHES else _shown(given)}, "
+                            f"played with --dispatch {dispatch}; pass the same --dispatch as the plan")
     steps = raw.get("schedule") if isinstance(raw, dict) else raw
     if not isinstance(steps, list) or not steps:
         raise YumiCellError(f"{path}: expected a non-empty `schedule` list, as `plan --json` writes")
     return steps
+
+
+def _shown(value: object) -> str:
+    """A value from the file in a message, cut short: the line stays one line of sensible length."""
+    text = json.dumps(value) if isinstance(value, str) else repr(value)
+    return text if len(text) <= 40 else f"{text[:30]}... ({len(text)} characters)"
 
 
 def read_schedule(path: Path, mdp: AssemblyMDP) -> list[int]:
@@ -80,15 +102,16 @@ def read_schedule(path: Path, mdp: AssemblyMDP) -> list[int]:
     actions = {mdp.action_vector(a): a for a in range(mdp.n_actions)}
     path_actions, state = [], mdp.initial_state
     for number, step in enumerate(steps, start=1):
-        element = f"{path}: schedule step {number}"
-        if not isinstance(step, dict) or set(step) != set(mdp.sub_agents):
-            raise YumiCellError(f"{element}: a step maps each sub-agent ({', '.join(mdp.sub_agents)}) to a "
-                                f"sub-action or {WAIT}")
+        element = f"schedule step {number}"
+        if (not isinstance(step, dict) or set(step) != set(mdp.sub_agents)
+                or not all(isinstance(name, str) for name in step.values())):
+            raise InputFileError(path, f"a step maps each sub-agent ({', '.join(mdp.sub_agents)}) to the name "
+                                       f"of a sub-action or {WAIT}", element)
         vector = tuple(step[agent] for agent in mdp.sub_agents)
         action = actions.get(vector)
         if action is None or action not in mdp.admissible_actions(state):
-            raise YumiCellError(f"{element}: {', '.join(f'{a} {s}' for a, s in step.items())} is not an action "
-                                f"the workflow {mdp.source} admits after the steps before it")
+            raise InputFileError(path, f"{', '.join(f'{a} {_shown(s)}' for a, s in step.items())} is not an "
+                                       f"action the workflow {mdp.source} admits after the steps before it", element)
         path_actions.append(int(action))
         state = int(mdp.successor[state, action])
     if state != mdp.absorbing_state:
@@ -97,17 +120,48 @@ def read_schedule(path: Path, mdp: AssemblyMDP) -> list[int]:
     return path_actions
 
 
+def _seconds(entry: dict, key: str, bound: float, path: Path, element: str) -> float:
+    """An entry's `start` or `end`: a finite number of seconds from 0 to `bound`."""
+    value = entry[key]
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise InputFileError(path, f"'{key}' must be a number of seconds, got {_shown(value)}", element)
+    # Compared before any conversion to float: an integer of 400 digits has no float.
+    if not (isinstance(value, int) or math.isfinite(value)) or not 0 <= value <= bound:
+        raise InputFileError(path, f"'{key}' must be from 0 to {bound:g} s (the file's entries, each at most "
+                                   f"{MAX_MEAN_S:g} s long, one after another), got {_shown(value)}", element)
+    return float(value)
+
+
 def read_event_schedule(path: Path, twin: EventTwin) -> EventSchedule:
     """An event-driven schedule file (`plan --dispatch event --json`): its entries (one per sub-agent;
     a bimanual sub-action's arms at the same start) checked against the workflow by the twin."""
+    entries = _schedule_list(_read_json(path), path, "event")
+    # Every start of a plan is a sum of durations of the entries before it, each bounded by the durations table.
+    bound = len(entries) * MAX_MEAN_S
     together: dict[tuple[str, float], list[str]] = {}
-    for number, entry in enumerate(_schedule_list(_read_json(path), path, "event"), start=1):
-        if (not isinstance(entry, dict) or not {"agent", "sub_action", "start"} <= set(entry)
-                or not isinstance(entry["start"], (int, float)) or isinstance(entry["start"], bool)):
-            raise YumiCellError(f"{path}: schedule entry {number}: expected {{\"agent\", \"sub_action\", "
-                                f"\"start\", \"end\"}} with a start in seconds")
-        together.setdefault((str(entry["sub_action"]), float(entry["start"])), []).append(str(entry["agent"]))
-    return twin.replay([(name, tuple(agents), start) for (name, start), agents in together.items()], str(path))
+    first: dict[tuple[str, float], int] = {}  # (sub-action, start) → its first entry's number
+    seen: dict[tuple[str, str, float], int] = {}  # (agent, sub-action, start) → its entry's number
+    for number, entry in enumerate(entries, start=1):
+        element = f"entry {number}"
+        if (not isinstance(entry, dict) or not set(entry) <= SCHEDULE_KEYS
+                or not {"agent", "sub_action", "start"} <= set(entry)):
+            raise InputFileError(path, 'expected {"agent", "sub_action", "start", "end"} ("end" optional), '
+                                       "as `plan --dispatch event --json` writes", element)
+        for key in ("agent", "sub_action"):
+            if not isinstance(entry[key], str):
+                raise InputFileError(path, f"'{key}' must be a name, got {_shown(entry[key])}", element)
+        start = _seconds(entry, "start", bound, path, element)
+        if "end" in entry and _seconds(entry, "end", bound, path, element) < start:
+            raise InputFileError(path, f"'end' {entry['end']:g} s is before its start {start:g} s", element)
+        key = (entry["agent"], entry["sub_action"], start)
+        if key in seen:
+            raise InputFileError(path, f"repeats entry {seen[key]} ({entry['agent']} "
+                                       f"{_shown(entry['sub_action'])} at {start:g} s)", element)
+        seen[key] = number
+        first.setdefault((entry["sub_action"], start), number)
+        together.setdefault((entry["sub_action"], start), []).append(entry["agent"])
+    return twin.replay([(name, tuple(agents), start, f"entry {first[name, start]}")
+                        for (name, start), agents in together.items()], str(path))
 
 
 def human_draws(mdp: AssemblyMDP, rewards: RewardModel, sub_actions: list[tuple[str, tuple[str, ...]]],

@@ -202,19 +202,20 @@ class EventTwin:
         return tuple(ScheduledSubAction(option.panel.name, option.group, end - duration, end, after)
                      for option, after, duration, end in zip(started, waits, durations, ends))
 
-    def replay(self, planned: list[tuple[str, tuple[str, ...], float]], where: str) -> EventSchedule:
-        """A schedule given as (sub-action, sub-agents, start) checked against the workflow: each
-        must be able to start at its time, the sub-actions before it lasting their expected
+    def replay(self, planned: list[tuple[str, tuple[str, ...], float, str]], where: str) -> EventSchedule:
+        """A schedule given as (sub-action, sub-agents, start, label) checked against the workflow:
+        each must be able to start at its time, the sub-actions before it lasting their expected
         durations, and together they must finish the product. An entry that cannot is a YumiCellError
-        naming `where` and the entry."""
+        naming `where` and the entry by its label (where it is in the file, which need not be in
+        order of start)."""
         state = self.initial
         clock = 0.0
         started: list[Option] = []
-        for number, (name, agents, start) in enumerate(sorted(planned, key=lambda e: e[2]), start=1):
+        for name, agents, start, label in sorted(planned, key=lambda e: e[2]):
             state, clock = self._run_until(state, clock, start)
             match = [o for o in self.startable(state) if o.panel.name == name and set(o.group) == set(agents)]
             if not match:
-                raise YumiCellError(f"{where}: entry {number} ({' + '.join(agents)} {name} at {start:g} s) "
+                raise YumiCellError(f"{where}: {label} ({' + '.join(agents)} {name} at {start:g} s) "
                                     f"cannot start then: the workflow {self.graph.workflow.path} does not admit it "
                                     "after the entries before it, or its sub-agents are still busy")
             positions, running = state
