@@ -4,16 +4,17 @@ figure 7.2 analogue (`--plot`) and the curves as a rerun recording (`--rrd`)."""
 import argparse
 import io
 import os
-from pathlib import Path
 
 import numpy as np
 
 from scheduler.adaptation import TECHNIQUES, TechniqueSummary, adapt, summarise
-from scheduler.commands import add_model_arguments
-from twin.atomic import atomic_outputs, validate_output
+from scheduler.commands import add_model_arguments, check_distinct_outputs
+from scheduler.experiments import MAX_JOBS, MAX_RECORD_BYTES, MAX_SEEDS, check_jobs
+from twin.atomic import PendingOutput, atomic_outputs
 from twin.commands import add_seed_argument, compile_from_args
-from twin.durations import read_durations
+from twin.durations import MAX_MEAN_S, read_durations
 from twin.errors import YumiCellError
+from twin.input_files import size_text
 from twin.json_output import json_text
 from twin.parallel import add_ray_argument
 
@@ -22,8 +23,18 @@ from twin.parallel import add_ray_argument
 # then gives Place_C1 and Manual_ready to the robot and takes Press_VortexFilter): a step that
 # leaves the optimum where it was would test nothing.
 DEFAULT_FATIGUE = 1.3
+# A worker ten times slower is not tired but stopped, ten times faster not the same worker; within
+# these a tired human's mean (at most twin.durations.MAX_MEAN_S) stays far from float overflow.
+FATIGUE_RANGE = (0.1, 10.0)
 DEFAULT_MEMORIES = (8, 10, 12)
 MAX_PRODUCTS = 1000
+# Each human sub-action is timed about once a product: a memory longer than ten times the most
+# products still holds the table's copies at the end of any run, as a shorter one that long would.
+MAX_MEMORY = 10 * MAX_PRODUCTS
+MAX_TESTS = MAX_SEEDS
+# What a run keeps per test and product (AdaptRun): the schedule's actions as a tuple, its cycle
+# time and learning time, with their list slots; every run stays in memory until the summary.
+BYTES_PER_PRODUCT = 256
 APPLICATION_ID = "yumi_cell_adapt"
 
 
@@ -38,18 +49,20 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--algorithm", nargs="+", choices=TECHNIQUES, default=["q-learning", "delayed-q"],
                         help="techniques that learn on the twin (default: both learners)")
     parser.add_argument("--memory", nargs="+", type=int, default=list(DEFAULT_MEMORIES), metavar="L",
-                        help="memory lengths (default 8 10 12)")
-    parser.add_argument("--products", type=int, default=20, metavar="N")
+                        help=f"memory lengths, 1 to {MAX_MEMORY} (default 8 10 12)")
+    parser.add_argument("--products", type=int, default=20, metavar="N",
+                        help=f"products assembled, 1 to {MAX_PRODUCTS} (default 20)")
     parser.add_argument("--fatigue-after", type=int, default=4, metavar="K",
                         help="the human slows down after product K (default 4)")
     parser.add_argument("--fatigue", type=float, default=DEFAULT_FATIGUE, metavar="F",
-                        help=f"factor on every human mean once tired (default {DEFAULT_FATIGUE})")
-    parser.add_argument("--tests", type=int, default=10, metavar="T", help="tests per technique (default 10)")
+                        help=f"factor on every human mean once tired, {FATIGUE_RANGE[0]:g} to {FATIGUE_RANGE[1]:g} "
+                             f"(default {DEFAULT_FATIGUE})")
+    parser.add_argument("--tests", type=int, default=10, metavar="T", help=f"tests per technique, 1 to {MAX_TESTS} (default 10)")
     parser.add_argument("--tolerance", type=float, default=0.3, metavar="S",
                         help="a mean cycle time within S seconds of the reference is acceptable (default 0.3, §7)")
     add_seed_argument(parser, "the human's drawn durations and the learners")
     parser.add_argument("--jobs", type=int, default=os.cpu_count() or 1, metavar="J",
-                        help="parallel processes (default: the CPU count)")
+                        help=f"parallel processes, 1 to {MAX_JOBS}, no more than the CPUs (default: the CPU count)")
     add_ray_argument(parser)
     parser.add_argument("--plot", metavar="PNG", help="write the figure 7.2 analogue here")
     parser.add_argument("--rrd", metavar="FILE", help="write the curves as a rerun recording")
@@ -57,33 +70,54 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def _check(args: argparse.Namespace) -> None:
+    """Every option in its bounds, before any work."""
     if not 1 <= args.products <= MAX_PRODUCTS:
         raise YumiCellError(f"--products must be 1 to {MAX_PRODUCTS}, got {args.products}")
-    if any(length < 1 for length in args.memory):
-        raise YumiCellError(f"--memory lengths must be at least 1, got {' '.join(map(str, args.memory))}")
-    if args.tests < 1 or args.jobs < 1:
-        raise YumiCellError("--tests and --jobs must be at least 1")
+    if not all(1 <= length <= MAX_MEMORY for length in args.memory):
+        raise YumiCellError(f"--memory lengths must be 1 to {MAX_MEMORY}, got {' '.join(map(str, args.memory))}")
+    if not 1 <= args.tests <= MAX_TESTS:
+        raise YumiCellError(f"--tests must be 1 to {MAX_TESTS}, got {args.tests}")
+    check_jobs(args.jobs)
     if not 0 <= args.fatigue_after <= args.products:
         raise YumiCellError(f"--fatigue-after must be 0 to --products ({args.products}), got {args.fatigue_after}")
-    if not (np.isfinite(args.fatigue) and args.fatigue > 0):
-        raise YumiCellError(f"--fatigue must be a positive factor, got {args.fatigue}")
-    if not (np.isfinite(args.tolerance) and args.tolerance >= 0):
-        raise YumiCellError(f"--tolerance must be >= 0 s, got {args.tolerance}")
+    low, high = FATIGUE_RANGE
+    if not low <= args.fatigue <= high:  # NaN fails both comparisons
+        raise YumiCellError(f"--fatigue must be a factor from {low:g} to {high:g}, got {args.fatigue:g}")
+    if not 0 <= args.tolerance <= MAX_MEAN_S:
+        raise YumiCellError(f"--tolerance must be 0 to {MAX_MEAN_S:g} s (the longest a sub-action may last), "
+                            f"got {args.tolerance:g}")
+    runs = len(set(args.algorithm)) * len(set(args.memory)) * args.tests
+    needed = runs * args.products * BYTES_PER_PRODUCT
+    if needed > MAX_RECORD_BYTES:
+        raise YumiCellError(f"{runs} runs (--algorithm × --memory × --tests) of --products {args.products} would "
+                            f"keep {size_text(needed)} of records, over the limit of {size_text(MAX_RECORD_BYTES)}: "
+                            "use fewer memories, tests or products")
+
+
+def _check_outputs(args: argparse.Namespace, inputs: list) -> list[str]:
+    """The outputs given, before any work: each one writable and not an input, not the same file
+    twice (also through links), and matplotlib importable for the figure."""
+    given = check_distinct_outputs({"--plot": args.plot, "--rrd": args.rrd}, inputs)
+    if args.plot is not None:
+        try:
+            import matplotlib  # noqa: F401  (only whether it is there; it is used after the run)
+        except ImportError:
+            raise YumiCellError("--plot: needs matplotlib, which is not installed: "
+                                "python3 -m pip install -e '.[plots]'") from None
+    return given
 
 
 def _label(summary: TechniqueSummary) -> str:
     return f"{summary.technique} L={summary.memory}"
 
 
-def plot_figure(path: Path, reference: list[float], summaries: list[TechniqueSummary], tolerance: float,
-                fatigue_after: int, inputs: list) -> None:
-    """Thesis figure 7.2's analogue: a row per technique and the reference, a column per product;
-    circles larger the closer the mean cycle time is to the reference's, red to green by the
-    probability of the reference schedule, boxed when within the tolerance."""
-    try:
-        import matplotlib
-    except ImportError:
-        raise YumiCellError("--plot needs matplotlib: python3 -m pip install -e '.[plots]'") from None
+def figure_png(reference: list[float], summaries: list[TechniqueSummary], tolerance: float,
+               fatigue_after: int) -> bytes:
+    """Thesis figure 7.2's analogue as PNG: a row per technique and the reference, a column per
+    product; circles larger the closer the mean cycle time is to the reference's, red to green by
+    the probability of the reference schedule, boxed when within the tolerance."""
+    import matplotlib
+
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
@@ -111,12 +145,12 @@ def plot_figure(path: Path, reference: list[float], summaries: list[TechniqueSum
     image = io.BytesIO()
     figure.savefig(image, format="png", dpi=120)
     plt.close(figure)
-    with atomic_outputs([path], inputs) as (output,):
-        output.write_bytes(image.getvalue())
+    return image.getvalue()
 
 
-def write_curves(path: str, reference: list[float], summaries: list[TechniqueSummary], inputs: list) -> None:
-    """Reference and every technique's mean cycle time and P(reference) per product, on a `product` timeline."""
+def write_curves(output: PendingOutput, reference: list[float], summaries: list[TechniqueSummary]) -> None:
+    """Reference and every technique's mean cycle time and P(reference) per product, on a `product`
+    timeline, into `output`'s temporary file."""
     import rerun as rr
 
     from twin.rrd import write_recording
@@ -133,16 +167,13 @@ def write_curves(path: str, reference: list[float], summaries: list[TechniqueSum
             recording.send_columns(entity, indexes=[rr.TimeColumn("product", sequence=products)],
                                    columns=rr.Scalars.columns(scalars=np.asarray(values, float)))
 
-    with atomic_outputs([path], inputs) as (output,):
-        write_recording(output, APPLICATION_ID, log)
+    write_recording(output, APPLICATION_ID, log)
 
 
 def _adapt(args: argparse.Namespace) -> int:
     _check(args)
     inputs = [args.workflow, args.durations]
-    for option in ("plot", "rrd"):
-        if getattr(args, option) is not None:
-            validate_output(getattr(args, option), inputs, f"--{option}")
+    outputs = _check_outputs(args, inputs)
     mdp = compile_from_args(args)
     table = read_durations(args.durations)
     memories = list(dict.fromkeys(args.memory))
@@ -151,10 +182,14 @@ def _adapt(args: argparse.Namespace) -> int:
                             args.tests, args.human_var, args.seed, args.jobs)
     summaries = summarise(runs, reference, args.tolerance)
     longest_learning = max(max(run.learning_seconds) for run in runs)
-    if args.plot is not None:
-        plot_figure(Path(args.plot), reference, summaries, args.tolerance, args.fatigue_after, inputs)
-    if args.rrd is not None:
-        write_curves(args.rrd, reference, summaries, inputs)
+    # Both outputs complete before either replaces its earlier file (a full disk under the
+    # recording must not leave a new figure beside an old recording).
+    with atomic_outputs(outputs, inputs) as pending:
+        files = iter(pending)  # in the order _check_outputs gave them: --plot, then --rrd
+        if args.plot is not None:
+            next(files).write_bytes(figure_png(reference, summaries, args.tolerance, args.fatigue_after))
+        if args.rrd is not None:
+            write_curves(next(files), reference, summaries)
     if args.json:
         print(json_text({
             "reference": [{"product": p, "cycle_time": c} for p, c in enumerate(reference, start=1)],

@@ -17,7 +17,7 @@ from scheduler.schedule import format_event_schedule, format_schedule, schedule_
 from scheduler.strategies import STRATEGIES
 from twin.atomic import validate_output
 from twin.durations import RewardModel, duration_value, read_durations, reward_model
-from twin.errors import YumiCellError
+from twin.errors import OutputFileError, YumiCellError
 from twin.commands import add_workflow_arguments, compile_from_args
 from twin.events import DEFAULT_MAX_SEARCH_STATES, EventTwin
 from twin.json_output import json_text
@@ -170,6 +170,20 @@ def add_dispatch_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--max-search-states", type=int, default=DEFAULT_MAX_SEARCH_STATES, metavar="N",
                         help=f"--dispatch event: refuse a search of more than N states "
                              f"(default {DEFAULT_MAX_SEARCH_STATES:,})")
+
+
+def check_distinct_outputs(outputs: dict[str, str | None], inputs: list) -> list[str]:
+    """The outputs given (option → path, None where not given), each checked before any work
+    (twin.atomic.validate_output) and no two of them one file, also through links."""
+    given = [(option, path) for option, path in outputs.items() if path is not None]
+    targets = [validate_output(path, inputs, option) for option, path in given]
+    for k, (option, path) in enumerate(given):
+        for (other, _), target in zip(given[:k], targets[:k]):
+            # The targets are resolved (symbolic links followed); two hard links share an inode.
+            if targets[k] == target or (target.exists() and targets[k].exists()
+                                        and os.path.samefile(targets[k], target)):
+                raise OutputFileError(path, f"is also the {other} output; give {option} a file of its own")
+    return [path for _, path in given]
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:

@@ -30,6 +30,9 @@ MAX_SEEDS = 1_000
 # Q-learning's α and ε schedules; every seed's trace stays in memory until the run ends.
 BYTES_PER_EPISODE = 6 * 8
 MAX_RECORD_BYTES = 4 * 2**30  # well within the memory of a workstation
+# The sweeps never start more processes than there are CPUs (twin.parallel), so this only keeps the
+# option a number a machine or a Ray cluster could mean.
+MAX_JOBS = 1024
 
 
 def _size(n_bytes: int) -> str:
@@ -52,6 +55,12 @@ def check_run_size(episodes: int, seeds: int) -> None:
         raise YumiCellError(f"--seeds {seeds} with --episodes {episodes} would keep {_size(needed)} "
                             f"of per-episode records, over the limit of {_size(MAX_RECORD_BYTES)}: "
                             f"use fewer seeds or episodes")
+
+
+def check_jobs(jobs: int) -> None:
+    """--jobs from 1 to MAX_JOBS."""
+    if not 1 <= jobs <= MAX_JOBS:
+        raise YumiCellError(f"--jobs must be 1 to {MAX_JOBS}, got {jobs}")
 
 
 @dataclass(frozen=True)

@@ -1,7 +1,11 @@
 """Dynamic assignment (thesis chapter 7, scheduler/adaptation.py) and `yumi-cell adapt`: memories,
 the tiring human, the reference, the summary, the command's JSON, figure and errors."""
 
+import errno
 import json
+import os
+import re
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -11,6 +15,7 @@ from scheduler.adapt_command import DEFAULT_FATIGUE
 from scheduler.adaptation import Memories, TiringHuman, adapt, reference_cycle_times, summarise
 from scheduler.cli import main
 from scheduler.policy_iteration import reference_optimum
+from twin.atomic import PendingOutput
 from twin.durations import read_durations, reward_model
 from twin.mdp import AssemblyMDP, compile_workflow
 
@@ -109,14 +114,111 @@ def test_adapt_plot_writes_the_figure_as_a_png(tmp_path: Path, capsys) -> None:
     assert figure.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
 
+@pytest.fixture
+def no_work(monkeypatch: pytest.MonkeyPatch) -> None:
+    """Fail the test if the sweep starts: what it checks must be refused before any work."""
+    def refuse(*args: object, **kwargs: object) -> None:
+        raise AssertionError("the sweep started")
+
+    monkeypatch.setattr("scheduler.adapt_command.adapt", refuse)
+
+
 @pytest.mark.parametrize(("options", "message"), [
     (("--fatigue-after", "30"), "--fatigue-after must be 0 to --products (20), got 30"),
-    (("--memory", "8", "0"), "--memory lengths must be at least 1, got 8 0"),
-    (("--fatigue", "-1"), "--fatigue must be a positive factor, got -1.0"),
+    (("--memory", "8", "0"), "--memory lengths must be 1 to 10000, got 8 0"),
+    (("--memory", "1000000000"), "--memory lengths must be 1 to 10000, got 1000000000"),
+    (("--tests", "1000000000"), "--tests must be 1 to 1000, got 1000000000"),
+    (("--tests", "0"), "--tests must be 1 to 1000, got 0"),
+    (("--products", "1001"), "--products must be 1 to 1000, got 1001"),
+    (("--jobs", "0"), "--jobs must be 1 to 1024, got 0"),
+    (("--jobs", "100000"), "--jobs must be 1 to 1024, got 100000"),
+    (("--fatigue", "-1"), "--fatigue must be a factor from 0.1 to 10, got -1"),
+    (("--fatigue", "1e308"), "--fatigue must be a factor from 0.1 to 10, got 1e+308"),
+    (("--fatigue", "nan"), "--fatigue must be a factor from 0.1 to 10, got nan"),
+    (("--fatigue", "0.01"), "--fatigue must be a factor from 0.1 to 10, got 0.01"),
+    (("--tolerance", "inf"), "--tolerance must be 0 to 1e+06 s (the longest a sub-action may last), got inf"),
+    (("--tolerance", "-0.5"), "--tolerance must be 0 to 1e+06 s (the longest a sub-action may last), got -0.5"),
+    (("--algorithm", "q-learning", "delayed-q", "policy-iteration", "--memory", *map(str, range(1, 15)),
+      "--tests", "1000", "--products", "1000"),
+     "42000 runs (--algorithm × --memory × --tests) of --products 1000 would keep 10 GiB of records, over the "
+     "limit of 4 GiB: use fewer memories, tests or products"),
 ])
-def test_adapt_refuses_settings_that_make_no_sense(options: tuple[str, ...], message: str, capsys) -> None:
+def test_adapt_refuses_settings_out_of_bounds_before_any_work(options: tuple[str, ...], message: str, capsys,
+                                                               no_work: None) -> None:
     assert main(["adapt", str(SHAKER), "--durations", str(THESIS), *options]) == 2
     assert capsys.readouterr().err.strip() == f"yumi-cell adapt: error: {message}"
+
+
+def test_the_largest_fatigue_accepted_keeps_the_numbers_finite(tmp_path: Path, capsys) -> None:
+    """Every human mean at the table's bound (twin.durations.MAX_MEAN_S) and ten times slower once
+    tired: strict JSON (no Infinity) and no numpy overflow."""
+    text = THESIS.read_text(encoding="utf-8")
+    slow = re.sub(r"(Human = \{ mean = )[0-9.]+", r"\g<1>1e6", text)
+    assert slow != text
+    durations = tmp_path / "slow.toml"
+    durations.write_text(slow, encoding="utf-8")
+    with np.errstate(all="raise"):
+        code = main(["adapt", str(SHAKER), "--durations", str(durations), "--json", *TINY, "--fatigue", "10"])
+    assert code == 0
+    result = json.loads(capsys.readouterr().out, parse_constant=_refuse_constant)
+    assert result["reference"][1]["cycle_time"] > 10 * 1e6
+
+
+def _refuse_constant(constant: str) -> None:
+    raise AssertionError(f"not strict JSON: {constant}")
+
+
+# The fastest run: policy iteration only, two products.
+TINY = ("--algorithm", "policy-iteration", "--memory", "2", "--products", "2", "--fatigue-after", "1",
+        "--tests", "1", "--jobs", "1")
+
+
+def test_two_outputs_on_one_file_are_refused_before_any_work(tmp_path: Path, capsys, no_work: None) -> None:
+    figure = tmp_path / "out.png"
+    figure.write_bytes(b"earlier figure")
+    (tmp_path / "link.rrd").symlink_to(figure)
+    os.link(figure, tmp_path / "hard.rrd")
+    for rrd in (figure, tmp_path / "link.rrd", tmp_path / "hard.rrd"):
+        code = main(["adapt", str(SHAKER), "--durations", str(THESIS), *TINY, "--plot", str(figure), "--rrd", str(rrd)])
+        assert code == 2
+        assert capsys.readouterr().err.strip() == (f"yumi-cell adapt: error: {rrd}: is also the --plot output; "
+                                                   "give --rrd a file of its own")
+    assert figure.read_bytes() == b"earlier figure"
+
+
+def test_a_recording_that_cannot_be_written_leaves_the_earlier_figure(tmp_path: Path, capsys,
+                                                                     monkeypatch: pytest.MonkeyPatch) -> None:
+    figure, recording = tmp_path / "out.png", tmp_path / "out.rrd"
+    figure.write_bytes(b"earlier figure")
+    recording.write_bytes(b"earlier recording")
+    write_bytes = PendingOutput.write_bytes
+
+    def disk_full_under_the_recording(self: PendingOutput, data: bytes) -> None:
+        if self.target == recording:
+            with self.naming_errors():
+                raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
+        write_bytes(self, data)
+
+    monkeypatch.setattr(PendingOutput, "write_bytes", disk_full_under_the_recording)
+    code = main(["adapt", str(SHAKER), "--durations", str(THESIS), *TINY, "--plot", str(figure),
+                 "--rrd", str(recording)])
+    assert code == 2
+    # The lines before it are the sweep's progress.
+    assert capsys.readouterr().err.strip().splitlines()[-1] == (f"yumi-cell adapt: error: {recording}: cannot be "
+                                                                "written (No space left on device)")
+    assert figure.read_bytes() == b"earlier figure" and recording.read_bytes() == b"earlier recording"
+    assert sorted(path.name for path in tmp_path.iterdir()) == ["out.png", "out.rrd"]  # no temporary file left
+
+
+def test_plot_without_matplotlib_is_refused_before_any_work(tmp_path: Path, capsys, monkeypatch: pytest.MonkeyPatch,
+                                                            no_work: None) -> None:
+    monkeypatch.setitem(sys.modules, "matplotlib", None)  # `import matplotlib` raises ImportError
+    figure = tmp_path / "out.png"
+    code = main(["adapt", str(SHAKER), "--durations", str(THESIS), *TINY, "--plot", str(figure)])
+    assert code == 2
+    assert capsys.readouterr().err.strip() == ("yumi-cell adapt: error: --plot: needs matplotlib, which is not "
+                                               "installed: python3 -m pip install -e '.[plots]'")
+    assert not figure.exists()
 
 
 def test_memories_are_kept_per_human_sub_action_only(table) -> None:

@@ -15,7 +15,7 @@ def size_text(n_bytes: int) -> str:
     """A byte count as the user reads it in a bound (4 MiB, 512 KiB)."""
     for unit, scale in (("GiB", 2**30), ("MiB", 2**20), ("KiB", 2**10)):
         if n_bytes >= scale:
-            return f"{n_bytes / scale:g} {unit}"
+            return f"{n_bytes / scale:.3g} {unit}"
     return f"{n_bytes} bytes"
 
 
