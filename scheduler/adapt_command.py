@@ -57,7 +57,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--fatigue", type=float, default=DEFAULT_FATIGUE, metavar="F",
                         help=f"factor on every human mean once tired, {FATIGUE_RANGE[0]:g} to {FATIGUE_RANGE[1]:g} "
                              f"(default {DEFAULT_FATIGUE})")
-    parser.add_argument("--tests", type=int, default=10, metavar="T", help=f"tests per technique, 1 to {MAX_TESTS} (default 10)")
+    parser.add_argument("--tests", type=int, default=10, metavar="T",
+                        help=f"tests per technique, 1 to {MAX_TESTS} (default 10)")
     parser.add_argument("--tolerance", type=float, default=0.3, metavar="S",
                         help="a mean cycle time within S seconds of the reference is acceptable (default 0.3, §7)")
     add_seed_argument(parser, "the human's drawn durations and the learners")

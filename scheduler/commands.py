@@ -7,8 +7,9 @@ import os
 
 import numpy as np
 
-from scheduler.experiments import (ALGORITHMS, DEFAULT_EPISODES, MAX_EPISODES, MAX_SEEDS,
-                                   TrainingConfig, check_run_size, median_episodes, train_seeds)
+from scheduler.experiments import (ALGORITHMS, DEFAULT_EPISODES, MAX_DELAYED_M, MAX_EPISODES, MAX_EPS1_S,
+                                   MAX_JOBS, MAX_SEEDS,
+                                   TrainingConfig, check_jobs, check_run_size, median_episodes, train_seeds)
 from scheduler.metrics import WaitSplit, schedule_indexes
 from scheduler.policy_iteration import GAMMA, reference_optimum
 from scheduler.recording import write_learning_curves
@@ -26,6 +27,9 @@ from twin.parallel import add_ray_argument
 
 
 DISPATCHES = ("steps", "event")
+# The search keeps about 1 kB per state (the shaker's: 0.6 MB at the peak for 710 states) and visits
+# some 10,000 a second: ten million is some 10 GB and a quarter of an hour, five times the default.
+MAX_SEARCH_STATES = 10_000_000
 
 
 def load_model(args: argparse.Namespace) -> tuple[AssemblyMDP, RewardModel]:
@@ -96,6 +100,7 @@ def _train(args: argparse.Namespace) -> int:
                             m=args.m, eps1=args.eps1)
     if args.seeds < 1 or args.jobs < 1:
         raise YumiCellError("--seeds and --jobs must be at least 1")
+    check_jobs(args.jobs)
     check_run_size(config.episodes, args.seeds)
     if args.rrd is not None:
         validate_output(args.rrd, inputs, "--rrd")  # before the training, not after it
@@ -154,6 +159,18 @@ def _variance(text: str) -> float:
         raise argparse.ArgumentTypeError(str(error)) from None
 
 
+def _search_states(text: str) -> int:
+    """argparse type of --max-search-states: a count from 1 to MAX_SEARCH_STATES."""
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be a whole number of states, got {text!r}") from None
+    if not 1 <= value <= MAX_SEARCH_STATES:
+        raise argparse.ArgumentTypeError(f"must be 1 to {MAX_SEARCH_STATES:,} (about 1 kB of memory each), "
+                                         f"got {value:,}")
+    return value
+
+
 def add_model_arguments(parser: argparse.ArgumentParser) -> None:
     add_workflow_arguments(parser)
     parser.add_argument("--durations", metavar="TOML",
@@ -167,9 +184,9 @@ def add_dispatch_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--dispatch", choices=DISPATCHES, default="steps",
                         help="steps: the thesis' synchronous steps (a step lasts as long as its slowest "
                              "sub-action; default); event: each sub-agent starts as soon as it is free")
-    parser.add_argument("--max-search-states", type=int, default=DEFAULT_MAX_SEARCH_STATES, metavar="N",
-                        help=f"--dispatch event: refuse a search of more than N states "
-                             f"(default {DEFAULT_MAX_SEARCH_STATES:,})")
+    parser.add_argument("--max-search-states", type=_search_states, default=DEFAULT_MAX_SEARCH_STATES, metavar="N",
+                        help=f"--dispatch event: refuse a search of more than N states, at most "
+                             f"{MAX_SEARCH_STATES:,} (default {DEFAULT_MAX_SEARCH_STATES:,})")
 
 
 def check_distinct_outputs(outputs: dict[str, str | None], inputs: list) -> list[str]:
@@ -208,8 +225,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                        help="Q-learning α-ε strategy of thesis §5.2.1.1 (default B-C)")
     train.add_argument("--averaged-reward", action="store_true",
                        help="Q-learning with the averaged reward (eq. 5.5-5.6)")
-    train.add_argument("--m", type=int, default=1, help="Delayed Q-learning m (default 1)")
-    train.add_argument("--eps1", type=float, default=1.0, help="Delayed Q-learning ε1 (default 1)")
+    train.add_argument("--m", type=int, default=1,
+                       help=f"Delayed Q-learning m, 1 to {MAX_DELAYED_M:,} (default 1)")
+    train.add_argument("--eps1", type=float, default=1.0,
+                       help=f"Delayed Q-learning ε1, over 0 to {MAX_EPS1_S:g} s (default 1)")
     train.add_argument("--scenario", type=int, default=326, choices=THESIS_SCENARIOS,
                        help="free actions of thesis §5.2.2: 6, 55 or 326 (the full MDP, default)")
     train.add_argument("--episodes", type=int, metavar="N",
@@ -220,8 +239,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     train.add_argument("--seeds", type=int, default=10, metavar="K",
                        help=f"seeds 0..K-1 (default 10, at most {MAX_SEEDS})")
     train.add_argument("--jobs", type=int, default=os.cpu_count() or 1, metavar="J",
-                       help="parallel processes, at most one per seed and CPU (default: the CPU "
-                            "count)")
+                       help=f"parallel processes, at most one per seed and CPU, 1 to {MAX_JOBS} (default: "
+                            "the CPU count)")
     add_ray_argument(train)
     train.add_argument("--rrd", metavar="FILE", help="write the learning curves as a rerun recording")
     train.set_defaults(func=_train)

@@ -13,7 +13,7 @@ from scheduler.episodes import Learner, LearningTrace, run_episodes
 from scheduler.model_based import ModelBasedLearner
 from scheduler.metrics import episodes_to_optimal, is_optimal, learning_phase_time
 from scheduler.q_learning import QLearner
-from twin.durations import RewardModel
+from twin.durations import MAX_MEAN_S, RewardModel
 from twin.env import AssemblyEnv
 from twin.errors import YumiCellError
 from twin.mdp import AssemblyMDP
@@ -33,6 +33,11 @@ MAX_RECORD_BYTES = 4 * 2**30  # well within the memory of a workstation
 # The sweeps never start more processes than there are CPUs (twin.parallel), so this only keeps the
 # option a number a machine or a Ray cluster could mean.
 MAX_JOBS = 1024
+# Delayed Q updates a pair after m visits: past MAX_EPISODES it never would in any run `train` allows.
+MAX_DELAYED_M = MAX_EPISODES
+# ε1 is a margin on Q-values, which are sums of durations: one larger than the longest a
+# sub-action may last (twin.durations.MAX_MEAN_S) is a typo, and inf never updated anything.
+MAX_EPS1_S = MAX_MEAN_S
 
 
 def _size(n_bytes: int) -> str:
@@ -80,10 +85,10 @@ class TrainingConfig:
                                 f"{', '.join(ALGORITHMS)}")
         if self.episodes < 1:
             raise YumiCellError(f"--episodes must be at least 1, got {self.episodes}")
-        if self.m < 1:
-            raise YumiCellError(f"--m must be at least 1, got {self.m}")
-        if not self.eps1 > 0:
-            raise YumiCellError(f"--eps1 must be > 0, got {self.eps1}")
+        if not 1 <= self.m <= MAX_DELAYED_M:
+            raise YumiCellError(f"--m must be at least 1 and at most {MAX_DELAYED_M:,}, got {self.m}")
+        if not 0 < self.eps1 <= MAX_EPS1_S:  # NaN fails both comparisons
+            raise YumiCellError(f"--eps1 must be over 0 and at most {MAX_EPS1_S:g} s, got {self.eps1:g}")
 
 
 @dataclass(frozen=True)

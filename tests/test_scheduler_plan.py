@@ -1,7 +1,9 @@
 """Policy iteration and `yumi-cell plan` on the shaker: thesis table 5.9 and §5.2.3."""
 
 import json
+import os
 import re
+from pathlib import Path
 
 import pytest
 
@@ -82,3 +84,52 @@ def test_a_bad_human_variance_is_an_error_about_the_option(capsys, value):
     assert exit_.value.code == 2
     err = capsys.readouterr().err
     assert "argument --human-var:" in err and THESIS_DURATIONS.name not in err
+
+
+@pytest.mark.parametrize(("value", "message"), [
+    ("0", "must be 1 to 10,000,000 (about 1 kB of memory each), got 0"),
+    ("100000000000", "must be 1 to 10,000,000 (about 1 kB of memory each), got 100,000,000,000"),
+    ("1e9", "must be a whole number of states, got '1e9'"),
+])
+def test_max_search_states_is_bounded(capsys, value, message):
+    with pytest.raises(SystemExit) as exit_:
+        main(["plan", str(SHAKER), "--durations", str(THESIS_DURATIONS), "--dispatch", "event",
+              "--max-search-states", value])
+    assert exit_.value.code == 2
+    assert capsys.readouterr().err.strip().splitlines()[-1] == (
+        f"yumi-cell plan: error: argument --max-search-states: {message}")
+
+
+def _durations_refused(capsys, durations):
+    """`plan` with this durations file: exit 2 and the one line after the command's prefix."""
+    assert main(["plan", str(SHAKER), "--durations", str(durations)]) == 2
+    err = capsys.readouterr().err
+    assert len(err.splitlines()) == 1 and err.startswith(f"yumi-cell plan: error: {durations}: "), err
+    return err.strip()[len(f"yumi-cell plan: error: {durations}: "):]
+
+
+def test_a_durations_file_that_is_not_a_small_regular_file_is_refused(capsys, tmp_path):
+    fifo = tmp_path / "fifo.toml"
+    os.mkfifo(fifo)  # opening it for reading would wait for a writer
+    for durations in (Path("/dev/zero"), fifo, tmp_path):
+        assert _durations_refused(capsys, durations).startswith("is not a regular file")
+    large = tmp_path / "large.toml"
+    large.write_bytes(b"#" * 4 * 2**20 + b"\n")
+    assert _durations_refused(capsys, large) == "is larger than 4 MiB, the most a durations table may be"
+
+
+def test_a_durations_file_nested_too_deeply_is_one_line(capsys, tmp_path):
+    durations = tmp_path / "deep.toml"
+    durations.write_text("a = " + "[" * 100_000, encoding="utf-8")
+    assert _durations_refused(capsys, durations) == "nested too deeply to be a durations table"
+
+
+@pytest.mark.parametrize(("option", "message"), [
+    (["--algorithm", "delayed-q", "--eps1", "inf"], "--eps1 must be over 0 and at most 1e+06 s, got inf"),
+    (["--algorithm", "delayed-q", "--eps1", "nan"], "--eps1 must be over 0 and at most 1e+06 s, got nan"),
+    (["--algorithm", "delayed-q", "--m", "10000000"], "--m must be at least 1 and at most 1,000,000, got 10000000"),
+    (["--algorithm", "model-based", "--jobs", "100000"], "--jobs must be 1 to 1024, got 100000"),
+])
+def test_train_options_are_bounded(capsys, option, message):
+    assert main(["train", str(SHAKER), "--durations", str(THESIS_DURATIONS), *option]) == 2
+    assert capsys.readouterr().err.strip() == f"yumi-cell train: error: {message}"

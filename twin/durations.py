@@ -12,6 +12,7 @@ from pathlib import Path
 import numpy as np
 
 from twin.errors import DurationsError, YumiCellError
+from twin.input_files import read_text_bounded
 from twin.mdp import WAIT, AssemblyMDP, robot_arms
 
 # Bounds of a duration: a sum over any schedule, a Q-value or a whole learning run stays far from
@@ -19,6 +20,9 @@ from twin.mdp import WAIT, AssemblyMDP, robot_arms
 MAX_MEAN_S = 1e6
 MAX_VAR_S2 = 1e6
 DURATION_BOUNDS = {"mean": (MAX_MEAN_S, "s"), "var": (MAX_VAR_S2, "s²")}
+# A row is under 60 bytes (the shaker's calibrated table: 26 rows in 1.5 kB): 4 MiB holds some 70,000
+# (sub-action, sub-agent) pairs, far more than a cell's workflow has.
+MAX_DURATIONS_BYTES = 4 * 2**20
 
 
 @dataclass(frozen=True)
@@ -79,12 +83,13 @@ def _number(value: object, path: str, element: str, field: str) -> float:
 def read_durations(path: str | Path) -> DurationTable:
     """Read a durations TOML file: one table per sub-action, `Agent = { mean = s, var = s² }`."""
     path = str(path)
+    text = read_text_bounded(path, MAX_DURATIONS_BYTES, "durations table")
     try:
-        document = tomllib.loads(Path(path).read_text(encoding="utf-8"))
+        document = tomllib.loads(text)
     except tomllib.TOMLDecodeError as error:
         raise DurationsError(path, f"not valid TOML: {error}") from None
-    except UnicodeDecodeError:
-        raise DurationsError(path, "not a UTF-8 text file") from None
+    except RecursionError:  # tomllib parses nested arrays and tables recursively
+        raise DurationsError(path, "nested too deeply to be a durations table") from None
     entries: dict[tuple[str, str], Duration] = {}
     for sub_action, agents in document.items():
         if sub_action == WAIT:
