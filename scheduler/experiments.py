@@ -13,11 +13,12 @@ from scheduler.episodes import Learner, LearningTrace, run_episodes
 from scheduler.model_based import ModelBasedLearner
 from scheduler.metrics import episodes_to_optimal, is_optimal, learning_phase_time
 from scheduler.q_learning import QLearner
-from twin.durations import RewardModel
+from twin.durations import MAX_MEAN_S, RewardModel
 from twin.env import AssemblyEnv
 from twin.errors import YumiCellError
 from twin.mdp import AssemblyMDP
 from twin.parallel import parallel_map
+from twin.inputs import size_text
 
 ALGORITHMS = ("q-learning", "delayed-q", "model-based")
 # Long enough for the thesis' settings to converge in every seed on the full shaker MDP: Q-learning
@@ -30,28 +31,35 @@ MAX_SEEDS = 1_000
 # Q-learning's α and ε schedules; every seed's trace stays in memory until the run ends.
 BYTES_PER_EPISODE = 6 * 8
 MAX_RECORD_BYTES = 4 * 2**30  # well within the memory of a workstation
+# The sweeps never start more processes than there are CPUs (twin.parallel), so this only keeps the
+# option a number a machine or a Ray cluster could mean.
+MAX_JOBS = 1024
+# Delayed Q updates a pair after m visits: past MAX_EPISODES it never would in any run `train` allows.
+MAX_DELAYED_M = MAX_EPISODES
+# ε1 is a margin on Q-values, which are sums of durations: one larger than the longest a
+# sub-action may last (twin.durations.MAX_MEAN_S) is a typo, and inf never updated anything.
+MAX_EPS1_S = MAX_MEAN_S
 
 
-def _size(n_bytes: int) -> str:
-    for unit, scale in (("TiB", 2**40), ("GiB", 2**30), ("MiB", 2**20)):
-        if n_bytes >= scale:
-            return f"{n_bytes / scale:.1f} {unit}"
-    return f"{n_bytes} bytes"
-
-
-def check_run_size(episodes: int, seeds: int) -> None:
+def check_runsize_text(episodes: int, seeds: int) -> None:
     """Refuse, before any work, a run whose per-episode records would not fit in memory."""
     if episodes > MAX_EPISODES:
         raise YumiCellError(f"--episodes must be at most {MAX_EPISODES}, got {episodes} (its records "
-                            f"would need {_size(episodes * BYTES_PER_EPISODE)} per seed)")
+                            f"would need {size_text(episodes * BYTES_PER_EPISODE)} per seed)")
     needed = seeds * episodes * BYTES_PER_EPISODE
     if seeds > MAX_SEEDS:
         raise YumiCellError(f"--seeds must be at most {MAX_SEEDS}, got {seeds} (its records would "
-                            f"need {_size(needed)})")
+                            f"need {size_text(needed)})")
     if needed > MAX_RECORD_BYTES:
-        raise YumiCellError(f"--seeds {seeds} with --episodes {episodes} would keep {_size(needed)} "
-                            f"of per-episode records, over the limit of {_size(MAX_RECORD_BYTES)}: "
+        raise YumiCellError(f"--seeds {seeds} with --episodes {episodes} would keep {size_text(needed)} "
+                            f"of per-episode records, over the limit of {size_text(MAX_RECORD_BYTES)}: "
                             f"use fewer seeds or episodes")
+
+
+def check_jobs(jobs: int) -> None:
+    """--jobs from 1 to MAX_JOBS."""
+    if not 1 <= jobs <= MAX_JOBS:
+        raise YumiCellError(f"--jobs must be 1 to {MAX_JOBS}, got {jobs}")
 
 
 @dataclass(frozen=True)
@@ -71,10 +79,10 @@ class TrainingConfig:
                                 f"{', '.join(ALGORITHMS)}")
         if self.episodes < 1:
             raise YumiCellError(f"--episodes must be at least 1, got {self.episodes}")
-        if self.m < 1:
-            raise YumiCellError(f"--m must be at least 1, got {self.m}")
-        if not self.eps1 > 0:
-            raise YumiCellError(f"--eps1 must be > 0, got {self.eps1}")
+        if not 1 <= self.m <= MAX_DELAYED_M:
+            raise YumiCellError(f"--m must be at least 1 and at most {MAX_DELAYED_M:,}, got {self.m}")
+        if not 0 < self.eps1 <= MAX_EPS1_S:  # NaN fails both comparisons
+            raise YumiCellError(f"--eps1 must be over 0 and at most {MAX_EPS1_S:g} s, got {self.eps1:g}")
 
 
 @dataclass(frozen=True)

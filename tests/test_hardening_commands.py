@@ -85,7 +85,7 @@ def test_one_file_given_as_two_outputs_is_refused_before_any_work(tmp_path: Path
     (tmp_path / "link").symlink_to(tmp_path / "x")
     filled = [a.format(x=tmp_path / "x", link=tmp_path / "link", folder=tmp_path) for a in argv]
     err = _refused(capsys, filled)
-    assert "is given as both" in err, err
+    assert "is also the --" in err and "a file of its own" in err, err
     assert not (tmp_path / "x").exists()
 
 

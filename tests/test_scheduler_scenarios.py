@@ -94,7 +94,7 @@ def _train(*options):
     (["--seeds", "1000000000"], r"--seeds must be at most 1000, got 1000000000 "
                                 r"\(its records would need 43.7 TiB\)"),
     (["--seeds", "1000", "--episodes", "1000000"], r"would keep 44.7 GiB of per-episode records, "
-                                                   r"over the limit of 4.0 GiB"),
+                                                   r"over the limit of 4 GiB"),
 ])
 def test_train_refuses_runs_too_large_for_memory_before_any_work(capsys, monkeypatch, option,
                                                                  message):

@@ -65,7 +65,7 @@ def validate_outputs(outputs: dict[str, PathArg | None], inputs: Sequence[PathAr
     for i, (option, path) in enumerate(given):
         for (other, _), target in zip(given[:i], targets[:i]):
             if _same_file(targets[i], target):
-                raise OutputFileError(path, f"is given as both {other} and {option}; give two files")
+                raise OutputFileError(path, f"is also the {other} output; give {option} a file of its own")
     return [path for _, path in given]
 
 

@@ -5,14 +5,13 @@ expected one from the means, or a sample with each sub-action drawn from a Gauss
 """
 
 import math
-import tomllib
 from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
 
 from twin.errors import DurationsError, YumiCellError
-from twin.inputs import read_input_text
+from twin.inputs import read_toml
 from twin.mdp import WAIT, AssemblyMDP, robot_arms
 
 # Bounds of a duration: a sum over any schedule, a Q-value or a whole learning run stays far from
@@ -20,6 +19,9 @@ from twin.mdp import WAIT, AssemblyMDP, robot_arms
 MAX_MEAN_S = 1e6
 MAX_VAR_S2 = 1e6
 DURATION_BOUNDS = {"mean": (MAX_MEAN_S, "s"), "var": (MAX_VAR_S2, "s²")}
+# A row is under 60 bytes (the shaker's calibrated table: 26 rows in 1.5 kB): 4 MiB holds some 70,000
+# (sub-action, sub-agent) pairs, far more than a cell's workflow has.
+MAX_DURATIONS_BYTES = 4 * 2**20
 
 
 @dataclass(frozen=True)
@@ -80,11 +82,7 @@ def _number(value: object, path: str, element: str, field: str) -> float:
 def read_durations(path: str | Path) -> DurationTable:
     """Read a durations TOML file: one table per sub-action, `Agent = { mean = s, var = s² }`."""
     path = str(path)
-    text = read_input_text(path, lambda message: DurationsError(path, message))
-    try:
-        document = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as error:
-        raise DurationsError(path, f"not valid TOML: {error}") from None
+    document = read_toml(path, lambda message: DurationsError(path, message), MAX_DURATIONS_BYTES, "durations table")
     entries: dict[tuple[str, str], Duration] = {}
     for sub_action, agents in document.items():
         if sub_action == WAIT:
