@@ -8,14 +8,13 @@ warehouse of cells, a fixture with sites, a press fit, a thread, a tether), neve
 
 import difflib
 import math
-import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
 from twin.errors import InputFileError
-from twin.inputs import read_input, read_input_text
+from twin.inputs import read_input, read_toml
 from twin.products import CELL_FILE, product_files
 
 ARMS = ("right", "left")
@@ -576,12 +575,6 @@ class _Section:
         return tuple(self.vector("rgba", 4, UNIT_INTERVAL))
 
 
-def _read_toml(path: Path) -> dict:
-    text = read_input_text(path, lambda message: LayoutError(path, "file", message))
-    try:
-        return tomllib.loads(text)
-    except tomllib.TOMLDecodeError as error:
-        raise LayoutError(path, "TOML", str(error)) from None
 
 
 def _ring_segments(geom: _Section) -> list[PieceGeom]:
@@ -829,8 +822,9 @@ def load_layout(product_file: str | Path, cell_file: str | Path = CELL_FILE) -> 
     """Read and check the cell file and a product file, composed into one layout; any problem is a
     LayoutError naming the file and the key."""
     product_path, cell_path = Path(product_file), Path(cell_file)
-    cell = _Section(cell_path, "", _read_toml(cell_path))
-    product = _Section(product_path, "", _read_toml(product_path))
+    cell, product = (_Section(path, "", read_toml(path, lambda message: LayoutError(path, "file", message),
+                                                  what="product or cell file"))
+                     for path in (cell_path, product_path))
 
     table, robot, human, cell_box = (cell.section(key) for key in ("table", "robot", "human_area", "box"))
     pieces_section = product.section("pieces")

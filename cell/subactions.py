@@ -8,14 +8,13 @@ slot of the box. `check_skills` holds a skills file against the product's layout
 before anything is simulated.
 """
 
-import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 
 from cell.agents import CellAgents
 from cell.layout import BOX_SLOT, CELL_FRAME, MIN_LENGTH, Bound, Layout, nearest
 from twin.errors import InputFileError
-from twin.inputs import read_input_text
+from twin.inputs import read_toml
 from twin.mdp import WAIT, AssemblyMDP
 
 # Each primitive with its required and optional keys (beyond `do`).
@@ -211,11 +210,7 @@ def load_skills(path: str | Path, arms: tuple[str, ...]) -> SkillBook:
     """Read a skills file whose arms are the sub-agents `arms`; every problem is one SkillsError
     naming the file and the sub-action."""
     path = Path(path)
-    text = read_input_text(path, lambda message: SkillsError(path, message))
-    try:
-        raw = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as error:
-        raise SkillsError(path, f"not valid TOML: {error}") from None
+    raw = read_toml(path, lambda message: SkillsError(path, message), what="skills file")
     checks = raw.pop("checks", {})
     if not isinstance(checks, dict):
         raise SkillsError(path, "expected a table", "[checks]")

@@ -41,7 +41,7 @@ MAX_DELAYED_M = MAX_EPISODES
 MAX_EPS1_S = MAX_MEAN_S
 
 
-def check_runsize_text(episodes: int, seeds: int) -> None:
+def check_run_size(episodes: int, seeds: int) -> None:
     """Refuse, before any work, a run whose per-episode records would not fit in memory."""
     if episodes > MAX_EPISODES:
         raise YumiCellError(f"--episodes must be at most {MAX_EPISODES}, got {episodes} (its records "

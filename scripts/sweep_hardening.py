@@ -396,7 +396,8 @@ def run_case(case: Case, python: str) -> Outcome:
             return _run_in(case, python, folder, temporary, disk)
         finally:
             if disk is not None:
-                subprocess.run(["umount", str(disk)], capture_output=True)
+                # Lazily: a process the case left behind may still hold a file there.
+                subprocess.run(["umount", "--lazy", str(disk)], capture_output=True)
 
 
 def _mount_full_disk(disk: Path) -> None:

@@ -1,5 +1,6 @@
 """Shared fixtures: paths of the bundled assets and a writer of draw.io files into tmp_path."""
 
+import shutil
 import sys
 from pathlib import Path
 
@@ -34,3 +35,22 @@ def write_file(tmp_path: Path):
         return path
 
     return write
+
+
+@pytest.fixture
+def shaker_copy(tmp_path: Path) -> Path:
+    """The shaker's folder copied, for a test to edit as a user edits their product."""
+    folder = tmp_path / "mine"
+    shutil.copytree(PRODUCTS / "shaker", folder)
+    return folder
+
+
+@pytest.fixture
+def no_physics(monkeypatch: pytest.MonkeyPatch) -> None:
+    """Any simulation started fails the test: what it checks is found before."""
+    from cell import simulation
+
+    def refuse(*args: object, **kwargs: object) -> None:
+        raise AssertionError("a simulation was started")
+
+    monkeypatch.setattr(simulation.CellSim, "__init__", refuse)

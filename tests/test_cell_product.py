@@ -2,31 +2,12 @@
 files is one line naming the file and the key, exit 2, before anything is simulated; a product
 folder given by its path works like a bundled one."""
 
-import shutil
 from pathlib import Path
 
 import pytest
 
-from cell import simulation
 from cell.product import load_product
-from conftest import PRODUCTS
 from scheduler.cli import main
-
-
-@pytest.fixture
-def shaker_copy(tmp_path: Path) -> Path:
-    folder = tmp_path / "mine"
-    shutil.copytree(PRODUCTS / "shaker", folder)
-    return folder
-
-
-@pytest.fixture
-def no_physics(monkeypatch: pytest.MonkeyPatch) -> None:
-    """Any simulation started fails the test: the mistakes are found before."""
-    def refuse(*args: object, **kwargs: object) -> None:
-        raise AssertionError("a simulation was started")
-
-    monkeypatch.setattr(simulation.CellSim, "__init__", refuse)
 
 
 def _edit(folder: Path, name: str, old: str, new: str) -> Path:

@@ -12,29 +12,12 @@ from pathlib import Path
 
 import pytest
 
-from cell import simulation
 from cell.calibration import recording_parts
-from conftest import PRODUCTS, ROOT
+from conftest import ROOT
 from scheduler.cli import main
 from twin.errors import OutputFileError
 
 QUICK = ["--cells", "1", "--sub-actions", "Place_C1", "--setup", "human"]
-
-
-@pytest.fixture
-def product(tmp_path: Path) -> Path:
-    folder = tmp_path / "mine"
-    shutil.copytree(PRODUCTS / "shaker", folder)
-    return folder
-
-
-@pytest.fixture
-def no_physics(monkeypatch: pytest.MonkeyPatch) -> None:
-    """Any simulation started fails the test: the refusal comes before."""
-    def refuse(*args: object, **kwargs: object) -> None:
-        raise AssertionError("a simulation was started")
-
-    monkeypatch.setattr(simulation.CellSim, "__init__", refuse)
 
 
 def _refused(capsys: pytest.CaptureFixture[str], argv: list[str]) -> str:
@@ -57,20 +40,20 @@ PROJECT_FILES = {"CELL": ROOT / "assets" / "cell" / "cell.toml", "ROBOT": ROOT /
 
 @pytest.mark.parametrize(("command", "option", "name"), [
     (command, option, name) for command, options in OUTPUTS.items() for option in options for name in READS[command]])
-def test_no_output_replaces_a_file_the_command_reads(product: Path, capsys, no_physics, command: str, option: str,
+def test_no_output_replaces_a_file_the_command_reads(shaker_copy: Path, capsys, no_physics, command: str, option: str,
                                                      name: str) -> None:
     """Given or default: the product's files, the cell's, the robot's model (cause 1)."""
-    target = PROJECT_FILES.get(name, product / name)
+    target = PROJECT_FILES.get(name, shaker_copy / name)
     before = target.read_bytes()
-    err = _refused(capsys, [command, "--product", str(product), option, str(target)])
+    err = _refused(capsys, [command, "--product", str(shaker_copy), option, str(target)])
     assert "refusing to overwrite it" in err, err
     assert target.read_bytes() == before
 
 
-def test_an_output_through_a_link_onto_an_input_is_refused(product: Path, tmp_path: Path, capsys, no_physics) -> None:
+def test_an_output_through_a_link_onto_an_input_is_refused(shaker_copy: Path, tmp_path: Path, capsys, no_physics) -> None:
     link = tmp_path / "table.toml"
-    link.symlink_to(product / "human.toml")
-    err = _refused(capsys, ["calibrate", "--product", str(product), "--out", str(link)])
+    link.symlink_to(shaker_copy / "human.toml")
+    err = _refused(capsys, ["calibrate", "--product", str(shaker_copy), "--out", str(link)])
     assert f"{link}: is the input" in err
 
 
@@ -140,14 +123,14 @@ HUMAN_ROW = "[Place_C1]\nHuman = { mean = 3.9392, var = 0.25 }\n"
     (HUMAN_ROW, HUMAN_ROW + "YuMiR = { mean = 1.0, var = 0.1 }\n",
      "[Place_C1] YuMiR: YuMiR is not a human sub-agent"),
 ], ids=["unknown sub-action", "unknown sub-agent", "missing human row", "a robot row"])
-def test_calibrates_human_table_is_held_against_the_workflow(product: Path, capsys, no_physics, old: str, new: str,
+def test_calibrates_human_table_is_held_against_the_workflow(shaker_copy: Path, capsys, no_physics, old: str, new: str,
                                                              says: str) -> None:
     """Cause 16: before the calibration, not by `plan` on the table it would write."""
-    human = product / "human.toml"
+    human = shaker_copy / "human.toml"
     human.write_text(human.read_text().replace(old, new, 1))
-    err = _refused(capsys, ["calibrate", "--product", str(product), "--out", str(product / "table.toml")])
+    err = _refused(capsys, ["calibrate", "--product", str(shaker_copy), "--out", str(shaker_copy / "table.toml")])
     assert f"{human}: {says}" in err, err
-    assert not (product / "table.toml").exists()
+    assert not (shaker_copy / "table.toml").exists()
 
 
 @pytest.mark.parametrize(("cells", "says"), [
@@ -189,8 +172,9 @@ def test_an_input_that_is_not_a_file_of_sensible_size_is_refused(tmp_path: Path,
         path.write_bytes(b"#" * (16 * 1024 * 1024 + 1))
     err = _refused(capsys, ["calibrate", option, str(path)])
     assert str(path) in err
-    assert {"device": "a device, FIFO or socket", "fifo": "a device, FIFO or socket", "folder": "is a folder",
-            "huge": "larger than 16 MiB"}[kind] in err
+    # A durations table (--human) is at most 4 MiB, the others 16 MiB.
+    limit = "4 MiB" if option == "--human" else "16 MiB"
+    assert (f"is larger than {limit}" if kind == "huge" else "is not a regular file (a folder, a device or a FIFO)") in err
 
 
 def test_a_recording_that_fails_while_logging_prints_only_the_error() -> None:

@@ -97,7 +97,7 @@ def test_max_search_states_is_bounded(capsys, value, message):
               "--max-search-states", value])
     assert exit_.value.code == 2
     assert capsys.readouterr().err.strip().splitlines()[-1] == (
-        f"yumi-cell plan: error: argument --max-search-states: {message}")
+        f"yumi-cell plan: error: argument --max-search-states: {message} (see yumi-cell plan --help)")
 
 
 def _durations_refused(capsys, durations):
