@@ -2,8 +2,9 @@
 
 The scene (cell/scene.py) holds, per product, the attachments the product file declares: inactive
 weld equalities (press fits, thread engagements) and slack tether tendons (`scene_attachments`).
-`Assembly.update(data)`, called by the executor every physics step, looks at the contact forces and
-the poses and:
+`Assembly.update(data)`, called by the cell after every control period, looks at the contact forces
+(in every physics step of the period, from the pair sensors that `add_pair_sensors` puts on the
+model) and the poses and:
 
 - a press fit snaps (its weld switches on, holding the pose of that instant) when the normal contact
   force between child and parent exceeds the fit's force and the child's origin is on the axis of
@@ -36,6 +37,38 @@ THREAD_CATCH_SPEED_RAD_S = 0.5
 THREAD_HOME = 0.9
 # Threads are only looked at when the piece is this near the carrier.
 THREAD_NEAR_M = 0.05
+# Contacts of one pair a pair sensor reports one by one (the shaker's pairs meet in at most 8: box
+# and cylinder collisions give up to 4 points per geom pair); a `found` above it raises.
+PAIR_CONTACTS = 16
+_FOUND_FORCE = 3  # the contact sensor's fields `found` and `force` (mjtConDataField bits 0 and 1)
+
+
+def sensor_samples(model: mujoco.MjModel, data: mujoco.MjData, sensor: int) -> np.ndarray:
+    """A sensor's history: its value in each of its last `nsample` physics steps, (nsample, dim), in
+    the ring buffer's order (a buffer of 2 header numbers, the samples' times, then their values)."""
+    samples, dim = int(model.sensor_history[sensor, 0]), int(model.sensor_dim[sensor])
+    start = int(model.sensor_historyadr[sensor]) + 2 + samples
+    return data.history[start:start + samples * dim].reshape(samples, dim)
+
+
+def _pair_sensor(child: str, parent: str) -> str:
+    return f"attach_{child}_{parent}"
+
+
+def _pairs(attachments: Attachments) -> list[tuple[str, str]]:
+    """The (child, parent) body names whose contact force an attachment watches, each once."""
+    pairs = [(f.child, f.parent) for f in attachments.fits] + [(t.source, t.target) for t in attachments.tethers]
+    return list(dict.fromkeys(pairs))
+
+
+def add_pair_sensors(spec: mujoco.MjSpec, attachments: Attachments, substeps: int) -> None:
+    """A contact sensor per watched pair with a history of `substeps` samples: each contact's normal
+    force in every physics step of a control period, so that a force that passes a fit's threshold
+    in any of them is seen (the sensor's contact frame keeps the normal first, as mj_contactForce)."""
+    for child, parent in _pairs(attachments):
+        spec.add_sensor(name=_pair_sensor(child, parent), type=mujoco.mjtSensor.mjSENS_CONTACT,
+                        objtype=mujoco.mjtObj.mjOBJ_BODY, objname=child, reftype=mujoco.mjtObj.mjOBJ_BODY,
+                        refname=parent, intprm=[_FOUND_FORCE, 0, PAIR_CONTACTS], nsample=substeps)
 
 
 @dataclass(frozen=True)
@@ -168,6 +201,12 @@ class Assembly:
         self._watched = np.zeros((model.nbody, model.nbody), dtype=bool)
         for a, b in pairs:
             self._watched[a, b] = self._watched[b, a] = True
+        # Where the model has them (a CellSim's: several physics steps per update), the pair sensors'
+        # histories; else the contacts of the one step before each update.
+        sensors = [mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SENSOR, _pair_sensor(*names))
+                   for names in _pairs(attachments)]
+        self._pair_sensors = [(s, tuple(sorted((body(a), body(b))))) for s, (a, b) in zip(sensors, _pairs(attachments))
+                              if s >= 0]
         # Rigid attachments (press fits, threads) and tethers, as (child, parent) pieces: a tethered
         # pair may be screwed together too.
         self._links: list[tuple[int, int]] = []
@@ -280,7 +319,10 @@ class Assembly:
         return new
 
     def _contact_forces(self, data: mujoco.MjData) -> dict[tuple[int, int], float]:
-        """Total normal contact force per watched pair of bodies (lower id first)."""
+        """Total normal contact force per watched pair of bodies in contact (lower id first): the
+        largest of the physics steps since the last update where the pair sensors tell them."""
+        if self._pair_sensors:
+            return self._sensed_forces(data)
         forces: dict[tuple[int, int], float] = {}
         if not data.ncon:
             return forces
@@ -292,6 +334,19 @@ class Assembly:
             a, b = int(bodies[index, 0]), int(bodies[index, 1])
             pair = (a, b) if a < b else (b, a)
             forces[pair] = forces.get(pair, 0.0) + wrench[0]
+        return forces
+
+    def _sensed_forces(self, data: mujoco.MjData) -> dict[tuple[int, int], float]:
+        forces = {}
+        for sensor, pair in self._pair_sensors:
+            # Per sample: PAIR_CONTACTS slots of (found, normal force, two tangential).
+            slots = sensor_samples(self.model, data, sensor).reshape(-1, PAIR_CONTACTS, 4)
+            found = slots[:, 0, 0]
+            if found.any():
+                if found.max() > PAIR_CONTACTS:
+                    raise RuntimeError(f"{self.model.sensor(sensor).name}: {found.max():.0f} contacts, "
+                                       f"more than the {PAIR_CONTACTS} its sensor reports")
+                forces[pair] = float(slots[:, :, 1].sum(axis=1).max())
         return forces
 
     def _turning_in(self, data: mujoco.MjData, child: int, carrier: int) -> bool:

@@ -1,5 +1,7 @@
-"""Controllers of one arm, run once per physics step: each is a generator that writes the arm's
-commands for the coming step and yields, and the executor steps the physics for every arm at once.
+"""Controllers of one arm, run once per control tick: each is a generator that writes the arm's
+commands for the coming control period (`control_period`, several physics steps: the commands are
+held through them, as a robot controller's are between two references) and yields, and the
+executor steps the physics for every arm at once.
 
 Following a timed trajectory, a tool twist by differential kinematics, the fingers and the suction
 cup, holding still, the press's guarded move and admittance law on the contact force (physics.md),
@@ -15,7 +17,7 @@ import numpy as np
 from cell.arm import Arm
 from cell.assembly import Assembly
 from cell.failures import SkillFailure
-from cell.motion import JointTrajectory
+from cell.motion import JointTrajectory, control_period
 from cell.reach import VACUUM_EXTENDED, VACUUM_RETRACTED
 
 Skill = Generator[None, None, None]
@@ -88,7 +90,7 @@ def twist_step(arm: Arm, data: mujoco.MjData, site: int, linear: np.ndarray, ang
     if wrist_speed is not None:
         free[-1], driven[-1] = False, wrist_speed
         twist = twist - full[:, -1] * wrist_speed
-    dt = arm.model.opt.timestep
+    dt = control_period(arm.model)
     # A joint that the step would take within LIMIT_MARGIN of its range is held, and the twist
     # solved by the others (a shoulder at its limit would otherwise lag its reference and push).
     for _ in range(2):
@@ -142,7 +144,7 @@ def fingers_to(arm: Arm, data: mujoco.MjData, opening: float) -> Skill:
     current = float(data.ctrl[arm.finger_actuator])
     if opening > current:
         current = max(current, float(data.qpos[arm.finger_qpos_adr]))
-    step = FINGER_SPEED * arm.model.opt.timestep
+    step = FINGER_SPEED * control_period(arm.model)
     while abs(current - opening) > 1e-9:
         current += float(np.clip(opening - current, -step, step))
         data.ctrl[arm.finger_actuator] = current
@@ -154,7 +156,7 @@ def fingers_to(arm: Arm, data: mujoco.MjData, opening: float) -> Skill:
 def close_on(arm: Arm, data: mujoco.MjData, touching: Callable[[], bool], piece: str) -> Skill:
     """Close at stroke speed until both fingers touch the piece (`touching()`), then squeeze with
     the full force."""
-    step = FINGER_SPEED * arm.model.opt.timestep
+    step = FINGER_SPEED * control_period(arm.model)
     while not touching():
         setpoint = float(data.ctrl[arm.finger_actuator]) - step
         if setpoint < 0.0:
@@ -212,7 +214,7 @@ def press_down(arm: Arm, data: mujoco.MjData, site: int, force: float, contact_f
     10 % of `force` for PRESS_HOLD and the pair has `attached()`; `at` and `pair` name them in a
     failure."""
     start, held_since, touched, measured = data.time, None, False, 0.0
-    smoothing = min(arm.model.opt.timestep / PRESS_FORCE_FILTER_S, 1.0)
+    smoothing = min(control_period(arm.model) / PRESS_FORCE_FILTER_S, 1.0)
     while True:
         measured += smoothing * (contact_force() - measured)
         # A guarded move until the force builds (a lever first travels against its spring),
@@ -276,7 +278,7 @@ class Screwing:
                     return True
                 window_end, window_progress = data.time + SCREW_STALL_WINDOW, progress
             self._turn(grasp_depth)
-            turned += SCREW_SPEED * self.arm.model.opt.timestep
+            turned += SCREW_SPEED * control_period(self.arm.model)
             yield
         return False
 

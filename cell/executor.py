@@ -1,4 +1,4 @@
-"""Executes sub-actions in the simulated cell: each starts the physics step the sub-actions it waits
+"""Executes sub-actions in the simulated cell: each starts the control tick the sub-actions it waits
 for have ended and its sub-agents are free (the arms in physics, concurrently; the human
 kinematically), is watched while it runs and is checked from the simulated state when it ends. A
 failure names the sub-action, the product and the cause; it ends only its own sub-action, and what
@@ -8,6 +8,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from cell.arm import Arm
 from cell.human import HumanHand
 from cell.simulation import CellSim
 from cell.skills import ArmSkills, Skill, SkillFailure
@@ -182,10 +183,10 @@ def execute_jobs(cell: CellSim, book: SkillBook, jobs: list[Job], product: int,
     pending = set(range(len(jobs)))
     running: dict[int, _Running] = {}
     active: dict[str, tuple[Execution, Skill, int]] = {}  # by sub-agent: what it is doing now
-    watched: dict[str, tuple[frozenset[int], set[int], np.ndarray]] = {}  # arm, may touch, must not touch
+    watched: dict[str, tuple[frozenset[int], set[int]]] = {}  # arm, may touch
     while True:
-        ticked: set[tuple[str, int]] = set()  # (sub-agent, job) ticked in this physics step
-        while True:  # a job starts in the physics step its last predecessor ends
+        ticked: set[tuple[str, int]] = set()  # (sub-agent, job) ticked in this control tick
+        while True:  # a job starts in the tick its last predecessor ends
             for index in sorted(pending):
                 job = jobs[index]
                 if finished.issuperset(job.after) and not any(a in active for a in job.agents):
@@ -224,7 +225,8 @@ def _start(cell: CellSim, book: SkillBook, job: Job, product: int, index: int,
             handled = tuple(cell.piece_body(piece, product, agent) for piece in sub_action.pieces)
             skill = ArmSkills(cell, arm, product, agent, handled).run(sub_action.arms[agent])
             allowed = _allowed_bodies(cell, sub_action, product, agent)
-            watched[agent] = (arm.bodies, allowed, ~cell.body_mask(allowed) & ~cell.body_mask(arm.bodies))
+            cell.watch(side, allowed)
+            watched[agent] = (arm.bodies, allowed)
         else:
             if job.human_seconds is None:
                 raise KeyError(f"no duration of {agent} for {job.sub_action}")
@@ -237,7 +239,7 @@ def _start(cell: CellSim, book: SkillBook, job: Job, product: int, index: int,
 
 
 def _tick(cell: CellSim, active: dict, ticked: set[tuple[str, int]]) -> bool:
-    """One control tick of every running skill not yet ticked in this physics step (a sub-agent's
+    """One control tick of every running skill not yet ticked in this control tick (a sub-agent's
     next job, started in the step its last one ended, ticks in that step too); True if one ended."""
     ended = False
     for agent, (execution, skill, index) in list(active.items()):
@@ -294,8 +296,9 @@ def _finish_ended(cell: CellSim, book: SkillBook, jobs: list[Job], running: dict
 
 
 def _watch(cell: CellSim, active: dict, watched: dict, timeout: float) -> bool:
-    """Per physics step: unwanted contacts of the working arms, joint limits, stability, time; True
-    if a sub-agent failed."""
+    """Per control tick: unwanted contacts of the working arms and joint limits in any of its physics
+    steps (the cell's watch sensors), stability and time (a divergence does not heal, a deadline
+    stays passed: the tick's end shows them); True if a sub-agent failed."""
     failed = False
     data = cell.data
     # One reduction per step; which joint it was only once it happened (NaN counts as too fast).
@@ -309,23 +312,35 @@ def _watch(cell: CellSim, active: dict, watched: dict, timeout: float) -> bool:
         elif data.time > execution.start + timeout:
             execution.fail("timeout", f"still running after {timeout:.0f} s", data.time)
         elif agent in watched:
-            bodies, allowed, forbidden = watched[agent]
-            arm = cell.arms[cell.agents.side(agent)]
-            for mine, other in cell.contacts_with(bodies) if cell.touches_outside(bodies, forbidden) else ():
-                if other not in allowed:
-                    # The two arms meeting is the failure concurrent work must never show: named apart.
-                    other_arm = any(other in a.bodies for a in cell.arms.values() if a is not arm)
-                    cause = "arm contact" if other_arm else "collision"
-                    execution.fail(cause, f"{agent} ({cell.model.body(mine).name}) touched "
-                                          f"{cell.model.body(other).name} at {data.time - execution.start:.2f} s",
-                                   data.time)
-                    break
-            if arm.joint_limit_violation(data) > JOINT_LIMIT_TOLERANCE:
+            bodies, allowed = watched[agent]
+            side = cell.agents.side(agent)
+            arm = cell.arms[side]
+            if cell.touched_outside(side):
+                _fail_contact(cell, execution, agent, arm, bodies, allowed)
+            if cell.joint_limit_violation(side) > JOINT_LIMIT_TOLERANCE:
                 execution.fail("joint limit", f"{agent} past a joint limit", data.time)
         if execution.cause is not None:
             _drop(active, agent)
             failed = True
     return failed
+
+
+def _fail_contact(cell: CellSim, execution: Execution, agent: str, arm: Arm, bodies: frozenset[int],
+                  allowed: set[int]) -> None:
+    """Fail an arm that touched what it must not, named by the contact where the tick's last step
+    still shows it (a contact of fewer steps is named by the arm alone)."""
+    time = cell.data.time
+    for mine, other in cell.contacts_with(bodies):
+        if other not in allowed:
+            # The two arms meeting is the failure concurrent work must never show: named apart.
+            other_arm = any(other in a.bodies for a in cell.arms.values() if a is not arm)
+            execution.fail("arm contact" if other_arm else "collision",
+                           f"{agent} ({cell.model.body(mine).name}) touched {cell.model.body(other).name} at "
+                           f"{time - execution.start:.2f} s", time)
+            return
+    execution.fail("arm contact" if cell.touched_other_arm(arm.side) else "collision",
+                   f"{agent} touched something outside its sub-action for under "
+                   f"{1e3 * cell.control_dt:.0f} ms at {time - execution.start:.2f} s", time)
 
 
 def _drop(active: dict, agent: str) -> None:

@@ -6,6 +6,7 @@ import mujoco
 import numpy as np
 
 from cell.assembly import weld_now
+from cell.motion import control_period
 from cell.poses import slerp, upright_on
 from cell.scene import human_hand
 from cell.skills import Skill
@@ -60,7 +61,7 @@ class HumanHand:
         t0 = data.time
         try:
             for phase, fraction in enumerate(PHASES):
-                duration = max(fraction * seconds, model.opt.timestep)
+                duration = max(fraction * seconds, control_period(model))
                 phase_start = data.time
                 while (t := data.time - phase_start) < duration:
                     blend = _smooth(t / duration)
@@ -87,7 +88,7 @@ class HumanHand:
         coupled turn and advance are driven to their ends, and the piece, welded to the carrier,
         goes with them."""
         thread = self.cell.assembly.threads[carrier]
-        data, dt = self.data, self.model.opt.timestep
+        data, dt = self.data, control_period(self.model)
         turn_dof = self.model.jnt_dofadr[self.model.joint(f"{carrier}_turn").id]
         advance_dof = self.model.jnt_dofadr[self.model.joint(f"{carrier}_advance").id]
         start_turn, start_advance = data.qpos[thread.turn_qpos], data.qpos[thread.advance_qpos]

@@ -41,6 +41,8 @@ CURVATURE_SHARE = 0.5
 # run_trajectory: after the end the TCP must come within this of its goal, in at most this time.
 SETTLE_TOLERANCE_M = 5e-4
 SETTLE_TIMEOUT_S = 0.1
+# The model's numeric that holds the physics steps of one control period (CellSim writes it).
+CONTROL_SUBSTEPS_NUMERIC = "control_substeps"
 
 
 class MotionError(Exception):
@@ -54,6 +56,14 @@ class JointLimits:
     velocity: np.ndarray
     acceleration: np.ndarray
     jerk: np.ndarray
+
+
+def control_period(model: mujoco.MjModel) -> float:
+    """Simulated seconds between two control ticks: the model's control substeps (one where the
+    model has no such numeric: a model stepped one physics step per tick) times its timestep."""
+    numeric = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_NUMERIC, CONTROL_SUBSTEPS_NUMERIC)
+    substeps = model.numeric_data[model.numeric_adr[numeric]] if numeric >= 0 else 1
+    return float(substeps) * model.opt.timestep
 
 
 def arm_limits(model: mujoco.MjModel, arm: str) -> JointLimits:

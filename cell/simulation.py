@@ -11,10 +11,10 @@ import numpy as np
 
 from cell.agents import CellAgents
 from cell.arm import Arm
-from cell.assembly import Assembly, AssemblyState
+from cell.assembly import Assembly, AssemblyState, add_pair_sensors, sensor_samples
 from cell.layout import CELL_FRAME, Layout, PiecePlacement
-from cell.motion import ArmIK, arm_limits
-from cell.reach import COLLISION_CLEARANCE_M, COLLISION_DETECTION_M, SIDE, subtree_bodies
+from cell.motion import CONTROL_SUBSTEPS_NUMERIC, ArmIK, arm_limits
+from cell.reach import COLLISION_CLEARANCE_M, COLLISION_DETECTION_M, SIDE, arm_joint_names, subtree_bodies
 from cell.recorder import PoseRecorder
 from cell.scene import build_scene_spec, compile_scene_spec, scene_attachments, thread_carrier
 
@@ -22,6 +22,39 @@ from cell.scene import build_scene_spec, compile_scene_spec, scene_attachments, 
 # the clearance and detection distance the reach check of issue 4 holds its IK solutions to.
 PLANNING_CLEARANCE = COLLISION_CLEARANCE_M
 MAX_CHECKED_CLEARANCE = COLLISION_DETECTION_M
+# The control period: physics steps per control tick. 2 × 2 ms = 4 ms, 250 Hz, the rate at which ABB's
+# Externally Guided Motion streams references (issue 18; there a what-if of control at 250 Hz kept
+# 65 of 66 runs in kind, durations 0.5-2 % longer). Python runs once per tick; what must see every
+# physics step is read from MuJoCo's sensor histories (`_add_watch_sensors`, `add_pair_sensors`).
+CONTROL_SUBSTEPS = 2
+# Bodies an arm may touch during one sub-action that its watch sensors can tell apart (its pieces,
+# what they are attached to, the frames it works on; the shaker's most is 8).
+WATCH_SLOTS = 12
+_FOUND = 1  # the contact sensor's `found` field (mjtConDataField bit 0): matching contacts
+
+
+def _add_watch_sensors(spec: mujoco.MjSpec, substeps: int) -> None:
+    """Per arm, contact sensors that count, in every physics step of a control period (their history
+    of `substeps` samples), the arm's contacts with anything (`watch_<side>_all`), within itself
+    (`_self`), with the other arm (`_arm`) and with each body it may touch (`_slot_<k>`, retargeted per sub-action by `watch`);
+    and the arm's joint positions in every step (`watch_<side>_q<k>`)."""
+    for side in ("right", "left"):
+        root = f"yumi_link_1_{SIDE[side]}"
+
+        def contact(name: str, reftype: mujoco.mjtObj = mujoco.mjtObj.mjOBJ_UNKNOWN, refname: str = "") -> None:
+            spec.add_sensor(name=f"watch_{side}_{name}", type=mujoco.mjtSensor.mjSENS_CONTACT,
+                            objtype=mujoco.mjtObj.mjOBJ_XBODY, objname=root, reftype=reftype, refname=refname,
+                            intprm=[_FOUND, 0, 1], nsample=substeps)
+
+        contact("all")
+        contact("self", mujoco.mjtObj.mjOBJ_XBODY, root)
+        contact("arm", mujoco.mjtObj.mjOBJ_XBODY, f"yumi_link_1_{SIDE['left' if side == 'right' else 'right']}")
+        for slot in range(WATCH_SLOTS):
+            contact(f"slot_{slot}", mujoco.mjtObj.mjOBJ_BODY, "world")
+        for k, joint in enumerate(arm_joint_names(side)):
+            spec.add_sensor(name=f"watch_{side}_q{k}", type=mujoco.mjtSensor.mjSENS_JOINTPOS,
+                            objtype=mujoco.mjtObj.mjOBJ_JOINT, objname=joint, nsample=substeps)
+
 
 
 def _relative_pose(data: mujoco.MjData, frame: int, body: int) -> tuple[np.ndarray, np.ndarray]:
@@ -57,9 +90,14 @@ class CellSim:
     """One simulation of the cell with one product (`layout`) and the sub-agents of its workflow
     (`agents`): reset to `home` with every piece in its warehouse cell."""
 
-    def __init__(self, layout: Layout, agents: CellAgents) -> None:
+    def __init__(self, layout: Layout, agents: CellAgents, control_substeps: int = CONTROL_SUBSTEPS) -> None:
         self.layout, self.agents = layout, agents
         self.spec = build_scene_spec(layout, human_hands=agents.hands)
+        # The control period travels with the model: the controllers and the human read it there.
+        self.spec.add_numeric(name=CONTROL_SUBSTEPS_NUMERIC, data=[control_substeps])
+        self.control_substeps = control_substeps
+        _add_watch_sensors(self.spec, control_substeps)
+        add_pair_sensors(self.spec, scene_attachments(layout), control_substeps)
         self.model = compile_scene_spec(self.spec, layout)
         self.data = mujoco.MjData(self.model)
         self.arms = {side: Arm.of(self.model, side) for side in ("right", "left")}
@@ -68,6 +106,12 @@ class CellSim:
         self.assembly = Assembly(self.model, scene_attachments(layout))
         self.recorder: PoseRecorder | None = None
         self._home = self.model.key("home").id
+        sensor = (lambda name: self.model.sensor(name).id)
+        self._watch_sensors = {side: (sensor(f"watch_{side}_all"), sensor(f"watch_{side}_self"),
+                                      np.array([sensor(f"watch_{side}_slot_{k}") for k in range(WATCH_SLOTS)]),
+                                      [sensor(f"watch_{side}_q{k}") for k in range(7)])
+                               for side in self.arms}
+        self._watch_slots_used = {side: 0 for side in self.arms}
         self.robot_bodies = frozenset(subtree_bodies(self.model, "yumi_body"))
         # Obstacles of a planned arm motion: everything fixed to the world (the cell, the robot's
         # body), the fixtures' moving parts (a press's lever), and the robot's arms.
@@ -215,9 +259,16 @@ class CellSim:
         """Whether a body moves slower than `speed` (m/s, and rad/s)."""
         return bool(np.abs(self.data.cvel[body]).max() < speed)
 
+    @property
+    def control_dt(self) -> float:
+        """Simulated seconds of one control tick (`step`)."""
+        return self.control_substeps * self.model.opt.timestep
+
     def step(self) -> None:
+        """One control tick: the physics steps of a control period in one call, then the checks of
+        what the sensors saw in every one of them (the attachments) and the recorder."""
         started = time.perf_counter()
-        mujoco.mj_step(self.model, self.data)
+        mujoco.mj_step(self.model, self.data, self.control_substeps)
         self.physics_seconds += time.perf_counter() - started
         self._state += 1
         self.assembly.update(self.data)
@@ -358,14 +409,35 @@ class CellSim:
         # A finger has one collision box; "every finger" is every geom given.
         return touched == set(geoms)
 
-    def touches_outside(self, bodies: frozenset[int], outside: np.ndarray) -> bool:
-        """Whether a contact joins one of `bodies` to a body that mask `outside` marks: the test of
-        every physics step, before `contacts_with` tells which."""
-        pairs = self._contact_bodies()
-        if not len(pairs):
-            return False
-        mine = self.body_mask(bodies)[pairs]
-        return bool(((mine[:, 0] & outside[pairs[:, 1]]) | (mine[:, 1] & outside[pairs[:, 0]])).any())
+    def watch(self, side: str, allowed: set[int]) -> None:
+        """Aim the arm's watch sensors at the bodies it may touch from now on (the arm's own excepted)."""
+        allowed = sorted(set(allowed) - self.arms[side].bodies)
+        if len(allowed) > WATCH_SLOTS:
+            raise ValueError(f"the {side} arm may touch {len(allowed)} bodies; its watch tells {WATCH_SLOTS} apart")
+        slots = self._watch_sensors[side][2]
+        self.model.sensor_refid[slots[:len(allowed)]] = allowed
+        self._watch_slots_used[side] = len(allowed)
+
+    def touched_outside(self, side: str) -> bool:
+        """Whether, in any physics step of the last control period, the arm touched a body other than
+        itself and those `watch` gave it: in that step its contacts with anything outnumbered those
+        within itself and with the given bodies."""
+        everything, own, slots, _ = self._watch_sensors[side]
+        allowed = sum(sensor_samples(self.model, self.data, s) for s in slots[:self._watch_slots_used[side]])
+        outside = (sensor_samples(self.model, self.data, everything) - sensor_samples(self.model, self.data, own)
+                   - allowed)
+        return bool((outside > 0).any())
+
+    def touched_other_arm(self, side: str) -> bool:
+        """Whether the arm touched the other in any physics step of the last control period."""
+        return bool(sensor_samples(self.model, self.data, self.model.sensor(f"watch_{side}_arm").id).any())
+
+    def joint_limit_violation(self, side: str) -> float:
+        """How far (rad) the arm's joints went past their limits in any physics step of the last
+        control period; 0 when within."""
+        q = np.hstack([sensor_samples(self.model, self.data, s) for s in self._watch_sensors[side][3]])
+        low, high = self.arms[side].joint_range.T
+        return max(0.0, float(np.maximum(low - q, q - high).max()))
 
     def contacts_with(self, bodies: frozenset[int]) -> set[tuple[int, int]]:
         """(body in `bodies`, other body) of every contact of `bodies` with a body outside them."""

@@ -64,8 +64,8 @@ def fresh_cell(cell: CellSim) -> CellSim:
 
 def drive(cell: CellSim, skill: Skill, max_seconds: float = 20.0,
           watch: Callable[[], None] | None = None) -> None:
-    """Run one primitive to its end, one physics step per command, at most `max_seconds` simulated."""
-    for _ in range(int(max_seconds / cell.model.opt.timestep)):
+    """Run one primitive to its end, one control tick per command, at most `max_seconds` simulated."""
+    for _ in range(int(max_seconds / cell.control_dt)):
         try:
             next(skill)
         except StopIteration:
@@ -77,7 +77,7 @@ def drive(cell: CellSim, skill: Skill, max_seconds: float = 20.0,
 
 
 def settle(cell: CellSim, seconds: float = 0.3) -> None:
-    for _ in range(int(seconds / cell.model.opt.timestep)):
+    for _ in range(int(seconds / cell.control_dt)):
         for arm in cell.arms.values():
             arm.hold(cell.data)
         cell.step()

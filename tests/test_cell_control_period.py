@@ -1,0 +1,110 @@
+"""The control period (issue 18): several physics steps per control tick, and the checks that must
+see every one of them read from MuJoCo's sensor histories, not from the tick's last step."""
+
+import mujoco
+import numpy as np
+import pytest
+
+from cell.motion import control_period
+from cell.product import load_product
+from cell.simulation import CONTROL_SUBSTEPS, CellSim
+
+
+@pytest.fixture(scope="module")
+def cell() -> CellSim:
+    product = load_product(None)
+    return CellSim(product.layout, product.agents)
+
+
+def _graze(cell: CellSim, geom: int, piece: int, side: np.ndarray, speed: float = 2.0) -> None:
+    """Put `piece` 0.5 mm into `geom` on its `side` (a direction from it), flying off at `speed`
+    (m/s; into it where negative) along the line of their nearest points: at 2 m/s the first physics
+    step of the next tick sees the contact, by the second they are 3.5 mm apart."""
+    model, data = cell.model, cell.data
+    address = model.jnt_qposadr[model.body_jntadr[piece]]
+    dof = model.jnt_dofadr[model.body_jntadr[piece]]
+    data.qpos[address:address + 3] = data.geom_xpos[geom] + 0.1 * side
+    cell.forward()
+    nearest = []
+    for own in np.flatnonzero((model.geom_bodyid == piece) & (model.geom_contype != 0)):
+        fromto = np.zeros(6)
+        nearest.append((mujoco.mj_geomDistance(model, data, geom, int(own), 0.2, fromto), fromto))
+    gap, fromto = min(nearest, key=lambda n: n[0])
+    away = (fromto[3:] - fromto[:3]) / gap
+    data.qpos[address:address + 3] -= (gap + 5e-4) * away
+    data.qvel[dof:dof + 3] = speed * away
+    cell.forward()
+
+
+def _graze_finger(cell: CellSim, side: str) -> int:
+    """A warehouse piece grazing the outer face of the arm's finger for one physics step (`_graze`)."""
+    cell.reset()
+    piece = cell.piece_bodies()[0]
+    finger, other = cell.arms[side].finger_geoms
+    outwards = cell.data.geom_xpos[finger] - cell.data.geom_xpos[other]
+    _graze(cell, finger, piece, outwards / np.linalg.norm(outwards))
+    return piece
+
+
+def test_the_period_is_the_model_s(cell: CellSim) -> None:
+    before = cell.data.time
+    cell.step()
+    assert cell.data.time - before == pytest.approx(CONTROL_SUBSTEPS * cell.model.opt.timestep)
+    assert control_period(cell.model) == pytest.approx(cell.control_dt)
+
+
+def test_a_contact_of_one_physics_step_is_caught(cell: CellSim) -> None:
+    piece = _graze_finger(cell, "right")
+    cell.watch("right", set())
+    cell.step()
+    # The tick's last step no longer shows it: a check on the end state alone would miss it.
+    assert not any(other == piece for _, other in cell.contacts_with(cell.arms["right"].bodies))
+    assert cell.touched_outside("right")
+    assert not cell.touched_outside("left")
+
+
+def test_a_contact_with_an_allowed_body_is_no_failure(cell: CellSim) -> None:
+    piece = _graze_finger(cell, "right")
+    cell.watch("right", {piece})
+    cell.step()
+    assert not cell.touched_outside("right")
+
+
+def test_the_attachments_see_the_largest_force_of_the_period(cell: CellSim) -> None:
+    """A fit's pair sensor reports each physics step's summed normal force: the assembly's force of
+    a tick is the largest of its steps (as mj_contactForce gives them, stepping one at a time), not
+    its last step's. The child strikes its parent at 0.5 m/s: the impact's force peaks and falls."""
+    cell.reset()
+    model, data = cell.model, cell.data
+    fit = cell.assembly._fits[0]
+    parent_geom = int(np.flatnonzero((model.geom_bodyid == fit.parent) & (model.geom_contype != 0))[0])
+    _graze(cell, parent_geom, fit.child, np.array([0.0, 0.0, 1.0]), speed=-0.5)
+    pair = {fit.child, fit.parent}
+    one_by_one, wrench = mujoco.MjData(model), np.zeros(6)
+    mujoco.mj_copyData(one_by_one, model, data)
+    per_step = []
+    for _ in range(cell.control_substeps):
+        mujoco.mj_step(model, one_by_one)
+        total = 0.0
+        for index in range(one_by_one.ncon):
+            if set(model.geom_bodyid[one_by_one.contact.geom[index]]) == pair:
+                mujoco.mj_contactForce(model, one_by_one, index, wrench)
+                total += wrench[0]
+        per_step.append(total)
+    mujoco.mj_step(model, data, cell.control_substeps)
+    sensed = cell.assembly._contact_forces(data)[(min(pair), max(pair))]
+    assert sensed == pytest.approx(max(per_step))
+    assert max(per_step) > per_step[-1] + 1.0
+
+
+def test_the_joint_limit_check_sees_every_step(cell: CellSim) -> None:
+    cell.reset()
+    arm = cell.arms["left"]
+    cell.step()
+    assert cell.joint_limit_violation("left") == 0.0
+    # A history sample past the upper limit of the first joint, as a physics step would have left it.
+    sensor = cell.model.sensor("watch_left_q0").id
+    start = cell.model.sensor_historyadr[sensor] + 2 + cell.model.sensor_history[sensor, 0]
+    cell.data.history[start] = arm.joint_range[0, 1] + 0.05
+    assert cell.joint_limit_violation("left") == pytest.approx(0.05)
+    assert np.all(cell.data.qpos[arm.qpos_adr] <= arm.joint_range[:, 1])
