@@ -22,6 +22,8 @@ from cell.commands import _cell_list
 from cell.product import Product, load_product
 
 TARGET_RATIO = 20.0
+# Issue 18: the wall time at most this many times MuJoCo's own step time.
+TARGET_STEP_RATIO = 1.5
 
 
 def bench(product: Product, cells: list[int], runs_per_cell: int, jobs: int) -> tuple[list[RunResult], float]:
@@ -60,6 +62,10 @@ def breakdown(product: Product, cells: list[int], runs_per_cell: int) -> None:
     for name, seconds in (("MuJoCo steps (timed, setup and settling)", spent["physics"]),
                           ("mink IK (planning the moves and lines)", spent["ik"]), ("everything else", rest)):
         print(f"  {name:<42}{seconds:>8.1f} s  {100 * seconds / wall_time:>5.1f} %")
+    # Issue 18's measure: what the whole costs over what MuJoCo itself needs (1.0x is the physical limit).
+    print(f"wall time / MuJoCo step time: {wall_time / spent['physics']:.2f}x "
+          f"({'meets' if wall_time <= TARGET_STEP_RATIO * spent['physics'] else 'above'} the "
+          f"{TARGET_STEP_RATIO}x target)")
     print(f"a {TARGET_RATIO:.0f}x calibration on {cpus} CPUs leaves each process {budget:.1f} s for this work "
           f"(perfect parallelism); MuJoCo and mink alone take {spent['physics'] + spent['ik']:.1f} s")
 

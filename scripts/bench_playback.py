@@ -7,6 +7,9 @@ same seed drawing the human's durations, and the executed cycle times of the two
     PYTHONPATH=. python3 scripts/bench_playback.py                    # both, 6 products each
     PYTHONPATH=. python3 scripts/bench_playback.py --dispatch steps --products 2
 
+Each playback's wall time is split as `bench_calibration.py --breakdown` splits it: MuJoCo's steps,
+mink's IK and the rest, with the ratio wall time / MuJoCo step time (issue 18: at most 1.5x).
+
 Progress is printed by the playback on stderr.
 """
 
@@ -15,16 +18,36 @@ import contextlib
 import io
 import json
 import tempfile
+import time
+from collections.abc import Callable
 from pathlib import Path
+
+import mink
+import mujoco
 
 from scheduler.cli import main as yumi_cell
 
 ASSETS = Path(__file__).resolve().parents[1] / "assets"
 TARGET_RATIO = 5.0
+TARGET_STEP_RATIO = 1.5
+# Wall time inside MuJoCo's steps and mink's IK, wrapped where the cell calls them (both are looked
+# up per call), for the split of each playback's wall time.
+SPENT = {"physics": 0.0, "ik": 0.0}
+
+
+def _timed(function: Callable, key: str) -> Callable:
+    def timed(*args: object, **kwargs: object) -> object:
+        started = time.perf_counter()
+        try:
+            return function(*args, **kwargs)
+        finally:
+            SPENT[key] += time.perf_counter() - started
+    return timed
 
 
 def play(dispatch: str, products: int) -> tuple[int, dict, float]:
-    """One playback: its exit code, its JSON and the recording's size (MB)."""
+    """One playback: its exit code, its JSON and the recording's size (MB); SPENT counts from zero."""
+    SPENT.update(physics=0.0, ik=0.0)
     with tempfile.TemporaryDirectory(prefix="yumi-cell-bench-") as folder:
         recording = Path(folder) / "playback.rrd"
         printed = io.StringIO()
@@ -47,7 +70,13 @@ def report(dispatch: str, code: int, result: dict, size_mb: float) -> None:
     print(f"{result['completed']}/{result['products']} completed, {result['in_box']} in the box (exit {code}); "
           f"simulated {result['sim_time']:.1f} s in {result['wall_time']:.1f} s wall with the recording on "
           f"({size_mb:.1f} MB): {ratio:.1f}x real time ({'meets' if ratio >= TARGET_RATIO else 'below'} the "
-          f"{TARGET_RATIO:.0f}x target)\n")
+          f"{TARGET_RATIO:.0f}x target)")
+    wall = result["wall_time"]
+    shares = {"MuJoCo steps": SPENT["physics"], "mink IK": SPENT["ik"],
+              "everything else": wall - SPENT["physics"] - SPENT["ik"]}
+    print("  " + ", ".join(f"{name} {seconds:.1f} s ({100 * seconds / wall:.1f} %)" for name, seconds in shares.items()))
+    print(f"  wall time / MuJoCo step time: {wall / SPENT['physics']:.2f}x "
+          f"({'meets' if wall <= TARGET_STEP_RATIO * SPENT['physics'] else 'above'} the {TARGET_STEP_RATIO}x target)\n")
 
 
 def main() -> None:
@@ -55,6 +84,8 @@ def main() -> None:
     parser.add_argument("--products", type=int, default=6)
     parser.add_argument("--dispatch", choices=("steps", "event", "both"), default="both")
     args = parser.parse_args()
+    mujoco.mj_step = _timed(mujoco.mj_step, "physics")
+    mink.solve_ik = _timed(mink.solve_ik, "ik")
     dispatches = ("steps", "event") if args.dispatch == "both" else (args.dispatch,)
     results = {}
     for dispatch in dispatches:
