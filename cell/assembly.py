@@ -43,12 +43,13 @@ PAIR_CONTACTS = 16
 _FOUND_FORCE = 3  # the contact sensor's fields `found` and `force` (mjtConDataField bits 0 and 1)
 
 
-def sensor_samples(model: mujoco.MjModel, data: mujoco.MjData, sensor: int) -> np.ndarray:
-    """A sensor's history: its value in each of its last `nsample` physics steps, (nsample, dim), in
-    the ring buffer's order (a buffer of 2 header numbers, the samples' times, then their values)."""
+def history_index(model: mujoco.MjModel, sensor: int) -> np.ndarray:
+    """Where in data.history a sensor's samples are: (nsample, dim) indices, in the ring buffer's
+    order (a sensor's buffer holds 2 header numbers, the samples' times, then their values), for one
+    gather of several sensors at once."""
     samples, dim = int(model.sensor_history[sensor, 0]), int(model.sensor_dim[sensor])
     start = int(model.sensor_historyadr[sensor]) + 2 + samples
-    return data.history[start:start + samples * dim].reshape(samples, dim)
+    return np.arange(start, start + samples * dim).reshape(samples, dim)
 
 
 def _pair_sensor(child: str, parent: str) -> str:
@@ -205,8 +206,13 @@ class Assembly:
         # histories; else the contacts of the one step before each update.
         sensors = [mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SENSOR, _pair_sensor(*names))
                    for names in _pairs(attachments)]
-        self._pair_sensors = [(s, tuple(sorted((body(a), body(b))))) for s, (a, b) in zip(sensors, _pairs(attachments))
-                              if s >= 0]
+        present = [(s, tuple(sorted((body(a), body(b))))) for s, (a, b) in zip(sensors, _pairs(attachments)) if s >= 0]
+        self._pair_sensors = [pair for _, pair in present]
+        # Per pair sensor, per sample, PAIR_CONTACTS slots of (found, normal force, two tangential):
+        # the history indices of each sample's `found` (every slot repeats it) and of the normals.
+        if present:
+            index = np.array([history_index(model, s).reshape(-1, PAIR_CONTACTS, 4) for s, _ in present])
+            self._pair_found, self._pair_normals = index[:, :, 0, 0], index[:, :, :, 1]
         # Rigid attachments (press fits, threads) and tethers, as (child, parent) pieces: a tethered
         # pair may be screwed together too.
         self._links: list[tuple[int, int]] = []
@@ -219,6 +225,7 @@ class Assembly:
                               for child, weld in thread.welds.items()]
         self._thread_children = np.array([child for _, child, _ in self._thread_welds], dtype=int)
         self._thread_carriers = np.array([thread.carrier for thread, _, _ in self._thread_welds], dtype=int)
+        self._thread_eqs = np.array([weld for _, _, weld in self._thread_welds], dtype=int)
 
     def reset(self) -> None:
         """Forget every attachment (for a simulation reset to its keyframe)."""
@@ -302,14 +309,21 @@ class Assembly:
                                      data.site_xpos[fit.site], data.site_xmat[fit.site].reshape(3, 3),
                                      np.zeros(3), 1.0, fit.coaxial, fit.tilt, None)):
                     new.append(self._weld(data, fit.eq, fit.child, fit.parent, "snap"))
+        # The threads' tests, cheapest first and all at once: not engaged, near, turning in.
         offsets = data.xpos[self._thread_children] - data.xpos[self._thread_carriers]
-        for index in np.flatnonzero(np.einsum("ij,ij->i", offsets, offsets) < THREAD_NEAR_M ** 2):
+        near = np.flatnonzero((data.eq_active[self._thread_eqs] == 0)
+                              & (np.einsum("ij,ij->i", offsets, offsets) < THREAD_NEAR_M ** 2))
+        if len(near):
+            # cvel's first three are the body's angular velocity in the world frame (what
+            # mj_objectVelocity gives there, without its call); the carrier's z is its thread's axis.
+            relative = data.cvel[self._thread_children[near], :3] - data.cvel[self._thread_carriers[near], :3]
+            axes = data.xmat[self._thread_carriers[near]][:, 2::3]
+            near = near[np.einsum("ij,ij->i", relative, axes) > THREAD_CATCH_SPEED_RAD_S]
+        for index in near:
             thread, child, weld = self._thread_welds[index]
-            if (not data.eq_active[weld]
-                    and self._turning_in(data, child, thread.carrier)
-                    and _aligned(data.xpos[child], data.xmat[child].reshape(3, 3), data.xpos[thread.carrier],
-                                 data.xmat[thread.carrier].reshape(3, 3), thread.mating_point, thread.axis_sign,
-                                 COAXIAL_TOLERANCE_M, TILT_TOLERANCE_RAD, THREAD_START_TOLERANCE_M)):
+            if _aligned(data.xpos[child], data.xmat[child].reshape(3, 3), data.xpos[thread.carrier],
+                        data.xmat[thread.carrier].reshape(3, 3), thread.mating_point, thread.axis_sign,
+                        COAXIAL_TOLERANCE_M, TILT_TOLERANCE_RAD, THREAD_START_TOLERANCE_M):
                 new.append(self._catch(data, thread, child))
         for tether in self._tether_specs if forces else ():
             pair = (min(tether.source, tether.target), max(tether.source, tether.target))
@@ -337,24 +351,16 @@ class Assembly:
         return forces
 
     def _sensed_forces(self, data: mujoco.MjData) -> dict[tuple[int, int], float]:
-        forces = {}
-        for sensor, pair in self._pair_sensors:
-            # Per sample: PAIR_CONTACTS slots of (found, normal force, two tangential).
-            slots = sensor_samples(self.model, data, sensor).reshape(-1, PAIR_CONTACTS, 4)
-            found = slots[:, 0, 0]
-            if found.any():
-                if found.max() > PAIR_CONTACTS:
-                    raise RuntimeError(f"{self.model.sensor(sensor).name}: {found.max():.0f} contacts, "
-                                       f"more than the {PAIR_CONTACTS} its sensor reports")
-                forces[pair] = float(slots[:, :, 1].sum(axis=1).max())
-        return forces
-
-    def _turning_in(self, data: mujoco.MjData, child: int, carrier: int) -> bool:
-        """Is the child turning about the carrier's z in the screwing sense (right-hand thread)?"""
-        # cvel's first three are the body's angular velocity in the world frame (what
-        # mj_objectVelocity gives there, without its call).
-        relative = data.cvel[child, :3] - data.cvel[carrier, :3]
-        return float(relative @ data.xmat[carrier].reshape(3, 3)[:, 2]) > THREAD_CATCH_SPEED_RAD_S
+        found = data.history[self._pair_found]  # (pairs, samples): one gather a tick
+        touching = np.flatnonzero(found.any(axis=1))  # usually none
+        if not len(touching):
+            return {}
+        if found.max() > PAIR_CONTACTS:
+            worst = int(found.max(axis=1).argmax())
+            raise RuntimeError(f"{found.max():.0f} contacts between bodies {self._pair_sensors[worst]}, more "
+                               f"than the {PAIR_CONTACTS} their sensor reports")
+        largest = data.history[self._pair_normals[touching]].sum(axis=2).max(axis=1)
+        return {self._pair_sensors[k]: float(f) for k, f in zip(touching, largest)}
 
     def _catch(self, data: mujoco.MjData, thread: Thread, child: int) -> Event:
         """Engage a thread: the piece held on the carrier with its mating point at the thread's

@@ -11,7 +11,7 @@ import numpy as np
 
 from cell.agents import CellAgents
 from cell.arm import Arm
-from cell.assembly import Assembly, AssemblyState, add_pair_sensors, sensor_samples
+from cell.assembly import Assembly, AssemblyState, add_pair_sensors, history_index
 from cell.layout import CELL_FRAME, Layout, PiecePlacement
 from cell.motion import CONTROL_SUBSTEPS_NUMERIC, ArmIK, arm_limits
 from cell.reach import COLLISION_CLEARANCE_M, COLLISION_DETECTION_M, SIDE, arm_joint_names, subtree_bodies
@@ -106,12 +106,22 @@ class CellSim:
         self.assembly = Assembly(self.model, scene_attachments(layout))
         self.recorder: PoseRecorder | None = None
         self._home = self.model.key("home").id
-        sensor = (lambda name: self.model.sensor(name).id)
-        self._watch_sensors = {side: (sensor(f"watch_{side}_all"), sensor(f"watch_{side}_self"),
-                                      np.array([sensor(f"watch_{side}_slot_{k}") for k in range(WATCH_SLOTS)]),
-                                      [sensor(f"watch_{side}_q{k}") for k in range(7)])
-                               for side in self.arms}
-        self._watch_slots_used = {side: 0 for side in self.arms}
+        # Per arm, the history indices (sensor, sample) of its watch: one gather a tick. The contact
+        # counts' rows: anything, within itself, the other arm, then the slots that `watch` aims.
+        found = (lambda name: history_index(self.model, self.model.sensor(name).id)[:, 0])
+        self._watch_slots = {side: np.array([self.model.sensor(f"watch_{side}_slot_{k}").id
+                                             for k in range(WATCH_SLOTS)]) for side in self.arms}
+        self._watch_counts = {side: np.array([found(f"watch_{side}_{name}") for name in
+                                              ("all", "self", "arm", *(f"slot_{k}" for k in range(WATCH_SLOTS)))])
+                              for side in self.arms}
+        self._watch_rows = {side: 3 for side in self.arms}  # rows in use: no slot aimed yet
+        # The arm's contacts outside it and its slots: anything, less within itself, less the slots
+        # (the other arm is outside too: its row counts nothing).
+        self._watch_weights = np.array([1.0, -1.0, 0.0] + [-1.0] * WATCH_SLOTS)
+        self._watch_q = {side: np.array([found(f"watch_{side}_q{k}") for k in range(7)]).T for side in self.arms}
+        self._watch_q_range = {side: (np.broadcast_to(arm.joint_range[:, 0], self._watch_q[side].shape),
+                                      np.broadcast_to(arm.joint_range[:, 1], self._watch_q[side].shape))
+                               for side, arm in self.arms.items()}
         self.robot_bodies = frozenset(subtree_bodies(self.model, "yumi_body"))
         # Obstacles of a planned arm motion: everything fixed to the world (the cell, the robot's
         # body), the fixtures' moving parts (a press's lever), and the robot's arms.
@@ -414,30 +424,26 @@ class CellSim:
         allowed = sorted(set(allowed) - self.arms[side].bodies)
         if len(allowed) > WATCH_SLOTS:
             raise ValueError(f"the {side} arm may touch {len(allowed)} bodies; its watch tells {WATCH_SLOTS} apart")
-        slots = self._watch_sensors[side][2]
-        self.model.sensor_refid[slots[:len(allowed)]] = allowed
-        self._watch_slots_used[side] = len(allowed)
+        self.model.sensor_refid[self._watch_slots[side][:len(allowed)]] = allowed
+        self._watch_rows[side] = 3 + len(allowed)
 
     def touched_outside(self, side: str) -> bool:
         """Whether, in any physics step of the last control period, the arm touched a body other than
         itself and those `watch` gave it: in that step its contacts with anything outnumbered those
         within itself and with the given bodies."""
-        everything, own, slots, _ = self._watch_sensors[side]
-        allowed = sum(sensor_samples(self.model, self.data, s) for s in slots[:self._watch_slots_used[side]])
-        outside = (sensor_samples(self.model, self.data, everything) - sensor_samples(self.model, self.data, own)
-                   - allowed)
-        return bool((outside > 0).any())
+        rows = self._watch_rows[side]
+        return bool((self._watch_weights[:rows] @ self.data.history[self._watch_counts[side][:rows]] > 0).any())
 
     def touched_other_arm(self, side: str) -> bool:
         """Whether the arm touched the other in any physics step of the last control period."""
-        return bool(sensor_samples(self.model, self.data, self.model.sensor(f"watch_{side}_arm").id).any())
+        return bool(self.data.history[self._watch_counts[side][2]].any())
 
     def joint_limit_violation(self, side: str) -> float:
         """How far (rad) the arm's joints went past their limits in any physics step of the last
         control period; 0 when within."""
-        q = np.hstack([sensor_samples(self.model, self.data, s) for s in self._watch_sensors[side][3]])
-        low, high = self.arms[side].joint_range.T
-        return max(0.0, float(np.maximum(low - q, q - high).max()))
+        q = self.data.history[self._watch_q[side]]  # (samples, 7)
+        low, high = self._watch_q_range[side]
+        return max(0.0, float((low - q).max()), float((q - high).max()))
 
     def contacts_with(self, bodies: frozenset[int]) -> set[tuple[int, int]]:
         """(body in `bodies`, other body) of every contact of `bodies` with a body outside them."""
