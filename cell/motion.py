@@ -24,6 +24,9 @@ TCP_RAMP_TIME = 0.12  # s from 0 to 1 m/s
 # A jerk-limited ramp to v at acceleration limit a takes v/a + a/J: 1/11 + 11/J = 0.12 s, J ≈ 378 m/s³.
 TCP_MAX_JERK = TCP_MAX_ACCELERATION / (TCP_RAMP_TIME - 1.0 / TCP_MAX_ACCELERATION)
 
+# Pose solutions kept per ArmIK (a solve is a pure function of its seed and goal; 15 % of a
+# calibration's pose solves repeat one before it: the same goal from the same joints, issue 18).
+IK_CACHE_SIZE = 4096
 # IK (cell.reach.converge): iterations for a pose, and for each waypoint of a line (seeded close).
 IK_POSE_ITERATIONS = 300
 IK_WAYPOINT_ITERATIONS = 50
@@ -179,6 +182,9 @@ class ArmIK:
         self._inner_low = np.where(limited, model.jnt_range[:, 0] + margin, -np.inf)[model.jnt_qposadr.argsort()]
         self._inner_high = np.where(limited, model.jnt_range[:, 1] - margin, np.inf)[model.jnt_qposadr.argsort()]
         arm_joints = [name for arm in ("right", "left") for name in arm_joint_names(arm)]
+        # Solved poses by their inputs: the joints, or the MotionError of a pose IK does not reach
+        # (the costly case: every iteration is spent).
+        self._solved: dict[bytes, np.ndarray | MotionError] = {}
         self.limits = [
             mink.ConfigurationLimit(model, min_distance_from_limits=LIMIT_MARGIN_RAD),
             mink.VelocityLimit(model, {name: model.numeric(f"max_velocity/{name}").data[0] for name in arm_joints}),
@@ -210,6 +216,23 @@ class ArmIK:
     def solve_pose(self, q_seed_full: np.ndarray, arm: str, position: np.ndarray,
                    rotation: np.ndarray, site: str | None = None) -> np.ndarray:
         """The arm's seven joints that put its TCP (or `site`) at the pose, solved from q_seed_full."""
+        key = b"".join([np.asarray(q_seed_full, float)[:self.model.nq].tobytes(), arm.encode(), (site or "").encode(),
+                        np.asarray(position, float).tobytes(), np.asarray(rotation, float).tobytes()])
+        solved = self._solved.get(key)
+        if solved is None:
+            try:
+                solved = self._solve_pose(q_seed_full, arm, position, rotation, site)
+            except MotionError as error:
+                solved = error
+            if len(self._solved) >= IK_CACHE_SIZE:
+                self._solved.clear()
+            self._solved[key] = solved
+        if isinstance(solved, MotionError):
+            raise MotionError(str(solved))
+        return solved.copy()
+
+    def _solve_pose(self, q_seed_full: np.ndarray, arm: str, position: np.ndarray, rotation: np.ndarray,
+                    site: str | None) -> np.ndarray:
         self._load(q_seed_full)
         position_error, orientation_error = self._converge(arm, position, rotation, IK_POSE_ITERATIONS,
                                                            posture=True, site=site)

@@ -1,11 +1,12 @@
 """The control period (issue 18): several physics steps per control tick, and the checks that must
 see every one of them read from MuJoCo's sensor histories, not from the tick's last step."""
 
+import mink
 import mujoco
 import numpy as np
 import pytest
 
-from cell.motion import control_period
+from cell.motion import MotionError, control_period
 from cell.product import load_product
 from cell.simulation import CONTROL_SUBSTEPS, CellSim
 
@@ -108,3 +109,27 @@ def test_the_joint_limit_check_sees_every_step(cell: CellSim) -> None:
     cell.data.history[start] = arm.joint_range[0, 1] + 0.05
     assert cell.joint_limit_violation("left") == pytest.approx(0.05)
     assert np.all(cell.data.qpos[arm.qpos_adr] <= arm.joint_range[:, 1])
+
+
+def test_a_repeated_pose_solve_is_not_solved_again(cell: CellSim, monkeypatch: pytest.MonkeyPatch) -> None:
+    """ArmIK keeps its pose solutions and failures by their inputs: a repeat gives the same joints
+    (or the same failure) without a single mink iteration."""
+    cell.reset()
+    seed = cell.data.qpos.copy()
+    position, rotation = cell.arms["right"].site_pose(cell.data, cell.arms["right"].tcp_site)
+    goal = position + [0.0, 0.0, -0.02]
+    first = cell.ik.solve_pose(seed, "right", goal, rotation)
+    iterations = []
+    solve_ik = mink.solve_ik
+    monkeypatch.setattr(mink, "solve_ik", lambda *a, **k: iterations.append(1) or solve_ik(*a, **k))
+    again = cell.ik.solve_pose(seed, "right", goal, rotation)
+    assert np.array_equal(first, again) and not iterations
+    again[0] += 1.0  # the caller's copy: the kept solution stays as solved
+    assert np.array_equal(cell.ik.solve_pose(seed, "right", goal, rotation), first)
+    far = position + [2.0, 0.0, 0.0]
+    with pytest.raises(MotionError):
+        cell.ik.solve_pose(seed, "right", far, rotation)
+    spent = len(iterations)
+    with pytest.raises(MotionError, match="no IK solution"):
+        cell.ik.solve_pose(seed, "right", far, rotation)
+    assert spent > 0 and len(iterations) == spent
