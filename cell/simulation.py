@@ -27,8 +27,10 @@ MAX_CHECKED_CLEARANCE = COLLISION_DETECTION_M
 # 65 of 66 runs in kind, durations 0.5-2 % longer). Python runs once per tick; what must see every
 # physics step is read from MuJoCo's sensor histories (`_add_watch_sensors`, `add_pair_sensors`).
 CONTROL_SUBSTEPS = 2
-# Bodies an arm may touch during one sub-action that its watch sensors can tell apart (its pieces,
-# what they are attached to, the frames it works on; the shaker's most is 8).
+# Bodies an arm may touch during one sub-action that its watch sensors can tell apart: its pieces,
+# what they are attached to, the frames it works on. A shaker has 9 pieces; unassembled, a shaker
+# sub-action may touch at most 4 bodies (Press_Glass, Place_inBox, Screw_C1 by the left arm), and
+# an assembled product's attached pieces add to that. More raises (`watch`).
 WATCH_SLOTS = 12
 _FOUND = 1  # the contact sensor's `found` field (mjtConDataField bit 0): matching contacts
 
@@ -36,8 +38,10 @@ _FOUND = 1  # the contact sensor's `found` field (mjtConDataField bit 0): matchi
 def _add_watch_sensors(spec: mujoco.MjSpec, substeps: int) -> None:
     """Per arm, contact sensors that count, in every physics step of a control period (their history
     of `substeps` samples), the arm's contacts with anything (`watch_<side>_all`), within itself
-    (`_self`), with the other arm (`_arm`) and with each body it may touch (`_slot_<k>`, retargeted per sub-action by `watch`);
-    and the arm's joint positions in every step (`watch_<side>_q<k>`)."""
+    (`_self`), with the other arm (`_arm`) and with each body it may touch (`_slot_<k>`, aimed per
+    sub-action by `CellSim.watch`; a slot not aimed is not read); and the arm's joint positions in
+    every step (`watch_<side>_q<k>`). The contacts are those of each step's collision detection,
+    the ones the solver gets: a contact of a single step is counted in that step's sample."""
     for side in ("right", "left"):
         root = f"yumi_link_1_{SIDE[side]}"
 
@@ -54,7 +58,6 @@ def _add_watch_sensors(spec: mujoco.MjSpec, substeps: int) -> None:
         for k, joint in enumerate(arm_joint_names(side)):
             spec.add_sensor(name=f"watch_{side}_q{k}", type=mujoco.mjtSensor.mjSENS_JOINTPOS,
                             objtype=mujoco.mjtObj.mjOBJ_JOINT, objname=joint, nsample=substeps)
-
 
 
 def _relative_pose(data: mujoco.MjData, frame: int, body: int) -> tuple[np.ndarray, np.ndarray]:
