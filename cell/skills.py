@@ -1,7 +1,8 @@
 """Skill primitives of the YuMi arms, and the interpreter that runs a sub-action's steps.
 
-Every primitive is a generator: it writes the arm's commands for the coming physics step and
-yields, and the executor steps the physics once for all the arms (and the human) that are working.
+Every primitive is a generator: it writes the arm's commands for the coming control period (a few
+physics steps, `cell.motion.control_period`) and yields, and the executor steps the physics through
+it once for all the arms (and the human) that are working.
 So the two arms run concurrently in one simulation. A primitive that cannot do its job raises
 `SkillFailure` with one of `CAUSES`; its success is read from the simulated state, never assumed.
 
