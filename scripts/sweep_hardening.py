@@ -12,7 +12,10 @@ README's promise:
     PYTHONPATH=. python3 scripts/sweep_hardening.py              # every case, 2 at a time
     PYTHONPATH=. python3 scripts/sweep_hardening.py --only 9,10  # the cases of some causes
 
-Each case is named by the cause of the issue it belongs to (1-22; 0: cases of no listed cause). A
+A signal that comes while the interpreter itself starts (its site imports, before the console
+script's first line: 50-200 ms here) meets Python's defaults, not yumi-cell's handlers: SIGTERM ends
+the process (a shell shows exit 143, there is no line); such an outcome counts as clean and is
+reported apart. Each case is named by the cause of the issue it belongs to (1-22; 0: cases of no listed cause). A
 full disk is a small tmpfs filled to its last byte, mounted where this runs as root (those cases
 are skipped elsewhere).
 Prints a table per cause and every case that broke the promise; exit 1 when one did.
@@ -39,7 +42,8 @@ PROJECT_PARTS = ("cell", "scheduler", "twin", "assets")
 PRODUCT = "assets/products/shaker"
 # A quick physics run: the first robot sub-action in one cell, from the human-built WIP.
 QUICK = ["--cells", "1", "--sub-actions", "Place_C1", "--setup", "human"]
-PROGRESS = re.compile(r"^[\w -]+: \d+/\d+ .* done$")
+# The progress lines of the sweeps (twin.parallel.Progress) and of a playback.
+PROGRESS = re.compile(r"^[\w -]+: (\d+/\d+ .* done|product \d+ of \d+ \(simulated .*\))$")
 CASE_TIMEOUT_S = 120
 
 
@@ -103,7 +107,8 @@ OUTPUT_OPTIONS = {"calibrate": ("--out", "--rrd"), "play": ("--rrd",), "scene": 
                   "adapt": ("--rrd", "--plot"), "train": ("--rrd",), "compile": ("--out",)}
 # Arguments that make each command quick where it runs at all.
 FAST = {"calibrate": QUICK, "play": ["--products", "1"], "scene": [], "compile": [],
-        "adapt": ["--products", "2", "--tests", "1", "--memory", "2", "--algorithm", "policy-iteration"],
+        "adapt": ["--products", "2", "--fatigue-after", "1", "--tests", "1", "--memory", "2",
+                  "--algorithm", "policy-iteration"],
         "train": ["--algorithm", "model-based", "--seeds", "1", "--episodes", "5"]}
 
 
@@ -262,7 +267,7 @@ def schedule_cases(event: str) -> list[Case]:
 def bound_cases() -> list[Case]:
     """Causes 11, 12, 16, 17 and options of no listed cause: every number bounded and finite, every
     table held against the workflow, before any work."""
-    adapt = ["adapt", "--products", "2", "--tests", "1", "--memory", "2"]
+    adapt = ["adapt", "--products", "2", "--fatigue-after", "1", "--tests", "1", "--memory", "2"]
     cases = [
         Case(11, "calibrate --runs-per-cell 1e9", ["calibrate", "--runs-per-cell", "1000000000"], says="--runs-per-cell"),
         Case(11, "calibrate --jobs 1e9", ["calibrate", "--jobs", "1000000000"], says="--jobs"),
@@ -282,7 +287,7 @@ def bound_cases() -> list[Case]:
         Case(0, "play --products 7 (the shaker has 6)", ["play", "--products", "7", "--rrd", "play.rrd"],
              says="--products"),
         Case(0, "play --human-var nan", ["play", "--products", "1", "--human-var", "nan", "--rrd", "play.rrd"],
-             says="variance"),
+             says="--human-var"),
         Case(0, "plan --dispatch event --max-search-states 0", ["plan", "--dispatch", "event", "--max-search-states", "0"],
              says="--max-search-states"),
         Case(0, "train model-based --episodes 1e9", ["train", "--algorithm", "model-based", "--episodes", "1000000000"],
@@ -316,7 +321,7 @@ def two_output_cases() -> list[Case]:
         Case(14, "calibrate --out X --rrd X", ["calibrate", "--out", "x.out", "--rrd", "x.out"], says="x.out"),
         Case(14, "calibrate --out X --rrd link-to-X", ["calibrate", "--out", "x.out", "--rrd", "y.out"],
              prepare=lambda folder: (folder / "y.out").symlink_to(folder / "x.out"), says="y.out"),
-        Case(13, "adapt --plot X --rrd X", ["adapt", *FAST["adapt"][:6], "--plot", "x.png", "--rrd", "x.png"],
+        Case(13, "adapt --plot X --rrd X", ["adapt", *FAST["adapt"], "--plot", "x.png", "--rrd", "x.png"],
              says="x.png"),
         Case(13, "adapt --rrd onto a full disk keeps --plot's earlier file",
              ["adapt", *FAST["adapt"], "--plot", "figure.png", "--rrd", "{disk}/curves.rrd"],
@@ -390,9 +395,9 @@ def run_case(case: Case, python: str) -> Outcome:
         temporary = Path(scratch) / "tmp"
         temporary.mkdir()
         disk = Path(scratch) / "disk" if case.full_disk else None
-        if disk is not None:
-            _mount_full_disk(disk)
         try:
+            if disk is not None:
+                _mount_full_disk(disk)
             return _run_in(case, python, folder, temporary, disk)
         finally:
             if disk is not None:
@@ -404,13 +409,14 @@ def _mount_full_disk(disk: Path) -> None:
     """A small tmpfs at `disk`, filled to the last byte: the first real write there fails."""
     disk.mkdir()
     subprocess.run(["mount", "-t", "tmpfs", "-o", "size=256k", "tmpfs", str(disk)], check=True, capture_output=True)
-    with open(disk / "filler", "wb") as filler:
-        try:
-            while True:
-                filler.write(b"\0" * 4096)
-                filler.flush()
-        except OSError:
+    filler = os.open(disk / "filler", os.O_WRONLY | os.O_CREAT)
+    try:
+        while os.write(filler, b"\0" * 4096):  # unbuffered: the last write fails, not a close
             pass
+    except OSError:
+        pass
+    finally:
+        os.close(filler)
 
 
 def _run_in(case: Case, python: str, folder: Path, temporary: Path, disk: Path | None) -> Outcome:
@@ -464,7 +470,8 @@ def _run_in(case: Case, python: str, folder: Path, temporary: Path, disk: Path |
     problems += [f"changed {name}" for name in changed]
     if case.expect == "signal":
         problems += [f"wrote {o.name} after the signal" for o in outputs if o.exists()]
-    left = [p.name for p in temporary.rglob("*")]
+    # Ray keeps its session's logs under $TMPDIR/ray by design (ray.init's _temp_dir), for every run.
+    left = [p.name for p in temporary.iterdir() if p.name != "ray"]
     left += [p.name for p in folder.rglob("*") if re.search(r"\.(tmp|probe|parts)$", p.name)]
     if disk is not None:
         left += [p.name for p in disk.rglob("*") if p.name != "filler" and p.resolve() not in outputs]
@@ -481,7 +488,7 @@ def judge(case: Case, code: int | None, stderr: str, filled: Callable[[str], str
                             ("\x1b[", "ANSI escapes (a library's log line)"), ("*** ", "a crash dump")):
         if marker in stderr:
             problems.append(problem)
-    if code is not None and (code < 0 or code >= 128 and case.expect != "signal"):
+    if code is not None and case.expect != "signal" and (code < 0 or code >= 128):
         problems.append(f"killed (exit {code})")
     if case.expect == "refused":
         if code != 2:
@@ -494,6 +501,8 @@ def judge(case: Case, code: int | None, stderr: str, filled: Callable[[str], str
     elif case.expect == "runs":
         if code not in (0, 1):
             problems.append(f"exit {code}, not 0 or 1")
+    elif case.expect == "signal" and code == -case.signum and not lines:
+        pass  # ended by the signal's own default action, in the interpreter's start-up (the module's docstring)
     elif case.expect == "signal":
         wanted = 128 + case.signum
         if code != wanted:
@@ -515,6 +524,9 @@ def main() -> int:
     parser.add_argument("--seed", type=int, default=0, help="seed of the signals' random moments (default 0)")
     parser.add_argument("--json", metavar="FILE", help="also write every outcome as JSON here")
     args = parser.parse_args()
+    # A shell's background job ignores SIGINT, and a child inherits that: the commands must get
+    # Ctrl-C as from a terminal.
+    signal.signal(signal.SIGINT, signal.default_int_handler)
 
     event = subprocess.run([sys.executable, "-m", "scheduler.cli", "plan", "--dispatch", "event", "--json"],
                            cwd=ROOT, capture_output=True, text=True, check=True,
@@ -555,6 +567,11 @@ def report(outcomes: list[Outcome], json_path: str | None) -> int:
         print(f"{cause:>5}  {len(group):>5}  {sum(o.clean for o in group):>5}  {group[0].case.name}")
     clean = sum(o.clean for o in outcomes)
     print(f"total  {len(outcomes):>5}  {clean:>5}")
+    early = [o for o in outcomes if o.case.expect == "signal" and o.code == -o.case.signum]
+    if early:
+        print(f"{len(early)} signal case(s) ended by the signal itself in the interpreter's start-up, before "
+              f"yumi-cell's first line ran (after {', '.join(f'{o.case.signal_after} s' for o in early)}): no line, "
+              f"exit status {', '.join(sorted({str(128 + o.case.signum) for o in early}))} as a shell reports it")
     broken = [o for o in outcomes if not o.clean]
     for outcome in sorted(broken, key=lambda o: (o.case.cause, o.case.name)):
         last = (outcome.stderr.strip().splitlines() or [""])[-1][:160]
