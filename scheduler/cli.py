@@ -92,6 +92,11 @@ def main(argv: Sequence[str] | None = None) -> int:
         except (YumiCellError, OSError) as error:
             raise_if_signalled()  # a signal came first (its raise swallowed): it is what stopped the command
             code = _report(name, error)
+        except Exception:
+            # A signal raised inside a C extension's initialisation comes out as its ImportError
+            # ("initialization failed"): the signal is what stopped the command.
+            raise_if_signalled()
+            raise
         raise_if_signalled()
         return code
     except KeyboardInterrupt:
@@ -108,7 +113,14 @@ def console() -> None:
     """The console script and `python3 -m scheduler.cli`: exit with `main`'s status. A signal after
     `main` (while the interpreter shuts down) is only recorded: the command has ended or said its line."""
     record_signals()
-    sys.exit(main())
+    code = main()
+    if first_signal() is not None:
+        # The command has said its line: nothing of the interpreter's finalisation (an interrupt a
+        # library kept and raises at exit, atexit handlers) may write more or change the status.
+        sys.stdout.flush()
+        sys.stderr.flush()
+        os._exit(code)
+    sys.exit(code)
 
 
 if __name__ == "__main__":

@@ -163,3 +163,21 @@ def test_a_swallowed_sigterm_ends_the_command_with_143(monkeypatch, capsys):
     monkeypatch.setattr(commands, "compile_from_args", compile_then_sigterm)
     assert main(["compile", str(SHAKER)]) == 143
     assert capsys.readouterr().err == "yumi-cell compile: interrupted (SIGTERM)\n"
+
+
+def test_a_sigterm_that_breaks_a_modules_initialisation_ends_the_command_with_143(monkeypatch, capsys):
+    """A signal raised inside a C extension's import comes out as its ImportError (mujoco's
+    "initialization failed", seen by the sweep): still the one line and 143, not a traceback."""
+    compile_from_args = commands.compile_from_args
+
+    def import_broken_by_sigterm(args):
+        try:
+            os.kill(os.getpid(), signal.SIGTERM)
+            time.sleep(1)  # the handler raises here
+        except KeyboardInterrupt as interrupt:
+            raise ImportError("initialization failed") from interrupt
+        return compile_from_args(args)
+
+    monkeypatch.setattr(commands, "compile_from_args", import_broken_by_sigterm)
+    assert main(["compile", str(SHAKER)]) == 143
+    assert capsys.readouterr().err == "yumi-cell compile: interrupted (SIGTERM)\n"
