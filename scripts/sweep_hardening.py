@@ -64,6 +64,7 @@ class Case:
     signal_after: float | None = None
     signum: int = signal.SIGTERM
     full_disk: bool = False
+    file_size_kb: int | None = None  # a `ulimit -f` on the command: writes past it fail (EFBIG)
     env: dict[str, str] = field(default_factory=dict)
 
 
@@ -336,6 +337,8 @@ def two_output_cases() -> list[Case]:
              full_disk=True, says="{disk}/play.rrd"),
         Case(15, "calibrate with a full TMPDIR", ["calibrate", *QUICK, "--rrd", "runs.rrd", "--out", "t.toml"],
              expect="runs", env={"TMPDIR": "{disk}"}, full_disk=True, outputs=("runs.rrd", "t.toml")),
+        Case(15, "calibrate --rrd past a file-size limit (ulimit -f)", ["calibrate", *QUICK, "--rrd", "runs.rrd"],
+             file_size_kb=512, says="runs.rrd: cannot be written"),
         Case(19, "adapt --plot without matplotlib", ["adapt", "--plot", "figure.png"],
              prepare=write("blocked/matplotlib/__init__.py", "raise ImportError('matplotlib is blocked')\n"),
              env={"PYTHONPATH": "{folder}/blocked:{folder}"}, says="plots"),
@@ -435,7 +438,10 @@ def _run_in(case: Case, python: str, folder: Path, temporary: Path, disk: Path |
     env = {**os.environ, "PYTHONPATH": str(folder), "TMPDIR": str(temporary), "NO_COLOR": "1",
            **{key: filled(value) for key, value in case.env.items()}}
     started = time.monotonic()
-    process = subprocess.Popen([python, "-m", "scheduler.cli", *argv], cwd=folder, env=env,
+    command = [python, "-m", "scheduler.cli", *argv]
+    if case.file_size_kb is not None:
+        command = ["bash", "-c", f'ulimit -f {case.file_size_kb}; exec "$0" "$@"', *command]
+    process = subprocess.Popen(command, cwd=folder, env=env,
                                stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
                                start_new_session=True)
     problems: list[str] = []
