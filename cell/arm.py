@@ -81,7 +81,3 @@ class Arm:
         mujoco.mj_jacSite(self.model, data, jacp, jacr, site)
         return np.vstack([jacp[:, self.dof_adr], jacr[:, self.dof_adr]])
 
-    def joint_limit_violation(self, data: mujoco.MjData) -> float:
-        """How far (rad) the arm's joints are past their limits; 0 when within."""
-        q = data.qpos[self.qpos_adr]
-        return max(0.0, float(np.maximum(self.joint_range[:, 0] - q, q - self.joint_range[:, 1]).max()))

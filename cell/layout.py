@@ -326,6 +326,7 @@ class Layout:
     table: Table
     robot_base: np.ndarray
     robot_name: str
+    control_substeps: int
     human_area_center: np.ndarray
     human_area_size: np.ndarray
     human_reach_over_edge: float
@@ -440,6 +441,9 @@ MASS = Bound(1e-6, PAYLOAD_KG, "kg")
 RING_SEGMENTS = Bound(3, 256, "segments")
 # Places along one side of a warehouse or the box: one product per place, so a run's count.
 GRID_PLACES = Bound(1, 100, "places")
+# A control period from one physics step (2 ms) to 50 (100 ms, 10 Hz: slower than any robot
+# controller streams references).
+CONTROL_SUBSTEPS = Bound(1, 50, "physics steps")
 ANGLE = Bound(-360.0, 360.0, "degrees")
 # A snap fit or a strap of a hand-held product takes tens of newtons; a kilonewton is beyond what
 # an arm or a person presses in this cell.
@@ -860,6 +864,7 @@ def load_layout(product_file: str | Path, cell_file: str | Path = CELL_FILE) -> 
         table=Table(table.number("top_height", CELL_HEIGHT), table.vector("center", 2, CELL_POSITION),
                     table.vector("size", 3, CELL_LENGTH), table.number("leg_radius", PART_SIZE)),
         robot_base=robot.vector("base", 2, CELL_POSITION), robot_name=robot_name,
+        control_substeps=cell.section("control").integer("substeps", CONTROL_SUBSTEPS),
         human_area_center=human.vector("center", 2, CELL_POSITION),
         human_area_size=human.vector("size", 2, CELL_LENGTH),
         human_reach_over_edge=human.number("reach_over_edge", CELL_LENGTH),

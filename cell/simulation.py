@@ -22,11 +22,6 @@ from cell.scene import build_scene_spec, compile_scene_spec, scene_attachments, 
 # the clearance and detection distance the reach check of issue 4 holds its IK solutions to.
 PLANNING_CLEARANCE = COLLISION_CLEARANCE_M
 MAX_CHECKED_CLEARANCE = COLLISION_DETECTION_M
-# The control period: physics steps per control tick. 2 × 2 ms = 4 ms, 250 Hz, the rate at which ABB's
-# Externally Guided Motion streams references (issue 18; there a what-if of control at 250 Hz kept
-# 65 of 66 runs in kind, durations 0.5-2 % longer). Python runs once per tick; what must see every
-# physics step is read from MuJoCo's sensor histories (`_add_watch_sensors`, `add_pair_sensors`).
-CONTROL_SUBSTEPS = 2
 # Bodies an arm may touch during one sub-action that its watch sensors can tell apart: its pieces,
 # what they are attached to, the frames it works on. A shaker has 9 pieces; unassembled, a shaker
 # sub-action may touch at most 4 bodies (Press_Glass, Place_inBox, Screw_C1 by the left arm), and
@@ -93,7 +88,9 @@ class CellSim:
     """One simulation of the cell with one product (`layout`) and the sub-agents of its workflow
     (`agents`): reset to `home` with every piece in its warehouse cell."""
 
-    def __init__(self, layout: Layout, agents: CellAgents, control_substeps: int = CONTROL_SUBSTEPS) -> None:
+    def __init__(self, layout: Layout, agents: CellAgents, control_substeps: int | None = None) -> None:
+        # The cell file's control period (assets/cell/cell.toml [control]) unless a test asks for another.
+        control_substeps = control_substeps or layout.control_substeps
         self.layout, self.agents = layout, agents
         self.spec = build_scene_spec(layout, human_hands=agents.hands)
         # The control period travels with the model: the controllers and the human read it there.

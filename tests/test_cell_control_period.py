@@ -8,7 +8,7 @@ import pytest
 
 from cell.motion import MotionError, control_period
 from cell.product import load_product
-from cell.simulation import CONTROL_SUBSTEPS, CellSim
+from cell.simulation import CellSim
 
 
 @pytest.fixture(scope="module")
@@ -47,10 +47,12 @@ def _graze_finger(cell: CellSim, side: str) -> int:
     return piece
 
 
-def test_the_period_is_the_model_s(cell: CellSim) -> None:
+def test_the_period_is_the_cell_file_s(cell: CellSim) -> None:
+    """assets/cell/cell.toml's [control] substeps: one step of the cell is that many of MuJoCo's."""
     before = cell.data.time
     cell.step()
-    assert cell.data.time - before == pytest.approx(CONTROL_SUBSTEPS * cell.model.opt.timestep)
+    assert cell.layout.control_substeps == 2
+    assert cell.data.time - before == pytest.approx(2 * cell.model.opt.timestep)
     assert control_period(cell.model) == pytest.approx(cell.control_dt)
 
 
@@ -133,3 +135,14 @@ def test_a_repeated_pose_solve_is_not_solved_again(cell: CellSim, monkeypatch: p
     with pytest.raises(MotionError, match="no IK solution"):
         cell.ik.solve_pose(seed, "right", far, rotation)
     assert spent > 0 and len(iterations) == spent
+
+
+@pytest.mark.parametrize("substeps", ["0", "51", "1.5", "nan"])
+def test_a_control_period_out_of_its_bound_is_refused(tmp_path, substeps: str) -> None:
+    from cell.layout import LayoutError, load_layout
+    from twin.products import CELL_FILE, product_files
+
+    cell_file = tmp_path / "cell.toml"
+    cell_file.write_text(CELL_FILE.read_text().replace("substeps = 2", f"substeps = {substeps}"))
+    with pytest.raises(LayoutError, match=r"control.substeps: expected a whole number of physics steps, 1 or more and at most 50"):
+        load_layout(product_files(None).layout, cell_file)
