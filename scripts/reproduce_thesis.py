@@ -17,7 +17,7 @@ sys.path.insert(0, str(ROOT))
 
 import numpy as np  # noqa: E402
 
-from scheduler.adapt_command import DEFAULT_FATIGUE, DEFAULT_MEMORIES, plot_figure  # noqa: E402
+from scheduler.adapt_command import DEFAULT_FATIGUE, DEFAULT_MEMORIES, figure_png  # noqa: E402
 from scheduler.adaptation import adapt, summarise  # noqa: E402
 from scheduler.experiments import (DEFAULT_EPISODES, SeedResult, TrainingConfig,  # noqa: E402
                                    median_episodes, train_seeds)
@@ -26,7 +26,7 @@ from scheduler.policy_iteration import reference_optimum  # noqa: E402
 from scheduler.scenarios import THESIS_SCENARIOS, build_scenario  # noqa: E402
 from scheduler.schedule import format_event_schedule, format_schedule  # noqa: E402
 from scheduler.strategies import ALPHA_TRENDS, EPSILON_TRENDS, EXPONENTIAL_RATE  # noqa: E402
-from twin.atomic import validate_output, write_text_atomic  # noqa: E402
+from twin.atomic import atomic_outputs, validate_output, write_text_atomic  # noqa: E402
 from twin.durations import read_durations, reward_model, truncated_normal  # noqa: E402
 from twin.events import EventTwin  # noqa: E402
 from twin.mdp import compile_workflow  # noqa: E402
@@ -288,7 +288,8 @@ def dynamic_assignment_lines(study: Study) -> list[str]:
                             DYNAMIC["products"], DYNAMIC["fatigue_after"], DEFAULT_FATIGUE, DYNAMIC["tests"],
                             None, 0, study.jobs)
     summaries = summarise(runs, reference, DYNAMIC["tolerance"])
-    plot_figure(FIGURE, reference, summaries, DYNAMIC["tolerance"], DYNAMIC["fatigue_after"], [SHAKER, DURATIONS])
+    with atomic_outputs([FIGURE], [SHAKER, DURATIONS]) as (figure,):
+        figure.write_bytes(figure_png(reference, summaries, DYNAMIC["tolerance"], DYNAMIC["fatigue_after"]))
     names = [f"{s.technique} L={s.memory}" for s in summaries]
     lines = ["| product | reference [s] | " + " | ".join(names) + " |",
              "|---|---|" + "---|" * len(names)]
