@@ -33,7 +33,8 @@ def bench(product: Product, cells: list[int], runs_per_cell: int, jobs: int) -> 
     return run_calibration(product.layout, product.agents, product.skills, tasks, jobs)
 
 
-def _timed(function: Callable, spent: dict[str, float], key: str) -> Callable:
+def timed_calls(function: Callable, spent: dict[str, float], key: str) -> Callable:
+    """`function`, with the wall time of every call added to `spent[key]` (both benchmarks' split)."""
     def timed(*args: object, **kwargs: object) -> object:
         started = time.perf_counter()
         try:
@@ -50,8 +51,8 @@ def breakdown(product: Product, cells: list[int], runs_per_cell: int) -> None:
     machine's CPUs leaves to each process."""
     spent = {"physics": 0.0, "ik": 0.0}
     # Wrapped where the cell calls them: `mujoco.mj_step` and `mink.solve_ik` are looked up per call.
-    mujoco.mj_step = _timed(mujoco.mj_step, spent, "physics")
-    mink.solve_ik = _timed(mink.solve_ik, spent, "ik")
+    mujoco.mj_step = timed_calls(mujoco.mj_step, spent, "physics")
+    mink.solve_ik = timed_calls(mink.solve_ik, spent, "ik")
     results, wall_time = bench(product, cells, runs_per_cell, 1)
     sim_time = sum(r.sim_time for r in results)
     rest = wall_time - spent["physics"] - spent["ik"]

@@ -18,13 +18,12 @@ import contextlib
 import io
 import json
 import tempfile
-import time
-from collections.abc import Callable
 from pathlib import Path
 
 import mink
 import mujoco
 
+from bench_calibration import timed_calls  # scripts/, this script's folder
 from scheduler.cli import main as yumi_cell
 
 ASSETS = Path(__file__).resolve().parents[1] / "assets"
@@ -33,16 +32,6 @@ TARGET_STEP_RATIO = 1.5
 # Wall time inside MuJoCo's steps and mink's IK, wrapped where the cell calls them (both are looked
 # up per call), for the split of each playback's wall time.
 SPENT = {"physics": 0.0, "ik": 0.0}
-
-
-def _timed(function: Callable, key: str) -> Callable:
-    def timed(*args: object, **kwargs: object) -> object:
-        started = time.perf_counter()
-        try:
-            return function(*args, **kwargs)
-        finally:
-            SPENT[key] += time.perf_counter() - started
-    return timed
 
 
 def play(dispatch: str, products: int) -> tuple[int, dict, float]:
@@ -84,8 +73,8 @@ def main() -> None:
     parser.add_argument("--products", type=int, default=6)
     parser.add_argument("--dispatch", choices=("steps", "event", "both"), default="both")
     args = parser.parse_args()
-    mujoco.mj_step = _timed(mujoco.mj_step, "physics")
-    mink.solve_ik = _timed(mink.solve_ik, "ik")
+    mujoco.mj_step = timed_calls(mujoco.mj_step, SPENT, "physics")
+    mink.solve_ik = timed_calls(mink.solve_ik, SPENT, "ik")
     dispatches = ("steps", "event") if args.dispatch == "both" else (args.dispatch,)
     results = {}
     for dispatch in dispatches:
