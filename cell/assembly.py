@@ -204,9 +204,9 @@ class Assembly:
             self._watched[a, b] = self._watched[b, a] = True
         # Where the model has them (a CellSim's: several physics steps per update), the pair sensors'
         # histories; else the contacts of the one step before each update.
-        sensors = [mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SENSOR, _pair_sensor(*names))
-                   for names in _pairs(attachments)]
-        present = [(s, tuple(sorted((body(a), body(b))))) for s, (a, b) in zip(sensors, _pairs(attachments)) if s >= 0]
+        sensed = [(mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SENSOR, _pair_sensor(a, b)), a, b)
+                  for a, b in _pairs(attachments)]
+        present = [(s, tuple(sorted((body(a), body(b))))) for s, a, b in sensed if s >= 0]
         self._pair_sensors = [pair for _, pair in present]
         # Per pair sensor, per sample, PAIR_CONTACTS slots of (found, normal force, two tangential):
         # the history indices of each sample's `found` (every slot repeats it) and of the normals.

@@ -13,7 +13,7 @@ from twin.commands import add_seed_argument, warn_ignored_pages
 from twin.mdp import DEFAULT_MAX_STATES
 from twin.errors import YumiCellError
 from twin.json_output import json_text
-from twin.parallel import add_ray_argument
+from twin.parallel import MAX_JOBS, add_ray_argument
 from twin.products import add_product_argument
 
 from cell.agents import BUILDERS
@@ -150,13 +150,11 @@ def run_scene(args: argparse.Namespace) -> int:
     return 0
 
 
-# Bounds of calibrate's counts, checked before any work. A run is seconds of wall time: 1000 runs of
-# each sub-action in each cell is days of computing, far past what a mean and variance need; a
-# warehouse of more than 10 000 cells is no cell's; one worker per process holds a whole cell
-# simulation, and more workers than a cluster's CPUs only compete.
+# Bounds of calibrate's counts, checked before any work (its --jobs: the executor's MAX_JOBS). A
+# run is seconds of wall time: 1000 runs of each sub-action in each cell is days of computing, far
+# past what a mean and variance need; a warehouse of more than 10 000 cells is no cell's.
 MAX_RUNS_PER_CELL = 1000
 MAX_CELL_NUMBER = 10_000
-MAX_JOBS = 1024
 
 
 def _bounded_int(text: str, high: int) -> int:

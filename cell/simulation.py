@@ -23,9 +23,9 @@ from cell.scene import build_scene_spec, compile_scene_spec, scene_attachments, 
 PLANNING_CLEARANCE = COLLISION_CLEARANCE_M
 MAX_CHECKED_CLEARANCE = COLLISION_DETECTION_M
 # Bodies an arm may touch during one sub-action that its watch sensors can tell apart: its pieces,
-# what they are attached to, the frames it works on. A shaker has 9 pieces; unassembled, a shaker
-# sub-action may touch at most 4 bodies (Press_Glass, Place_inBox, Screw_C1 by the left arm), and
-# an assembled product's attached pieces add to that. More raises (`watch`).
+# what they are attached to, the frames it works on. In the bundled products a sub-action of an
+# unassembled product touches at most 4 (measured on the shaker), an assembled product's attached
+# pieces add to that. More raises (`watch`).
 WATCH_SLOTS = 12
 _FOUND = 1  # the contact sensor's `found` field (mjtConDataField bit 0): matching contacts
 

@@ -12,7 +12,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from cell.agents import CellAgents
-from cell.layout import BOX_SLOT, CELL_FRAME, MIN_LENGTH, Bound, Layout, nearest
+from cell.layout import ANGLE, BOX_SLOT, CELL_FRAME, MIN_LENGTH, Bound, Layout, nearest
 from twin.errors import InputFileError
 from twin.inputs import read_toml
 from twin.mdp import WAIT, AssemblyMDP
@@ -44,7 +44,6 @@ REACH_M = 0.559
 
 
 LENGTH = Bound(-REACH_M, REACH_M, "m")
-ANGLE = Bound(-360.0, 360.0, "deg")
 # A press past 100 N is no press fit's of a collaborative arm's cell (the bundled products' are
 # 5-25 N; ABB publishes no joint torque limits to take a bound from).
 STEP_BOUNDS = {
@@ -62,9 +61,9 @@ FLAG_KEYS = {("vacuum_pick", "lift"), ("place", "flipped"), ("present", "flipped
 # small cap is 17 mm in radius) or tipped half over, a check that cannot fail. One result may be
 # looser, for a piece that lies loose in a container (the shaker's manual in its glass: 35 mm, 50
 # degrees), but not past a piece off its fixture altogether or upside down.
-TOLERANCE_BOUNDS = {"position_mm": Bound(0.01, 20.0, "mm"), "tilt_deg": Bound(0.01, 30.0, "deg")}
+TOLERANCE_BOUNDS = {"position_mm": Bound(0.01, 20.0, "mm"), "tilt_deg": Bound(0.01, 30.0, "degrees")}
 RESULT_BOUNDS = {"height": LENGTH, "yaw": ANGLE, "position_mm": Bound(0.01, 100.0, "mm"),
-                 "tilt_deg": Bound(0.01, 90.0, "deg")}
+                 "tilt_deg": Bound(0.01, 90.0, "degrees")}
 # How `press` touches what it presses: with the closed fingertips or the suction cup's face.
 PRESS_TOOLS = ("fingers", "vacuum")
 # The keys of each primitive that name a piece, a frame (a site of the scene) or a pair of pieces.

@@ -16,9 +16,9 @@ from scheduler.q_learning import QLearner
 from twin.durations import MAX_MEAN_S, RewardModel
 from twin.env import AssemblyEnv
 from twin.errors import YumiCellError
-from twin.mdp import AssemblyMDP
-from twin.parallel import parallel_map
 from twin.inputs import size_text
+from twin.mdp import AssemblyMDP
+from twin.parallel import MAX_JOBS, parallel_map
 
 ALGORITHMS = ("q-learning", "delayed-q", "model-based")
 # Long enough for the thesis' settings to converge in every seed on the full shaker MDP: Q-learning
@@ -31,9 +31,6 @@ MAX_SEEDS = 1_000
 # Q-learning's α and ε schedules; every seed's trace stays in memory until the run ends.
 BYTES_PER_EPISODE = 6 * 8
 MAX_RECORD_BYTES = 4 * 2**30  # well within the memory of a workstation
-# The sweeps never start more processes than there are CPUs (twin.parallel), so this only keeps the
-# option a number a machine or a Ray cluster could mean.
-MAX_JOBS = 1024
 # Delayed Q updates a pair after m visits: past MAX_EPISODES it never would in any run `train` allows.
 MAX_DELAYED_M = MAX_EPISODES
 # ε1 is a margin on Q-values, which are sums of durations: one larger than the longest a

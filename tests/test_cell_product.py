@@ -74,7 +74,7 @@ PLACE_C1_PICK = '{ do = "finger_pick", piece = "small_cap", from = "cell.small_c
      ["[Place_C1.YuMiR] step 1 finger_pick", "cell.large_caps holds large_cap pieces, not the small_cap"]),
     # A check tolerance that would fail every run, and one so wide that no run could fail it.
     ("position_mm = 4.0", "position_mm = -1", ["[checks]", "'position_mm' must be a finite number, at least 0.01 and at most 20 mm, got -1"]),
-    ("tilt_deg = 6.0", "tilt_deg = 180", ["[checks]", "'tilt_deg' must be a finite number, at least 0.01 and at most 30 deg, got 180"]),
+    ("tilt_deg = 6.0", "tilt_deg = 180", ["[checks]", "'tilt_deg' must be a finite number, at least 0.01 and at most 30 degrees, got 180"]),
     ('position_mm = 35, tilt_deg = 50 }]', 'position_mm = 350, tilt_deg = 50 }]',
      ["[Place_Manual] result[0]", "'position_mm' must be a finite number, at least 0.01 and at most 100 mm"]),
     # Numbers past what the arm can do: a force no collaborative press gives, a length past the
@@ -83,7 +83,7 @@ PLACE_C1_PICK = '{ do = "finger_pick", piece = "small_cap", from = "cell.small_c
     ("grasp_height = 0.095,", "grasp_height = 1e300,", ["[Press_Glass.YuMiL] step 5 finger_pick",
                                                         "'grasp_height' must be a finite number, at least 0 and at most 0.559 m"]),
     ("fraction = 0.5 }", "fraction = 1e-400 }", ["[Press_Glass.YuMiL] step 4 acc_set", "'fraction' must be a finite number, at least 0.01 and at most 1"]),
-    ("yaw = -135 }", "yaw = 1e9 }", ["'yaw' must be a finite number, at least -360 and at most 360 deg, got 1000000000.0"]),
+    ("yaw = -135 }", "yaw = 1e9 }", ["'yaw' must be a finite number, at least -360 and at most 360 degrees, got 1000000000.0"]),
     ("retreat = [0, 0.18, 0.08]", "retreat = [0, 0.18]", ["[Screw_C1.YuMiL] step 5 release", "'retreat' must be 3 numbers"]),
     ("retreat = [0, 0.18, 0.08]", "retreat = [0, 0.18, nan]", ["[Screw_C1.YuMiL] step 5 release", "'retreat' must be a finite number"]),
 ])

@@ -19,6 +19,10 @@ from typing import Any, TypeVar
 
 from twin.errors import YumiCellError
 
+# The most workers a sweep's --jobs may ask for. No more processes start than there are CPUs (or a
+# Ray cluster's actors), so this only keeps the option a number a machine or a cluster could mean.
+MAX_JOBS = 1024
+
 Item = TypeVar("Item")
 Result = TypeVar("Result")
 
