@@ -225,7 +225,25 @@ class Assembly:
                               for child, weld in thread.welds.items()]
         self._thread_children = np.array([child for _, child, _ in self._thread_welds], dtype=int)
         self._thread_carriers = np.array([thread.carrier for thread, _, _ in self._thread_welds], dtype=int)
+        self._thread_bodies = np.concatenate([self._thread_children, self._thread_carriers])  # one gather
         self._thread_eqs = np.array([weld for _, _, weld in self._thread_welds], dtype=int)
+        # Per watched pair, the least force any of its attachments needs: less has nothing to switch on.
+        least: dict[tuple[int, int], float] = {}
+        for fit in self._fits:
+            pair = (min(fit.child, fit.parent), max(fit.child, fit.parent))
+            least[pair] = min(least.get(pair, np.inf), fit.force)
+        for tether in self._tether_specs:
+            pair = (min(tether.source, tether.target), max(tether.source, tether.target))
+            least[pair] = min(least.get(pair, np.inf), tether.force)
+        self._least_force = least
+        self._tethers_by_pair: dict[tuple[int, int], list[_Tether]] = {}
+        for tether in self._tether_specs:
+            self._tethers_by_pair.setdefault((min(tether.source, tether.target), max(tether.source, tether.target)),
+                                             []).append(tether)
+        # The sensed pairs that still have an attachment to switch on, with their history indices:
+        # found anew after each event and restore (a pair whose attachments are all on is not read,
+        # though its pieces, assembled, touch at every tick).
+        self._live_pairs: tuple[np.ndarray, np.ndarray, list[tuple[int, int]]] | None = None
 
     def reset(self) -> None:
         """Forget every attachment (for a simulation reset to its keyframe)."""
@@ -240,6 +258,7 @@ class Assembly:
         self.model.eq_data[:], self.model.eq_obj2id[:] = state.eq_data, state.eq_obj2id
         self.model.tendon_range[:] = state.tendon_range
         self.events, self._links, self._tethers = list(state.events), list(state.links), list(state.tethers)
+        self._live_pairs = None
 
     # -- queries ------------------------------------------------------------------------------
     def is_attached(self, child: int, parent: int) -> bool:
@@ -300,37 +319,47 @@ class Assembly:
 
     def update(self, data: mujoco.MjData) -> list[Event]:
         """Switch on whatever the current state warrants; returns the new events."""
-        forces = self._contact_forces(data)
+        # Only the pairs pressed harder than the least force of any of their attachments: a pair that
+        # stays in contact once assembled, its pieces resting on each other, is not looked at each tick.
+        forces = {pair: force for pair, force in self._contact_forces(data).items() if force > self._least_force[pair]}
         new = []
-        for pair in forces:  # usually none: no watched pair is in contact
+        for pair in forces:  # usually none
             for fit in self._fits_by_pair.get(pair, ()):
                 if (not data.eq_active[fit.eq] and forces[pair] > fit.force
                         and _aligned(data.xpos[fit.child], data.xmat[fit.child].reshape(3, 3),
                                      data.site_xpos[fit.site], data.site_xmat[fit.site].reshape(3, 3),
                                      np.zeros(3), 1.0, fit.coaxial, fit.tilt, None)):
                     new.append(self._weld(data, fit.eq, fit.child, fit.parent, "snap"))
-        # The threads' tests, cheapest first and all at once: not engaged, near, turning in.
-        offsets = data.xpos[self._thread_children] - data.xpos[self._thread_carriers]
-        near = np.flatnonzero((data.eq_active[self._thread_eqs] == 0)
-                              & (np.einsum("ij,ij->i", offsets, offsets) < THREAD_NEAR_M ** 2))
-        if len(near):
-            # cvel's first three are the body's angular velocity in the world frame (what
-            # mj_objectVelocity gives there, without its call); the carrier's z is its thread's axis.
-            relative = data.cvel[self._thread_children[near], :3] - data.cvel[self._thread_carriers[near], :3]
-            axes = data.xmat[self._thread_carriers[near]][:, 2::3]
-            near = near[np.einsum("ij,ij->i", relative, axes) > THREAD_CATCH_SPEED_RAD_S]
-        for index in near:
-            thread, child, weld = self._thread_welds[index]
-            if _aligned(data.xpos[child], data.xmat[child].reshape(3, 3), data.xpos[thread.carrier],
-                        data.xmat[thread.carrier].reshape(3, 3), thread.mating_point, thread.axis_sign,
-                        COAXIAL_TOLERANCE_M, TILT_TOLERANCE_RAD, THREAD_START_TOLERANCE_M):
-                new.append(self._catch(data, thread, child))
+        # The threads' tests, cheapest first and all at once: near, not engaged, turning in.
+        if len(self._thread_welds):
+            bodies = data.xpos[self._thread_bodies]
+            offsets = bodies[:len(self._thread_welds)] - bodies[len(self._thread_welds):]
+            near = np.einsum("ij,ij->i", offsets, offsets) < THREAD_NEAR_M ** 2
+            if near.any():  # usually not: pieces are far from the threads they go on
+                new.extend(self._catch_turning(data, np.flatnonzero(near & (data.eq_active[self._thread_eqs] == 0))))
         for tether in self._tether_specs if forces else ():
             pair = (min(tether.source, tether.target), max(tether.source, tether.target))
             if (tether.source, tether.target) not in self._tethers and forces.get(pair, 0.0) > tether.force:
                 new.append(self._tether(data, tether))
         self.events.extend(new)
         return new
+
+    def _catch_turning(self, data: mujoco.MjData, near: np.ndarray) -> list[Event]:
+        """Engage the threads of `near` (indices of thread welds) whose piece turns in, aligned."""
+        if not len(near):
+            return []
+        # cvel's first three are the body's angular velocity in the world frame (what
+        # mj_objectVelocity gives there, without its call); the carrier's z is its thread's axis.
+        relative = data.cvel[self._thread_children[near], :3] - data.cvel[self._thread_carriers[near], :3]
+        axes = data.xmat[self._thread_carriers[near]][:, 2::3]
+        caught = []
+        for index in near[np.einsum("ij,ij->i", relative, axes) > THREAD_CATCH_SPEED_RAD_S]:
+            thread, child, weld = self._thread_welds[index]
+            if _aligned(data.xpos[child], data.xmat[child].reshape(3, 3), data.xpos[thread.carrier],
+                        data.xmat[thread.carrier].reshape(3, 3), thread.mating_point, thread.axis_sign,
+                        COAXIAL_TOLERANCE_M, TILT_TOLERANCE_RAD, THREAD_START_TOLERANCE_M):
+                caught.append(self._catch(data, thread, child))
+        return caught
 
     def _contact_forces(self, data: mujoco.MjData) -> dict[tuple[int, int], float]:
         """Total normal contact force per watched pair of bodies in contact (lower id first): the
@@ -350,17 +379,26 @@ class Assembly:
             forces[pair] = forces.get(pair, 0.0) + wrench[0]
         return forces
 
+    def _pending(self, data: mujoco.MjData, pair: tuple[int, int]) -> bool:
+        """Whether an attachment of the pair is still off."""
+        return (any(not data.eq_active[fit.eq] for fit in self._fits_by_pair.get(pair, ()))
+                or any((t.source, t.target) not in self._tethers for t in self._tethers_by_pair.get(pair, ())))
+
     def _sensed_forces(self, data: mujoco.MjData) -> dict[tuple[int, int], float]:
-        found = data.history[self._pair_found]  # (pairs, samples): one gather a tick
-        touching = np.flatnonzero(found.any(axis=1))  # usually none
-        if not len(touching):
+        if self._live_pairs is None:
+            live = [k for k, pair in enumerate(self._pair_sensors) if self._pending(data, pair)]
+            self._live_pairs = (self._pair_found[live], self._pair_normals[live], [self._pair_sensors[k] for k in live])
+        found_index, normals_index, pairs = self._live_pairs
+        found = data.history[found_index]  # (pairs, samples): one gather a tick
+        if not found.any():  # most ticks: no watched pair touches
             return {}
+        touching = np.flatnonzero(found.any(axis=1))
         if found.max() > PAIR_CONTACTS:
             worst = int(found.max(axis=1).argmax())
-            raise RuntimeError(f"{found.max():.0f} contacts between bodies {self._pair_sensors[worst]}, more "
+            raise RuntimeError(f"{found.max():.0f} contacts between bodies {pairs[worst]}, more "
                                f"than the {PAIR_CONTACTS} their sensor reports")
-        largest = data.history[self._pair_normals[touching]].sum(axis=2).max(axis=1)
-        return {self._pair_sensors[k]: float(f) for k, f in zip(touching, largest)}
+        largest = data.history[normals_index[touching]].sum(axis=2).max(axis=1)
+        return {pairs[k]: float(f) for k, f in zip(touching, largest)}
 
     def _catch(self, data: mujoco.MjData, thread: Thread, child: int) -> Event:
         """Engage a thread: the piece held on the carrier with its mating point at the thread's
@@ -375,6 +413,7 @@ class Assembly:
     def _weld(self, data: mujoco.MjData, eq: int, child: int, parent: int, kind: str) -> Event:
         """Switch weld `eq` on, holding child and parent in the pose they have now."""
         weld_now(self.model, data, eq)
+        self._live_pairs = None
         # A thread's weld holds the piece to the carrier, a child body of the threaded piece.
         self._links.append((child, int(self.model.body_parentid[parent]) if kind == "screw" else parent))
         return Event(float(data.time), kind, self.model.equality(eq).name)
@@ -384,4 +423,5 @@ class Assembly:
         # from where it was pressed (the small cap onto the spout, for the shaker's Screw_C1).
         self.model.tendon_range[tether.tendon, 1] = float(data.ten_length[tether.tendon]) + tether.slack
         self._tethers.append((tether.source, tether.target))
+        self._live_pairs = None
         return Event(float(data.time), "tether", self.model.tendon(tether.tendon).name)

@@ -304,6 +304,8 @@ def _watch(cell: CellSim, active: dict, watched: dict, timeout: float) -> bool:
     # One reduction per step; which joint it was only once it happened (NaN counts as too fast).
     speeds = np.abs(data.qvel)
     fast = [] if speeds.max() < MAX_SPEED else np.flatnonzero(~(speeds < MAX_SPEED))
+    # Both arms' contacts and joints in one test; each watched arm's own only when it shows something.
+    alarm = bool(watched) and cell.watch_alarm()
     for agent, (execution, _, _) in list(active.items()):
         if len(fast):
             joint = cell.model.joint(int(cell.model.dof_jntid[fast[0]])).name
@@ -311,7 +313,7 @@ def _watch(cell: CellSim, active: dict, watched: dict, timeout: float) -> bool:
                                           f"{abs(data.qvel[fast[0]]):.0f} per s)", data.time)
         elif data.time > execution.start + timeout:
             execution.fail("timeout", f"still running after {timeout:.0f} s", data.time)
-        elif agent in watched:
+        elif alarm and agent in watched:
             bodies, allowed = watched[agent]
             side = cell.agents.side(agent)
             arm = cell.arms[side]

@@ -8,7 +8,9 @@ would exceed its own. Tracking writes set points for the current simulated time 
 the caller steps, so that several skills can share one physics step.
 """
 
+import bisect
 from dataclasses import dataclass
+from functools import cached_property
 
 import mink
 import mujoco
@@ -128,11 +130,21 @@ class JointPath:
         """dq/ds of each segment, (n - 1, 7)."""
         return np.diff(self.q, axis=0) / np.diff(self.s)[:, None]
 
+    @cached_property
+    def _breaks(self) -> list[float]:
+        return self.s.tolist()
+
+    @cached_property
+    def _segment_slopes(self) -> np.ndarray:
+        return self.slopes
+
     def at(self, s: float) -> tuple[np.ndarray, np.ndarray]:
         """q(s) and dq/ds there."""
-        k = int(np.clip(np.searchsorted(self.s, s, side="right") - 1, 0, len(self.s) - 2))
-        slope = (self.q[k + 1] - self.q[k]) / (self.s[k + 1] - self.s[k])
-        return self.q[k] + (s - self.s[k]) * slope, slope
+        # Python's bisect and clamps: numpy's scalar calls cost microseconds each, and this runs every tick.
+        breaks = self._breaks
+        k = min(max(bisect.bisect_right(breaks, s) - 1, 0), len(breaks) - 2)
+        slope = self._segment_slopes[k]
+        return self.q[k] + (s - breaks[k]) * slope, slope
 
 
 class JointTrajectory:
@@ -152,7 +164,7 @@ class JointTrajectory:
 
     def sample(self, t: float) -> tuple[np.ndarray, np.ndarray]:
         """Joint positions and velocities at time t from the start (held at the ends outside)."""
-        position, velocity, _ = self._profile.at_time(float(np.clip(t, 0.0, self.duration)))
+        position, velocity, _ = self._profile.at_time(min(max(float(t), 0.0), self._profile.duration))
         if self._path is None:
             return np.array(position), np.array(velocity)
         q, dq_ds = self._path.at(position[0])
@@ -185,6 +197,8 @@ class ArmIK:
         # Solved poses by their inputs: the joints, or the MotionError of a pose IK does not reach
         # (the costly case: every iteration is spent).
         self._solved: dict[bytes, np.ndarray | MotionError] = {}
+        # Built once per arm: a freezing task's construction is a tenth of a line's waypoint solve.
+        self._freezing = {arm: freeze_all_but_arm(model, arm) for arm in ("right", "left")}
         self.limits = [
             mink.ConfigurationLimit(model, min_distance_from_limits=LIMIT_MARGIN_RAD),
             mink.VelocityLimit(model, {name: model.numeric(f"max_velocity/{name}").data[0] for name in arm_joints}),
@@ -210,7 +224,7 @@ class ArmIK:
         """Iterate from the loaded configuration (the posture held for the first half of a long
         solve); returns the final position and orientation errors."""
         return converge(self.configuration, tcp_frame_task(arm, position, rotation, site), self.limits,
-                        [freeze_all_but_arm(self.model, arm)], iterations, IK_POSITION_TOLERANCE_M,
+                        [self._freezing[arm]], iterations, IK_POSITION_TOLERANCE_M,
                         IK_ORIENTATION_TOLERANCE_RAD, iterations // 2 if posture else 0)
 
     def solve_pose(self, q_seed_full: np.ndarray, arm: str, position: np.ndarray,

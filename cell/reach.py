@@ -30,6 +30,10 @@ POSTURE_COST = 1e-3
 IK_ITERATIONS = 300
 IK_POSITION_TOLERANCE_M = 5e-5
 IK_ORIENTATION_TOLERANCE_RAD = np.radians(0.05)
+# A solve whose step is below this (rad, all joints) stands still: measured on the shaker's
+# calibration, the posture phase comes to rest within 15-70 of its 150 iterations and a stalled
+# solve within 40, then steps by 1e-13 or less, so what follows leaves the result as it is.
+STATIONARY_STEP_RAD = 1e-10
 # Joints kept this far (rad) from their limits; a finger at home is 12.5 mm from either end.
 LIMIT_MARGIN_RAD = 0.01
 # Clearance kept between the moving arm and everything it must not touch.
@@ -153,20 +157,27 @@ def converge(configuration: mink.Configuration, frame: mink.FrameTask, limits: l
     """Iterate mink IK from `configuration` (updated in place) towards the frame task, at most
     `iterations` times, until its error is within the tolerances (m, rad); returns the final position
     and orientation errors. A posture task holds the start for the first `posture_iterations` (a long
-    solve stays near its seed: no arm flip) and is then dropped so that it cannot bias the pose. A
-    step without a feasible solution ends the solve where it is."""
-    posture = mink.PostureTask(configuration.model, cost=POSTURE_COST)
-    posture.set_target_from_configuration(configuration)
+    solve stays near its seed: no arm flip), or until the solve stands still, and is then dropped so
+    that it cannot bias the pose. A step without a feasible solution, or one that stands still short
+    of the tolerances (a stalled solve: further iterations repeat it), ends the solve where it is."""
+    holding = posture_iterations > 0
+    if holding:
+        posture = mink.PostureTask(configuration.model, cost=POSTURE_COST)
+        posture.set_target_from_configuration(configuration)
     for iteration in range(iterations):
         error = frame.compute_error(configuration)
         if np.linalg.norm(error[:3]) < position_tolerance and np.linalg.norm(error[3:]) < orientation_tolerance:
             break
-        tasks = [frame, posture] if iteration < posture_iterations else [frame]
+        holding = holding and iteration < posture_iterations
         try:
-            velocity = mink.solve_ik(configuration, tasks, IK_DT, "daqp", damping=1e-6,
-                                     limits=limits, constraints=constraints)
+            velocity = mink.solve_ik(configuration, [frame, posture] if holding else [frame], IK_DT, "daqp",
+                                     damping=1e-6, limits=limits, constraints=constraints)
         except mink.NoSolutionFound:
             break
+        if np.linalg.norm(velocity) * IK_DT < STATIONARY_STEP_RAD:
+            if not holding:
+                break
+            holding = False  # the posture has done its work: the rest polishes the pose alone
         configuration.integrate_inplace(velocity, IK_DT)
     error = frame.compute_error(configuration)
     return float(np.linalg.norm(error[:3])), float(np.linalg.norm(error[3:]))

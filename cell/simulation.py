@@ -122,6 +122,15 @@ class CellSim:
         self._watch_q_range = {side: (np.broadcast_to(arm.joint_range[:, 0], self._watch_q[side].shape),
                                       np.broadcast_to(arm.joint_range[:, 1], self._watch_q[side].shape))
                                for side, arm in self.arms.items()}
+        # Both arms' watch at once, for the tick that shows nothing (nearly every one): one gather of
+        # their counts and joints, one linear map, one comparison with each check's threshold.
+        self._watch_gather = np.concatenate([np.concatenate([self._watch_counts[side].ravel(),
+                                                             self._watch_q[side].ravel()]) for side in self.arms])
+        self._watch_threshold = np.concatenate([np.concatenate([
+            np.zeros(self._watch_counts[side].shape[1]),
+            self._watch_q_range[side][1].ravel(), -self._watch_q_range[side][0].ravel()]) for side in self.arms])
+        self._watch_map = np.zeros((len(self._watch_threshold), len(self._watch_gather)))
+        self._aim_watch_map()
         self.robot_bodies = frozenset(subtree_bodies(self.model, "yumi_body"))
         # Obstacles of a planned arm motion: everything fixed to the world (the cell, the robot's
         # body), the fixtures' moving parts (a press's lever), and the robot's arms.
@@ -426,6 +435,30 @@ class CellSim:
             raise ValueError(f"the {side} arm may touch {len(allowed)} bodies; its watch tells {WATCH_SLOTS} apart")
         self.model.sensor_refid[self._watch_slots[side][:len(allowed)]] = allowed
         self._watch_rows[side] = 3 + len(allowed)
+        self._aim_watch_map()
+
+    def _aim_watch_map(self) -> None:
+        """The rows of `_watch_map`, per arm: per sample its contacts outside itself and its aimed
+        slots, then per sample and joint its position and its position's negative (against the upper
+        limit and the lower limit's negative)."""
+        self._watch_map[:] = 0.0
+        row = column = 0
+        for side in self.arms:
+            counts, q = self._watch_counts[side], self._watch_q[side]
+            rows, samples = self._watch_rows[side], counts.shape[1]
+            for sample in range(samples):
+                self._watch_map[row + sample, column + np.arange(rows) * samples + sample] = self._watch_weights[:rows]
+            row, column = row + samples, column + counts.size
+            for sign in (1.0, -1.0):
+                self._watch_map[row + np.arange(q.size), column + np.arange(q.size)] = sign
+                row += q.size
+            column += q.size
+
+    def watch_alarm(self) -> bool:
+        """Whether, in any physics step of the last control period, either arm touched a body outside
+        itself and what `watch` gave it, or had a joint past its limit; False on nearly every tick,
+        for one gather and one product (`touched_outside` and `joint_limit_violation` tell which)."""
+        return bool((self._watch_map @ self.data.history[self._watch_gather] > self._watch_threshold).any())
 
     def touched_outside(self, side: str) -> bool:
         """Whether, in any physics step of the last control period, the arm touched a body other than

@@ -64,6 +64,7 @@ def test_a_contact_of_one_physics_step_is_caught(cell: CellSim) -> None:
     assert not any(other == piece for _, other in cell.contacts_with(cell.arms["right"].bodies))
     assert cell.touched_outside("right")
     assert not cell.touched_outside("left")
+    assert cell.watch_alarm()  # the executor's test of both arms at once sees it too
 
 
 def test_a_contact_with_an_allowed_body_is_no_failure(cell: CellSim) -> None:
@@ -71,6 +72,7 @@ def test_a_contact_with_an_allowed_body_is_no_failure(cell: CellSim) -> None:
     cell.watch("right", {piece})
     cell.step()
     assert not cell.touched_outside("right")
+    assert not cell.watch_alarm()
 
 
 def test_the_attachments_see_the_largest_force_of_the_period(cell: CellSim) -> None:
@@ -105,11 +107,16 @@ def test_the_joint_limit_check_sees_every_step(cell: CellSim) -> None:
     arm = cell.arms["left"]
     cell.step()
     assert cell.joint_limit_violation("left") == 0.0
+    assert not cell.watch_alarm()
     # A history sample past the upper limit of the first joint, as a physics step would have left it.
     sensor = cell.model.sensor("watch_left_q0").id
     start = cell.model.sensor_historyadr[sensor] + 2 + cell.model.sensor_history[sensor, 0]
     cell.data.history[start] = arm.joint_range[0, 1] + 0.05
     assert cell.joint_limit_violation("left") == pytest.approx(0.05)
+    assert cell.watch_alarm()
+    cell.data.history[start] = arm.joint_range[0, 0] - 0.03  # and one past the lower limit
+    assert cell.joint_limit_violation("left") == pytest.approx(0.03)
+    assert cell.watch_alarm()
     assert np.all(cell.data.qpos[arm.qpos_adr] <= arm.joint_range[:, 1])
 
 
