@@ -1,6 +1,7 @@
 """Benchmark of a whole duration calibration: every robot run of a product's skills file in the given
-warehouse cells, over worker processes, with simulated time, wall time and their ratio (the issue's
-target: a calibration simulates at least 20 times faster than real time), and the per-row table.
+warehouse cells, over worker processes, with simulated time, wall time, how much of it MuJoCo's own
+steps take (issue 18's measure: wall time at most 1.5 times MuJoCo's step time; 1.0 is the limit),
+and the per-row table.
 
     PYTHONPATH=. python3 scripts/bench_calibration.py                 # the shaker, every cell, 2 jobs
     PYTHONPATH=. python3 scripts/bench_calibration.py --cells 1 --jobs 1 --runs-per-cell 2 --product NAME
@@ -21,7 +22,6 @@ from cell.calibration import RunResult, calibration_tasks, reference_means, run_
 from cell.commands import _cell_list
 from cell.product import Product, load_product
 
-TARGET_RATIO = 20.0
 # Issue 18: the wall time at most this many times MuJoCo's own step time.
 TARGET_STEP_RATIO = 1.5
 
@@ -46,9 +46,8 @@ def timed_calls(function: Callable, spent: dict[str, float], key: str) -> Callab
 
 def breakdown(product: Product, cells: list[int], runs_per_cell: int) -> None:
     """One process: its wall time split into MuJoCo's steps (the timed parts, the setup and the
-    settling), mink's IK (the skills' planning) and the rest (control at the physics rate, the
-    checks, the press fits and threads, the human), beside the most that a 20x calibration on the
-    machine's CPUs leaves to each process."""
+    settling), mink's IK (the skills' planning) and the rest (the controllers at the control rate,
+    the checks, the press fits and threads, the human, the planning's collision checks)."""
     spent = {"physics": 0.0, "ik": 0.0}
     # Wrapped where the cell calls them: `mujoco.mj_step` and `mink.solve_ik` are looked up per call.
     mujoco.mj_step = timed_calls(mujoco.mj_step, spent, "physics")
@@ -56,8 +55,6 @@ def breakdown(product: Product, cells: list[int], runs_per_cell: int) -> None:
     results, wall_time = bench(product, cells, runs_per_cell, 1)
     sim_time = sum(r.sim_time for r in results)
     rest = wall_time - spent["physics"] - spent["ik"]
-    cpus = os.cpu_count() or 1
-    budget = sim_time / TARGET_RATIO * cpus
     print(f"one process, {len(results)} runs: {sim_time:.1f} s of timed simulation in {wall_time:.1f} s wall "
           f"({sim_time / wall_time:.1f}x)")
     for name, seconds in (("MuJoCo steps (timed, setup and settling)", spent["physics"]),
@@ -67,8 +64,6 @@ def breakdown(product: Product, cells: list[int], runs_per_cell: int) -> None:
     print(f"wall time / MuJoCo step time: {wall_time / spent['physics']:.2f}x "
           f"({'meets' if wall_time <= TARGET_STEP_RATIO * spent['physics'] else 'above'} the "
           f"{TARGET_STEP_RATIO}x target)")
-    print(f"a {TARGET_RATIO:.0f}x calibration on {cpus} CPUs leaves each process {budget:.1f} s for this work "
-          f"(perfect parallelism); MuJoCo and mink alone take {spent['physics'] + spent['ik']:.1f} s")
 
 
 def main() -> None:
@@ -102,25 +97,18 @@ def main() -> None:
               f"{reference if reference is not None else '-':>12}{ratio}")
         for failure in row.failures:
             print(f"    cell {failure['cell']} run {failure['run'] + 1}: {failure['cause']}: {failure['detail']}")
-    ratio = sim_time / wall_time
     print(f"{len(results)} runs in cells {','.join(map(str, args.cells))}, {args.jobs} job(s) on "
-          f"{os.cpu_count()} CPUs: simulated {sim_time:.1f} s in {wall_time:.1f} s wall, {ratio:.1f}x real time "
-          f"({'meets' if ratio >= TARGET_RATIO else 'below'} the {TARGET_RATIO:.0f}x target)")
+          f"{os.cpu_count()} CPUs: simulated {sim_time:.1f} s in {wall_time:.1f} s wall, "
+          f"{sim_time / wall_time:.1f}x real time")
     # Everything the physics simulated: the human setup that brings each run to its WIP, and the
     # settling, are simulated as fully as the timed part.
     total = sum(r.total_sim_time for r in results)
-    print(f"with the untimed setup and settling: simulated {total:.1f} s, {total / wall_time:.1f}x real time "
-          f"({'meets' if total / wall_time >= TARGET_RATIO else 'below'} the target)")
-    # The bound the physics itself sets: MuJoCo's steps alone, in the timed parts of the runs.
+    print(f"with the untimed setup and settling: simulated {total:.1f} s, {total / wall_time:.1f}x real time")
+    # What MuJoCo's own steps allow in the timed parts (the breakdown splits the whole wall time).
     physics_wall = sum(r.physics_wall for r in results)
     if physics_wall > 0:
-        alone = sim_time / physics_wall
-        bound = alone * args.jobs
-        print(f"physics alone: {physics_wall:.1f} s of MuJoCo steps for {sim_time:.1f} s simulated, {alone:.1f}x "
-              f"real time per process, at most {bound:.1f}x with {args.jobs} job(s)"
-              + (f": the {TARGET_RATIO:.0f}x target is out of reach here whatever the rest costs"
-                 if bound < TARGET_RATIO else ""))
-
+        print(f"physics alone: {physics_wall:.1f} s of MuJoCo steps for {sim_time:.1f} s simulated, "
+              f"{sim_time / physics_wall:.1f}x real time per process")
 
 if __name__ == "__main__":
     main()
