@@ -144,6 +144,28 @@ def test_a_repeated_pose_solve_is_not_solved_again(cell: CellSim, monkeypatch: p
     assert spent > 0 and len(iterations) == spent
 
 
+def test_a_pose_solve_ends_when_its_posture_phase_stands_still(cell: CellSim, monkeypatch: pytest.MonkeyPatch) -> None:
+    """The posture task's phase ends once its step is nil, not after half the solve's iterations:
+    the pose is then polished alone to the tolerance. (A far pose out of reach creeps on and is
+    refused after every iteration.)"""
+    from cell.motion import IK_POSE_ITERATIONS, IK_POSITION_TOLERANCE_M
+
+    cell.reset()
+    seed = cell.data.qpos.copy()
+    arm = cell.arms["right"]
+    position, rotation = arm.site_pose(cell.data, arm.tcp_site)
+    iterations = []
+    solve_ik = mink.solve_ik
+    monkeypatch.setattr(mink, "solve_ik", lambda *a, **k: iterations.append(1) or solve_ik(*a, **k))
+    goal = position + [0.05, -0.03, -0.04]
+    q = cell.ik.solve_pose(seed, "right", goal, rotation)
+    assert 0 < len(iterations) < IK_POSE_ITERATIONS // 2
+    solved = seed.copy()
+    solved[arm.qpos_adr] = q
+    reached, _ = cell.ik.tcp_pose(solved, "right")
+    assert np.linalg.norm(reached - goal) < 10 * IK_POSITION_TOLERANCE_M
+
+
 @pytest.mark.parametrize("substeps", ["0", "51", "1.5", "nan"])
 def test_a_control_period_out_of_its_bound_is_refused(tmp_path, substeps: str) -> None:
     from cell.layout import LayoutError, load_layout
