@@ -244,6 +244,8 @@ class Assembly:
         # found anew after each event and restore (a pair whose attachments are all on is not read,
         # though its pieces, assembled, touch at every tick).
         self._live_pairs: tuple[np.ndarray, np.ndarray, list[tuple[int, int]]] | None = None
+        # Likewise the threads not engaged: their pieces' bodies, then their carriers'.
+        self._free_threads: np.ndarray | None = None
 
     def reset(self) -> None:
         """Forget every attachment (for a simulation reset to its keyframe)."""
@@ -258,7 +260,7 @@ class Assembly:
         self.model.eq_data[:], self.model.eq_obj2id[:] = state.eq_data, state.eq_obj2id
         self.model.tendon_range[:] = state.tendon_range
         self.events, self._links, self._tethers = list(state.events), list(state.links), list(state.tethers)
-        self._live_pairs = None
+        self._live_pairs = self._free_threads = None
 
     # -- queries ------------------------------------------------------------------------------
     def is_attached(self, child: int, parent: int) -> bool:
@@ -379,16 +381,37 @@ class Assembly:
             forces[pair] = forces.get(pair, 0.0) + wrench[0]
         return forces
 
+    def may_switch(self, data: mujoco.MjData) -> bool:
+        """Whether `update` could switch anything on in this state: a pair with an attachment still
+        off in contact in a step of the period, or a piece near a thread it has not engaged. False
+        on most ticks, for two gathers (a model without pair sensors: always True)."""
+        if not self._pair_sensors:
+            return True
+        found_index, _, _ = self._live(data)
+        if data.history[found_index].any():
+            return True
+        if self._free_threads is None:
+            free = np.flatnonzero(data.eq_active[self._thread_eqs] == 0)
+            self._free_threads = np.concatenate([self._thread_children[free], self._thread_carriers[free]])
+        if not len(self._free_threads):
+            return False
+        bodies = data.xpos[self._free_threads]
+        offsets = bodies[:len(bodies) // 2] - bodies[len(bodies) // 2:]
+        return bool((np.einsum("ij,ij->i", offsets, offsets) < THREAD_NEAR_M ** 2).any())
+
+    def _live(self, data: mujoco.MjData) -> tuple[np.ndarray, np.ndarray, list[tuple[int, int]]]:
+        if self._live_pairs is None:
+            live = [k for k, pair in enumerate(self._pair_sensors) if self._pending(data, pair)]
+            self._live_pairs = (self._pair_found[live], self._pair_normals[live], [self._pair_sensors[k] for k in live])
+        return self._live_pairs
+
     def _pending(self, data: mujoco.MjData, pair: tuple[int, int]) -> bool:
         """Whether an attachment of the pair is still off."""
         return (any(not data.eq_active[fit.eq] for fit in self._fits_by_pair.get(pair, ()))
                 or any((t.source, t.target) not in self._tethers for t in self._tethers_by_pair.get(pair, ())))
 
     def _sensed_forces(self, data: mujoco.MjData) -> dict[tuple[int, int], float]:
-        if self._live_pairs is None:
-            live = [k for k, pair in enumerate(self._pair_sensors) if self._pending(data, pair)]
-            self._live_pairs = (self._pair_found[live], self._pair_normals[live], [self._pair_sensors[k] for k in live])
-        found_index, normals_index, pairs = self._live_pairs
+        found_index, normals_index, pairs = self._live(data)
         found = data.history[found_index]  # (pairs, samples): one gather a tick
         if not found.any():  # most ticks: no watched pair touches
             return {}
@@ -413,7 +436,7 @@ class Assembly:
     def _weld(self, data: mujoco.MjData, eq: int, child: int, parent: int, kind: str) -> Event:
         """Switch weld `eq` on, holding child and parent in the pose they have now."""
         weld_now(self.model, data, eq)
-        self._live_pairs = None
+        self._live_pairs = self._free_threads = None
         # A thread's weld holds the piece to the carrier, a child body of the threaded piece.
         self._links.append((child, int(self.model.body_parentid[parent]) if kind == "screw" else parent))
         return Event(float(data.time), kind, self.model.equality(eq).name)
@@ -423,5 +446,5 @@ class Assembly:
         # from where it was pressed (the small cap onto the spout, for the shaker's Screw_C1).
         self.model.tendon_range[tether.tendon, 1] = float(data.ten_length[tether.tendon]) + tether.slack
         self._tethers.append((tether.source, tether.target))
-        self._live_pairs = None
+        self._live_pairs = self._free_threads = None
         return Event(float(data.time), "tether", self.model.tendon(tether.tendon).name)

@@ -1,7 +1,9 @@
 """Controllers of one arm, run once per control tick: each is a generator that writes the arm's
 commands for the coming control period (`control_period`, several physics steps: the commands are
 held through them, as a robot controller's are between two references) and yields, and the
-executor steps the physics for every arm at once.
+executor steps the physics for every arm at once. An open-loop stretch (a timed trajectory, a hold,
+a finger stroke) yields its commands for every tick of it at once (`Ahead`), which `Driven` writes
+tick by tick without running the controller again.
 
 Following a timed trajectory, a tool twist by differential kinematics, the fingers and the suction
 cup, holding still, the press's guarded move and admittance law on the contact force (physics.md),
@@ -10,6 +12,8 @@ and the wrist strokes that turn a piece on a thread. They move the arm only thro
 """
 
 from collections.abc import Callable, Generator
+from dataclasses import dataclass
+from itertools import takewhile
 
 import mujoco
 import numpy as np
@@ -17,10 +21,65 @@ import numpy as np
 from cell.arm import Arm
 from cell.assembly import Assembly
 from cell.failures import SkillFailure
-from cell.motion import JointTrajectory, control_period
+from cell.motion import JointTrajectory, control_period, tick_times
 from cell.reach import VACUUM_EXTENDED, VACUUM_RETRACTED
 
-Skill = Generator[None, None, None]
+
+
+@dataclass(frozen=True)
+class Ahead:
+    """The commands of the coming control ticks of an open-loop stretch, planned at once: at the
+    k-th tick from now (k = 0 now), the arm's reference is `q_ref[k]` and `ctrl[k]` is written to
+    the actuators `actuators`. The controller resumes after the last row."""
+
+    arm: Arm
+    q_ref: np.ndarray  # (ticks, 7)
+    actuators: np.ndarray  # (m,) indices into data.ctrl
+    ctrl: np.ndarray  # (ticks, m)
+
+    def __len__(self) -> int:
+        return len(self.q_ref)
+
+    def write(self, data: mujoco.MjData, tick: int) -> None:
+        self.arm.q_ref = self.q_ref[tick].copy()
+        data.ctrl[self.actuators] = self.ctrl[tick]
+
+
+Skill = Generator[Ahead | None, None, None]
+
+
+class Driven:
+    """A skill driven one control tick at a time: the next row of the commands it planned ahead,
+    or else the skill run on to its next command. `tick` raises what the skill raises (its end,
+    its failure)."""
+
+    def __init__(self, skill: Skill) -> None:
+        self.skill = skill
+        self._plan: Ahead | None = None
+        self._row = 0
+
+    @property
+    def planned(self) -> int:
+        """Ticks after this one whose commands are planned: the skill need not run in them."""
+        return len(self._plan) - self._row if self._plan is not None else 0
+
+    def tick(self, data: mujoco.MjData) -> None:
+        if self.planned:
+            self._plan.write(data, self._row)
+            self._row += 1
+            return
+        self._plan = next(self.skill)
+        if self._plan is not None:
+            self._plan.write(data, 0)
+            self._row = 1
+
+    def close(self) -> None:
+        self.skill.close()
+
+
+def _ticks_until(arm: Arm, data: mujoco.MjData, before: Callable[[float], bool]) -> list[float]:
+    """The times of the ticks from now on while `before(time)` holds."""
+    return list(takewhile(before, tick_times(arm.model, data)))
 
 # Fingers: stroke speed of the Smart Gripper (25 mm/s, facts SG) and the squeeze once in contact.
 FINGER_SPEED = 0.025
@@ -63,15 +122,13 @@ SCREW_HOLD_GAIN = 10.0
 
 
 def follow(arm: Arm, data: mujoco.MjData, trajectory: JointTrajectory) -> Skill:
-    """Track a timed trajectory from now to its end (velocity feed-forward on the way)."""
+    """Track a timed trajectory from now to its end (velocity feed-forward on the way), then its
+    end point for one more tick: planned ahead."""
     start = data.time
-    while (t := data.time - start) < trajectory.duration:
-        q, qd = trajectory.sample(t)
-        arm.command(data, q, qd)
-        yield
-    q, _ = trajectory.sample(trajectory.duration)
-    arm.command(data, q)
-    yield
+    elapsed = [t - start for t in _ticks_until(arm, data, lambda t: t - start < trajectory.duration)]
+    q, qd = trajectory.sample_many(np.array(elapsed))
+    end, _ = trajectory.sample(trajectory.duration)
+    yield Ahead(arm, np.vstack([q, end]), arm.actuators, np.vstack([q + arm.feed_forward * qd, end]))
 
 
 def twist_step(arm: Arm, data: mujoco.MjData, site: int, linear: np.ndarray, angular: np.ndarray,
@@ -110,11 +167,12 @@ def twist_step(arm: Arm, data: mujoco.MjData, site: int, linear: np.ndarray, ang
 
 
 def hold_for(arm: Arm, data: mujoco.MjData, seconds: float) -> Skill:
-    """Hold still for a time."""
+    """Hold still for a time: planned ahead."""
     end = data.time + seconds
-    while data.time < end:
-        arm.hold(data)
-        yield
+    ticks = len(_ticks_until(arm, data, lambda t: t < end))
+    if ticks:
+        held = np.tile(arm.q_ref, (ticks, 1))
+        yield Ahead(arm, held, arm.actuators, held)
 
 
 def hold_until_still(arm: Arm, data: mujoco.MjData, still: Callable[[], bool], timeout: float) -> Skill:
@@ -145,11 +203,13 @@ def fingers_to(arm: Arm, data: mujoco.MjData, opening: float) -> Skill:
     if opening > current:
         current = max(current, float(data.qpos[arm.finger_qpos_adr]))
     step = FINGER_SPEED * control_period(arm.model)
+    openings = []  # the stroke, tick by tick, planned ahead with the arm held
     while abs(current - opening) > 1e-9:
-        current += float(np.clip(opening - current, -step, step))
-        data.ctrl[arm.finger_actuator] = current
-        arm.hold(data)
-        yield
+        current += min(max(opening - current, -step), step)
+        openings.append(current)
+    if openings:
+        held = np.tile(arm.q_ref, (len(openings), 1))
+        yield Ahead(arm, held, np.append(arm.actuators, arm.finger_actuator), np.column_stack([held, openings]))
     yield from hold_for(arm, data, 0.05)
 
 

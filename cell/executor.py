@@ -9,6 +9,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from cell.arm import Arm
+from cell.controllers import Driven
 from cell.human import HumanHand
 from cell.simulation import CellSim
 from cell.skills import ArmSkills, Skill, SkillFailure
@@ -204,9 +205,33 @@ def execute_jobs(cell: CellSim, book: SkillBook, jobs: list[Job], product: int,
         if not active:
             break
         cell.step()
-        if _watch(cell, active, watched, timeout):
+        if _watch(cell, active, watched, timeout) or _run_planned(cell, active, watched, timeout):
             _finish_ended(cell, book, jobs, running, active, finished, product)
     return results
+
+
+def _run_planned(cell: CellSim, active: dict, watched: dict, timeout: float) -> bool:
+    """The control ticks ahead whose commands every running skill has planned (no skill need run,
+    so none ends and none starts), stepped without the attachments' update and the watch for as
+    long as the state shows that neither would do anything: no watch alarm, no attachment that
+    could switch on, no speed past the bound, no deadline passed. The first tick that shows
+    something gets both, as every tick does; True if a sub-agent failed there."""
+    ticks = min((skill.planned for _, skill, _ in active.values()), default=0)
+    if not ticks:
+        return False
+    data = cell.data
+    deadline = min(execution.start for execution, _, _ in active.values()) + timeout
+    for _ in range(ticks):
+        for _, skill, _ in active.values():
+            skill.tick(data)
+        cell.step_physics()
+        if (data.time <= deadline and not cell.assembly.may_switch(data) and np.abs(data.qvel).max() < MAX_SPEED
+                and not (watched and cell.watch_alarm())):
+            cell.log_step()
+            continue
+        cell.check_step()
+        return _watch(cell, active, watched, timeout)
+    return False
 
 
 def _start(cell: CellSim, book: SkillBook, job: Job, product: int, index: int,
@@ -223,14 +248,14 @@ def _start(cell: CellSim, book: SkillBook, job: Job, product: int, index: int,
                                   f"[{job.sub_action}]")
             arm = cell.arms[side]
             handled = tuple(cell.piece_body(piece, product, agent) for piece in sub_action.pieces)
-            skill = ArmSkills(cell, arm, product, agent, handled).run(sub_action.arms[agent])
+            skill = Driven(ArmSkills(cell, arm, product, agent, handled).run(sub_action.arms[agent]))
             allowed = _allowed_bodies(cell, sub_action, product, agent)
             cell.watch(side, allowed)
             watched[agent] = (arm.bodies, allowed)
         else:
             if job.human_seconds is None:
                 raise KeyError(f"no duration of {agent} for {job.sub_action}")
-            skill = HumanHand(cell, agent).perform(sub_action, product, job.human_seconds)
+            skill = Driven(HumanHand(cell, agent).perform(sub_action, product, job.human_seconds))
         executions.append(execution)
         active[agent] = (execution, skill, index)
     # Every piece, not only this product's: knocking a boxed shaker or a waiting piece is a failure too.
@@ -247,7 +272,7 @@ def _tick(cell: CellSim, active: dict, ticked: set[tuple[str, int]]) -> bool:
             continue
         ticked.add((agent, index))
         try:
-            next(skill)
+            skill.tick(cell.data)
         except StopIteration:
             execution.end, execution.ok = cell.data.time, True
             del active[agent]

@@ -9,6 +9,7 @@ the caller steps, so that several skills can share one physics step.
 """
 
 import bisect
+from collections.abc import Iterator
 from dataclasses import dataclass
 from functools import cached_property
 
@@ -63,12 +64,27 @@ class JointLimits:
     jerk: np.ndarray
 
 
-def control_period(model: mujoco.MjModel) -> float:
-    """Simulated seconds between two control ticks: the model's control substeps (one where the
-    model has no such numeric: a model stepped one physics step per tick) times its timestep."""
+def control_substeps(model: mujoco.MjModel) -> int:
+    """Physics steps per control tick: the model's numeric (one where the model has none: a model
+    stepped one physics step per tick)."""
     numeric = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_NUMERIC, CONTROL_SUBSTEPS_NUMERIC)
-    substeps = model.numeric_data[model.numeric_adr[numeric]] if numeric >= 0 else 1
-    return float(substeps) * model.opt.timestep
+    return int(model.numeric_data[model.numeric_adr[numeric]]) if numeric >= 0 else 1
+
+
+def control_period(model: mujoco.MjModel) -> float:
+    """Simulated seconds between two control ticks: the control substeps times the timestep."""
+    return float(control_substeps(model)) * model.opt.timestep
+
+
+def tick_times(model: mujoco.MjModel, data: mujoco.MjData) -> Iterator[float]:
+    """data.time at this control tick and each one after, as the physics will reach them (each of a
+    tick's steps adds the timestep): the same numbers a controller run at every tick reads, so that
+    commands planned ahead are the ones it would have written."""
+    time, timestep, substeps = data.time, model.opt.timestep, control_substeps(model)
+    while True:
+        yield time
+        for _ in range(substeps):
+            time += timestep
 
 
 def arm_limits(model: mujoco.MjModel, arm: str) -> JointLimits:
@@ -161,6 +177,21 @@ class JointTrajectory:
     @property
     def duration(self) -> float:
         return float(self._profile.duration)
+
+    def sample_many(self, times: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """`sample` at each of `times`: (n, 7) positions and velocities, the same numbers."""
+        duration = self._profile.duration
+        states = [self._profile.at_time(min(max(float(t), 0.0), duration))[:2] for t in times]
+        dofs = self._profile.degrees_of_freedom
+        positions = np.array([p for p, _ in states]).reshape(len(states), dofs)
+        velocities = np.array([v for _, v in states]).reshape(len(states), dofs)
+        if self._path is None:
+            return positions, velocities
+        s = positions[:, 0]
+        breaks = self._path.s
+        k = np.clip(np.searchsorted(breaks, s, side="right") - 1, 0, len(breaks) - 2)
+        slope = self._path.slopes[k]
+        return self._path.q[k] + (s - breaks[k])[:, None] * slope, slope * velocities[:, :1]
 
     def sample(self, t: float) -> tuple[np.ndarray, np.ndarray]:
         """Joint positions and velocities at time t from the start (held at the ends outside)."""

@@ -286,11 +286,24 @@ class CellSim:
     def step(self) -> None:
         """One control tick: the physics steps of a control period in one call, then the checks of
         what the sensors saw in every one of them (the attachments) and the recorder."""
+        self.step_physics()
+        self.check_step()
+
+    def step_physics(self) -> None:
+        """The physics steps of one control period, in one call."""
         started = time.perf_counter()
         mujoco.mj_step(self.model, self.data, self.control_substeps)
         self.physics_seconds += time.perf_counter() - started
         self._state += 1
+
+    def check_step(self) -> None:
+        """After `step_physics`: the attachments switched on where the period's state warrants, and
+        the recorder."""
         self.assembly.update(self.data)
+        self.log_step()
+
+    def log_step(self) -> None:
+        """After `step_physics`, where the attachments have nothing to switch on: the recorder only."""
         if self.recorder is not None:
             self.recorder.log(self.data)
 

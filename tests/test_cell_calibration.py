@@ -236,3 +236,33 @@ def test_the_shipped_calibrated_table_has_every_robot_row_and_plans(shaker: Prod
     assert all(table.entries[key].mean != thesis[key] for key in robot_rows)
     assert main(["plan", "--json"]) == 0
     assert json.loads(capsys.readouterr().out)["cycle_time"] > 0
+
+
+def test_ticks_planned_ahead_give_the_numbers_of_ticks_run_one_by_one(shaker: Product, mdp: AssemblyMDP,
+                                                                       monkeypatch: pytest.MonkeyPatch) -> None:
+    """The executor steps the ticks that every skill planned ahead without the attachments' update
+    and the watch while the state shows nothing for them; a perturbed Press_Filter (a vacuum pick,
+    a place, a press that snaps a fit) ends in the same state, at the same time, with the same
+    events, as with every tick run through both."""
+    import cell.executor as executor
+
+    cell, book = CellSim(shaker.layout, shaker.agents), shaker.skills
+    task = RunTask("Press_Filter", ("YuMiL",), 3, 0, human_setup(mdp, "Press_Filter", ("YuMiL",), "Human"),
+                   1.0, 2.0, 5)
+    ticks, checked = [], []
+    step_physics, check_step = cell.step_physics, cell.check_step
+    monkeypatch.setattr(cell, "step_physics", lambda: ticks.append(1) or step_physics())
+    monkeypatch.setattr(cell, "check_step", lambda: checked.append(1) or check_step())
+    fast = run_task(cell, book, task)
+    fast_state = (cell.data.qpos.copy(), [(e.kind, e.name, e.time) for e in cell.assembly.events])
+    unchecked = len(ticks) - len(checked)
+    monkeypatch.setattr(executor, "_run_planned", lambda *args: False)
+    ticks.clear(), checked.clear()
+    slow = run_task(cell, book, task)
+    assert len(ticks) == len(checked)
+    assert fast.executions[0].ok and slow.executions[0].ok
+    assert fast.sim_time == slow.sim_time
+    np.testing.assert_array_equal(cell.data.qpos, fast_state[0])
+    assert [(e.kind, e.name, e.time) for e in cell.assembly.events] == fast_state[1]
+    assert any(kind == "snap" for kind, _, _ in fast_state[1])
+    assert unchecked > 0.3 * len(ticks)  # the planned stretches are most of the run

@@ -175,3 +175,50 @@ def test_a_control_period_out_of_its_bound_is_refused(tmp_path, substeps: str) -
     cell_file.write_text(CELL_FILE.read_text().replace("substeps = 2", f"substeps = {substeps}"))
     with pytest.raises(LayoutError, match=r"control.substeps: expected a whole number of physics steps, 1 or more and at most 50"):
         load_layout(product_files(None).layout, cell_file)
+
+
+def test_a_contact_in_a_planned_stretch_is_caught(cell: CellSim) -> None:
+    """Ticks that every skill planned ahead are stepped without the skills; a piece grazing the
+    finger for one physics step in one of them still fails the arm there, as a tick run one by one
+    does."""
+    from cell.controllers import Driven, hold_for
+    from cell.executor import Execution, _run_planned, _watch
+
+    cell.reset()
+    arm = cell.arms["right"]
+    arm.q_ref = cell.home_q("right")
+    execution = Execution("YuMiR", "Hold", 1, cell.data.time)
+    active = {"YuMiR": (execution, Driven(hold_for(arm, cell.data, 0.2)), 0)}
+    watched = {"YuMiR": (arm.bodies, set())}
+    cell.watch("right", set())
+    active["YuMiR"][1].tick(cell.data)
+    cell.step()
+    assert not _watch(cell, active, watched, 60.0) and active["YuMiR"][1].planned > 10
+    piece = cell.piece_bodies()[0]
+    finger, other = arm.finger_geoms
+    outwards = cell.data.geom_xpos[finger] - cell.data.geom_xpos[other]
+    _graze(cell, finger, piece, outwards / np.linalg.norm(outwards))
+    started = cell.data.time
+    assert _run_planned(cell, active, watched, 60.0)
+    assert execution.cause == "collision" and "YuMiR" not in active
+    assert execution.end == pytest.approx(started + cell.control_dt)
+
+
+def test_the_planned_stretch_stops_where_an_attachment_could_switch_on(cell: CellSim) -> None:
+    """`may_switch`, the planned stretch's test for the attachments: a fit's pieces touching in a
+    step of the period while the fit is off; not once it is on (assembled pieces touch at every
+    tick), nor with nothing touching."""
+    cell.reset()
+    model, data = cell.model, cell.data
+    cell.step()
+    assert not cell.assembly.may_switch(data)
+    fit = cell.assembly._fits[0]
+    parent_geom = int(np.flatnonzero((model.geom_bodyid == fit.parent) & (model.geom_contype != 0))[0])
+    _graze(cell, parent_geom, fit.child, np.array([0.0, 0.0, 1.0]))
+    saved = cell.save()
+    cell.step()
+    assert cell.assembly.may_switch(data)
+    cell.restore(saved)
+    cell.assembly.attach(data, fit.child, fit.parent)
+    cell.step()
+    assert not cell.assembly.may_switch(data)

@@ -12,6 +12,7 @@ import pytest
 
 from cell.assembly import THREAD_HOME as ROBOT_THREAD_HOME
 from cell.calibration import RunTask, human_setup, reference_means, run_task, setup_path
+from cell.controllers import Driven
 from cell.executor import Execution, execute_step
 from cell.product import Product, load_product
 from cell.simulation import CellSim
@@ -64,10 +65,11 @@ def fresh_cell(cell: CellSim) -> CellSim:
 
 def drive(cell: CellSim, skill: Skill, max_seconds: float = 20.0,
           watch: Callable[[], None] | None = None) -> None:
-    """Run one primitive to its end, one control tick per command, at most `max_seconds` simulated."""
+    """Run one primitive to its end, one control tick at a time, at most `max_seconds` simulated."""
+    driven = Driven(skill)
     for _ in range(int(max_seconds / cell.control_dt)):
         try:
-            next(skill)
+            driven.tick(cell.data)
         except StopIteration:
             return
         cell.step()
