@@ -3,7 +3,7 @@
 The scene (cell/scene.py) holds, per product, the attachments the product file declares: inactive
 weld equalities (press fits, thread engagements) and slack tether tendons (`scene_attachments`).
 `Assembly.update(data)`, called by the cell after every control period, looks at the contact forces
-(in every physics step of the period, from the pair sensors that `add_pair_sensors` puts on the
+(in every physics step of the period, from the pair sensors that `add_attachment_sensors` puts on the
 model) and the poses and:
 
 - a press fit snaps (its weld switches on, holding the pose of that instant) when the normal contact
@@ -62,14 +62,24 @@ def _pairs(attachments: Attachments) -> list[tuple[str, str]]:
     return list(dict.fromkeys(pairs))
 
 
-def add_pair_sensors(spec: mujoco.MjSpec, attachments: Attachments, substeps: int) -> None:
+def _thread_sensor(child: str, carrier: str) -> str:
+    return f"near_{child}_{carrier}"
+
+
+def add_attachment_sensors(spec: mujoco.MjSpec, attachments: Attachments, substeps: int) -> None:
     """A contact sensor per watched pair with a history of `substeps` samples: each contact's normal
     force in every physics step of a control period, so that a force that passes a fit's threshold
-    in any of them is seen (the sensor's contact frame keeps the normal first, as mj_contactForce)."""
+    in any of them is seen (the sensor's contact frame keeps the normal first, as mj_contactForce);
+    and per thread weld, where its piece is in the carrier's frame (its last sample), so that one
+    gather of the history tells whether anything could switch on (`Assembly.switch_indices`)."""
     for child, parent in _pairs(attachments):
         spec.add_sensor(name=_pair_sensor(child, parent), type=mujoco.mjtSensor.mjSENS_CONTACT,
                         objtype=mujoco.mjtObj.mjOBJ_BODY, objname=child, reftype=mujoco.mjtObj.mjOBJ_BODY,
                         refname=parent, intprm=[_FOUND_FORCE, 0, PAIR_CONTACTS], nsample=substeps)
+    for weld in dict.fromkeys((w.child, w.carrier) for w in attachments.threads):
+        spec.add_sensor(name=_thread_sensor(*weld), type=mujoco.mjtSensor.mjSENS_FRAMEPOS,
+                        objtype=mujoco.mjtObj.mjOBJ_XBODY, objname=weld[0], reftype=mujoco.mjtObj.mjOBJ_XBODY,
+                        refname=weld[1], nsample=1)
 
 
 @dataclass(frozen=True)
@@ -109,6 +119,13 @@ def _aligned(child_pos: np.ndarray, child_rot: np.ndarray, axis_pos: np.ndarray,
     if np.hypot(local[0], local[1]) > coaxial or tilt > tilt_limit:
         return False
     return axial_tolerance is None or abs(local[2]) <= axial_tolerance
+
+
+def threads_near(positions: np.ndarray) -> bool:
+    """Whether any of the pieces at `positions` (3 numbers each, in their threads' carrier frames)
+    is within THREAD_NEAR_M of its thread's carrier."""
+    positions = positions.reshape(-1, 3)
+    return bool((np.einsum("ij,ij->i", positions, positions) < THREAD_NEAR_M ** 2).any())
 
 
 def relative_pose(data: mujoco.MjData, body1: int, body2: int) -> np.ndarray:
@@ -226,6 +243,13 @@ class Assembly:
         self._thread_children = np.array([child for _, child, _ in self._thread_welds], dtype=int)
         self._thread_carriers = np.array([thread.carrier for thread, _, _ in self._thread_welds], dtype=int)
         self._thread_bodies = np.concatenate([self._thread_children, self._thread_carriers])  # one gather
+        # Per thread weld, the history index of its piece's position in the carrier's frame, where the
+        # model has the sensors.
+        sensors = [mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SENSOR,
+                                     _thread_sensor(model.body(child).name, model.body(thread.carrier).name))
+                   for thread, child, _ in self._thread_welds]
+        self._thread_positions = (np.array([history_index(model, k)[0] for k in sensors]).reshape(-1, 3)
+                                  if sensors and min(sensors) >= 0 else None)
         self._thread_eqs = np.array([weld for _, _, weld in self._thread_welds], dtype=int)
         # Per watched pair, the least force any of its attachments needs: less has nothing to switch on.
         least: dict[tuple[int, int], float] = {}
@@ -244,8 +268,8 @@ class Assembly:
         # found anew after each event and restore (a pair whose attachments are all on is not read,
         # though its pieces, assembled, touch at every tick).
         self._live_pairs: tuple[np.ndarray, np.ndarray, list[tuple[int, int]]] | None = None
-        # Likewise the threads not engaged: their pieces' bodies, then their carriers'.
-        self._free_threads: np.ndarray | None = None
+        # With the threads not engaged, the history indices `may_switch` reads.
+        self._switch_indices: tuple[np.ndarray, np.ndarray] | None = None
 
     def reset(self) -> None:
         """Forget every attachment (for a simulation reset to its keyframe)."""
@@ -260,7 +284,7 @@ class Assembly:
         self.model.eq_data[:], self.model.eq_obj2id[:] = state.eq_data, state.eq_obj2id
         self.model.tendon_range[:] = state.tendon_range
         self.events, self._links, self._tethers = list(state.events), list(state.links), list(state.tethers)
-        self._live_pairs = self._free_threads = None
+        self._live_pairs = self._switch_indices = None
 
     # -- queries ------------------------------------------------------------------------------
     def is_attached(self, child: int, parent: int) -> bool:
@@ -383,21 +407,22 @@ class Assembly:
 
     def may_switch(self, data: mujoco.MjData) -> bool:
         """Whether `update` could switch anything on in this state: a pair with an attachment still
-        off in contact in a step of the period, or a piece near a thread it has not engaged. False
-        on most ticks, for two gathers (a model without pair sensors: always True)."""
-        if not self._pair_sensors:
+        off in contact in a step of the period, or a piece near a thread it has not engaged (a
+        model without the sensors of `add_attachment_sensors`: always True)."""
+        if not self._pair_sensors or self._thread_positions is None:
             return True
-        found_index, _, _ = self._live(data)
-        if data.history[found_index].any():
-            return True
-        if self._free_threads is None:
+        found, threads = self.switch_indices(data)
+        return bool(data.history[found].any()) or threads_near(data.history[threads])
+
+    def switch_indices(self, data: mujoco.MjData) -> tuple[np.ndarray, np.ndarray]:
+        """History indices of what `may_switch` reads: the `found` counts of the pairs with an
+        attachment still off, and the positions (3 a thread) of the pieces of the threads not
+        engaged. The same arrays until an attachment switches on or the state is restored."""
+        if self._switch_indices is None:
+            found, _, _ = self._live(data)
             free = np.flatnonzero(data.eq_active[self._thread_eqs] == 0)
-            self._free_threads = np.concatenate([self._thread_children[free], self._thread_carriers[free]])
-        if not len(self._free_threads):
-            return False
-        bodies = data.xpos[self._free_threads]
-        offsets = bodies[:len(bodies) // 2] - bodies[len(bodies) // 2:]
-        return bool((np.einsum("ij,ij->i", offsets, offsets) < THREAD_NEAR_M ** 2).any())
+            self._switch_indices = (found.ravel(), self._thread_positions[free].ravel())
+        return self._switch_indices
 
     def _live(self, data: mujoco.MjData) -> tuple[np.ndarray, np.ndarray, list[tuple[int, int]]]:
         if self._live_pairs is None:
@@ -436,7 +461,7 @@ class Assembly:
     def _weld(self, data: mujoco.MjData, eq: int, child: int, parent: int, kind: str) -> Event:
         """Switch weld `eq` on, holding child and parent in the pose they have now."""
         weld_now(self.model, data, eq)
-        self._live_pairs = self._free_threads = None
+        self._live_pairs = self._switch_indices = None
         # A thread's weld holds the piece to the carrier, a child body of the threaded piece.
         self._links.append((child, int(self.model.body_parentid[parent]) if kind == "screw" else parent))
         return Event(float(data.time), kind, self.model.equality(eq).name)
@@ -446,5 +471,5 @@ class Assembly:
         # from where it was pressed (the small cap onto the spout, for the shaker's Screw_C1).
         self.model.tendon_range[tether.tendon, 1] = float(data.ten_length[tether.tendon]) + tether.slack
         self._tethers.append((tether.source, tether.target))
-        self._live_pairs = self._free_threads = None
+        self._live_pairs = self._switch_indices = None
         return Event(float(data.time), "tether", self.model.tendon(tether.tendon).name)

@@ -2,8 +2,8 @@
 commands for the coming control period (`control_period`, several physics steps: the commands are
 held through them, as a robot controller's are between two references) and yields, and the
 executor steps the physics for every arm at once. An open-loop stretch (a timed trajectory, a hold,
-a finger stroke) yields its commands for every tick of it at once (`Ahead`), which `Driven` writes
-tick by tick without running the controller again.
+a finger stroke, a wait on a condition) yields its commands for every tick of it at once
+(cell/ahead.py).
 
 Following a timed trajectory, a tool twist by differential kinematics, the fingers and the suction
 cup, holding still, the press's guarded move and admittance law on the contact force (physics.md),
@@ -12,74 +12,18 @@ and the wrist strokes that turn a piece on a thread. They move the arm only thro
 """
 
 from collections.abc import Callable, Generator
-from dataclasses import dataclass
-from itertools import takewhile
 
 import mujoco
 import numpy as np
 
+from cell.ahead import WAIT_PLAN_TICKS, Ahead, Skill, hold, ticks_while
 from cell.arm import Arm
 from cell.assembly import Assembly
 from cell.failures import SkillFailure
-from cell.motion import JointTrajectory, control_period, tick_times
+from cell.motion import JointTrajectory, control_period
 from cell.reach import VACUUM_EXTENDED, VACUUM_RETRACTED
 
 
-
-@dataclass(frozen=True)
-class Ahead:
-    """The commands of the coming control ticks of an open-loop stretch, planned at once: at the
-    k-th tick from now (k = 0 now), the arm's reference is `q_ref[k]` and `ctrl[k]` is written to
-    the actuators `actuators`. The controller resumes after the last row."""
-
-    arm: Arm
-    q_ref: np.ndarray  # (ticks, 7)
-    actuators: np.ndarray  # (m,) indices into data.ctrl
-    ctrl: np.ndarray  # (ticks, m)
-
-    def __len__(self) -> int:
-        return len(self.q_ref)
-
-    def write(self, data: mujoco.MjData, tick: int) -> None:
-        self.arm.q_ref = self.q_ref[tick].copy()
-        data.ctrl[self.actuators] = self.ctrl[tick]
-
-
-Skill = Generator[Ahead | None, None, None]
-
-
-class Driven:
-    """A skill driven one control tick at a time: the next row of the commands it planned ahead,
-    or else the skill run on to its next command. `tick` raises what the skill raises (its end,
-    its failure)."""
-
-    def __init__(self, skill: Skill) -> None:
-        self.skill = skill
-        self._plan: Ahead | None = None
-        self._row = 0
-
-    @property
-    def planned(self) -> int:
-        """Ticks after this one whose commands are planned: the skill need not run in them."""
-        return len(self._plan) - self._row if self._plan is not None else 0
-
-    def tick(self, data: mujoco.MjData) -> None:
-        if self.planned:
-            self._plan.write(data, self._row)
-            self._row += 1
-            return
-        self._plan = next(self.skill)
-        if self._plan is not None:
-            self._plan.write(data, 0)
-            self._row = 1
-
-    def close(self) -> None:
-        self.skill.close()
-
-
-def _ticks_until(arm: Arm, data: mujoco.MjData, before: Callable[[float], bool]) -> list[float]:
-    """The times of the ticks from now on while `before(time)` holds."""
-    return list(takewhile(before, tick_times(arm.model, data)))
 
 # Fingers: stroke speed of the Smart Gripper (25 mm/s, facts SG) and the squeeze once in contact.
 FINGER_SPEED = 0.025
@@ -125,10 +69,10 @@ def follow(arm: Arm, data: mujoco.MjData, trajectory: JointTrajectory) -> Skill:
     """Track a timed trajectory from now to its end (velocity feed-forward on the way), then its
     end point for one more tick: planned ahead."""
     start = data.time
-    elapsed = [t - start for t in _ticks_until(arm, data, lambda t: t - start < trajectory.duration)]
+    elapsed = [t - start for t in ticks_while(arm.model, data, lambda t: t - start < trajectory.duration)]
     q, qd = trajectory.sample_many(np.array(elapsed))
     end, _ = trajectory.sample(trajectory.duration)
-    yield Ahead(arm, np.vstack([q, end]), arm.actuators, np.vstack([q + arm.feed_forward * qd, end]))
+    yield Ahead(len(q) + 1, arm, np.vstack([q, end]), arm.actuators, np.vstack([q + arm.feed_forward * qd, end]))
 
 
 def twist_step(arm: Arm, data: mujoco.MjData, site: int, linear: np.ndarray, angular: np.ndarray,
@@ -169,28 +113,28 @@ def twist_step(arm: Arm, data: mujoco.MjData, site: int, linear: np.ndarray, ang
 def hold_for(arm: Arm, data: mujoco.MjData, seconds: float) -> Skill:
     """Hold still for a time: planned ahead."""
     end = data.time + seconds
-    ticks = len(_ticks_until(arm, data, lambda t: t < end))
+    ticks = len(ticks_while(arm.model, data, lambda t: t < end))
     if ticks:
-        held = np.tile(arm.q_ref, (ticks, 1))
-        yield Ahead(arm, held, arm.actuators, held)
+        yield hold(arm, ticks)
 
 
 def hold_until_still(arm: Arm, data: mujoco.MjData, still: Callable[[], bool], timeout: float) -> Skill:
-    """Hold still until `still()` (a piece settled in the hand), or at most `timeout` s."""
+    """Hold still until `still()` (a piece settled in the hand), or at most `timeout` s: planned
+    ahead, `still()` tested at each tick."""
     end = data.time + timeout
     while not still() and data.time < end:
-        arm.hold(data)
-        yield
+        yield hold(arm, len(ticks_while(arm.model, data, lambda t: t < end, WAIT_PLAN_TICKS)), until=still)
 
 
 def hold_until(arm: Arm, data: mujoco.MjData, done: Callable[[], bool], timeout: float, waiting_for: str) -> Skill:
-    """Hold still until `done()` (the other arm's part of a hand-off); after `timeout` s, a failure."""
+    """Hold still until `done()` (the other arm's part of a hand-off); after `timeout` s, a failure:
+    planned ahead, `done()` tested at each tick."""
     start = data.time
     while not done():
-        if data.time - start > timeout:
+        ticks = len(ticks_while(arm.model, data, lambda t: not t - start > timeout, WAIT_PLAN_TICKS))
+        if not ticks:
             raise SkillFailure("timeout", f"waited {timeout:.0f} s for {waiting_for}")
-        arm.hold(data)
-        yield
+        yield hold(arm, ticks, until=done)
 
 
 # ---- the hand --------------------------------------------------------------------------------
@@ -208,8 +152,7 @@ def fingers_to(arm: Arm, data: mujoco.MjData, opening: float) -> Skill:
         current += min(max(opening - current, -step), step)
         openings.append(current)
     if openings:
-        held = np.tile(arm.q_ref, (len(openings), 1))
-        yield Ahead(arm, held, np.append(arm.actuators, arm.finger_actuator), np.column_stack([held, openings]))
+        yield hold(arm, len(openings), actuators=(arm.finger_actuator,), values=np.array(openings))
     yield from hold_for(arm, data, 0.05)
 
 
@@ -218,12 +161,14 @@ def close_on(arm: Arm, data: mujoco.MjData, touching: Callable[[], bool], piece:
     the full force."""
     step = FINGER_SPEED * control_period(arm.model)
     while not touching():
-        setpoint = float(data.ctrl[arm.finger_actuator]) - step
-        if setpoint < 0.0:
+        # The closing set points to the fingers' end, planned ahead, `touching()` tested at each tick.
+        setpoints, setpoint = [], float(data.ctrl[arm.finger_actuator]) - step
+        while setpoint >= 0.0 and len(setpoints) < WAIT_PLAN_TICKS:
+            setpoints.append(setpoint)
+            setpoint -= step
+        if not setpoints:
             raise SkillFailure("grasp missed", f"fingers closed without touching {piece}")
-        data.ctrl[arm.finger_actuator] = setpoint
-        arm.hold(data)
-        yield
+        yield hold(arm, len(setpoints), until=touching, actuators=(arm.finger_actuator,), values=np.array(setpoints))
     # Past the contact by force/kp: the 20 N of the servo (facts SG), 10 N on each finger.
     kp = arm.model.actuator_gainprm[arm.finger_actuator, 0]
     force = arm.model.actuator_forcerange[arm.finger_actuator, 1]
@@ -243,11 +188,15 @@ def stroke(arm: Arm, data: mujoco.MjData, extended: bool) -> Skill:
     goal = VACUUM_EXTENDED if extended else VACUUM_RETRACTED
     data.ctrl[arm.stroke_actuator] = goal
     end = data.time + STROKE_TIMEOUT
-    while abs(data.qpos[arm.stroke_qpos_adr] - goal) > STROKE_TOLERANCE:
-        if data.time > end:
+
+    def reached() -> bool:
+        return abs(data.qpos[arm.stroke_qpos_adr] - goal) <= STROKE_TOLERANCE
+
+    while not reached():
+        ticks = len(ticks_while(arm.model, data, lambda t: not t > end, WAIT_PLAN_TICKS))
+        if not ticks:
             raise SkillFailure("timeout", f"the {arm.side} suction cup did not reach its stroke's end")
-        arm.hold(data)
-        yield
+        yield hold(arm, ticks, until=reached)
 
 
 def open_hand(arm: Arm, data: mujoco.MjData, mode: str) -> Skill:
@@ -258,10 +207,9 @@ def open_hand(arm: Arm, data: mujoco.MjData, mode: str) -> Skill:
     # The vacuum decays over the settle time rather than at once: the cup, pressed into the face by
     # its suction, relaxes without kicking a light piece away.
     end = data.time + VACUUM_SETTLE
-    while data.time < end:
-        data.ctrl[arm.vacuum_actuator] = (end - data.time) / VACUUM_SETTLE
-        arm.hold(data)
-        yield
+    decay = [(end - t) / VACUUM_SETTLE for t in ticks_while(arm.model, data, lambda t: t < end)]
+    if decay:
+        yield hold(arm, len(decay), actuators=(arm.vacuum_actuator,), values=np.array(decay))
     data.ctrl[arm.vacuum_actuator] = 0.0
 
 

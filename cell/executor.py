@@ -9,7 +9,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from cell.arm import Arm
-from cell.controllers import Driven
+from cell.ahead import Driven
 from cell.human import HumanHand
 from cell.simulation import CellSim
 from cell.skills import ArmSkills, Skill, SkillFailure
@@ -216,17 +216,16 @@ def _run_planned(cell: CellSim, active: dict, watched: dict, timeout: float) -> 
     long as the state shows that neither would do anything: no watch alarm, no attachment that
     could switch on, no speed past the bound, no deadline passed. The first tick that shows
     something gets both, as every tick does; True if a sub-agent failed there."""
-    ticks = min((skill.planned for _, skill, _ in active.values()), default=0)
-    if not ticks:
+    skills = [skill for _, skill, _ in active.values()]
+    if not skills:
         return False
     data = cell.data
     deadline = min(execution.start for execution, _, _ in active.values()) + timeout
-    for _ in range(ticks):
-        for _, skill, _ in active.values():
-            skill.tick(data)
+    while all(skill.planned for skill in skills):
+        for skill in skills:
+            skill.advance(data)
         cell.step_physics()
-        if (data.time <= deadline and not cell.assembly.may_switch(data) and np.abs(data.qvel).max() < MAX_SPEED
-                and not (watched and cell.watch_alarm())):
+        if data.time <= deadline and np.abs(data.qvel).max() < MAX_SPEED and cell.quiet():
             cell.log_step()
             continue
         cell.check_step()

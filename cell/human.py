@@ -5,11 +5,11 @@ as a robot would attach it. Any order the workflow allows can then be executed i
 import mujoco
 import numpy as np
 
+from cell.ahead import Ahead, Skill, ticks_while
 from cell.assembly import weld_now
-from cell.motion import control_period
+from cell.motion import control_period, tick_times
 from cell.poses import slerp, upright_on
 from cell.scene import human_hand
-from cell.skills import Skill
 from cell.subactions import SubAction
 
 # The hand lifts a piece this high over everything on the way, and sets it down this far above its place.
@@ -60,16 +60,20 @@ class HumanHand:
         waypoints = [start, np.array([*start[:2], high]), np.array([*goal[:2], high]), goal]
         t0 = data.time
         try:
+            # The hand's path, tick by tick, planned ahead.
+            poses, times = [], tick_times(model, data)
+            now = next(times)
             for phase, fraction in enumerate(PHASES):
                 duration = max(fraction * seconds, control_period(model))
-                phase_start = data.time
-                while (t := data.time - phase_start) < duration:
+                phase_start = now
+                while (t := now - phase_start) < duration:
                     blend = _smooth(t / duration)
-                    data.mocap_pos[self.mocap] = waypoints[phase] + (waypoints[phase + 1] - waypoints[phase]) * blend
                     # The piece turns while it travels (phase 1), e.g. an upper part overturned onto its base.
                     turned = blend if phase == 1 else float(phase > 1)
-                    data.mocap_quat[self.mocap] = slerp(start_quat, goal_quat, turned)
-                    yield
+                    poses.append(np.concatenate([waypoints[phase] + (waypoints[phase + 1] - waypoints[phase]) * blend,
+                                                 slerp(start_quat, goal_quat, turned)]))
+                    now = next(times)
+            yield Ahead(len(poses), mocap=self.mocap, mocap_pose=np.array(poses))
             # The weld is a soft constraint: the piece trails a moving hand; let it arrive before letting go.
             while (np.linalg.norm(data.xpos[body] - goal) > ARRIVAL_TOLERANCE
                    and data.time - t0 < seconds + MAX_ARRIVAL_WAIT):
@@ -80,8 +84,13 @@ class HumanHand:
             model.geom_contype[carried], model.geom_conaffinity[carried] = collision_bits
         if set_down:
             data.eq_active[self.weld] = 0
-        while data.time - t0 < seconds:
-            yield
+        yield from self._idle(t0, seconds)
+
+    def _idle(self, start: float, seconds: float) -> Skill:
+        """Nothing to do until `seconds` have passed since `start` (planned ahead)."""
+        ticks = len(ticks_while(self.model, self.data, lambda t: t - start < seconds))
+        if ticks:
+            yield Ahead(ticks)
 
     def _turn_home(self, carrier: str, seconds: float) -> Skill:
         """Turn an engaged thread to its end, kinematically like every human motion: its carrier's
@@ -125,5 +134,4 @@ class HumanHand:
                 assembly.engage(self.data, carrier, body)
                 self.data.eq_active[self.weld] = 0
                 yield from self._turn_home(carrier, share * SCREW_SHARE)
-        while self.data.time - start < duration:
-            yield
+        yield from self._idle(start, duration)

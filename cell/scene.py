@@ -431,6 +431,10 @@ def _refusal(layout: Layout, error: ValueError, spec: mujoco.MjSpec) -> LayoutEr
 MAX_MODEL_EXTENT = 4 * CELL_HALF_EXTENT
 
 
+# Collision bits a scene's geoms may use: CellSim's path checks shift them by this many (cell/simulation.py).
+COLLISION_BITS = 16
+
+
 def compile_scene_spec(spec: mujoco.MjSpec, layout: Layout) -> mujoco.MjModel:
     """Compile the cell built from `layout`.
 
@@ -453,6 +457,14 @@ def compile_scene_spec(spec: mujoco.MjSpec, layout: Layout) -> mujoco.MjModel:
         raise LayoutError(path, f"scene geom {model.geom(geom).name or geom} of body {body}",
                           f"the scene reaches beyond {MAX_MODEL_EXTENT:g} m (the cell is "
                           f"{2 * CELL_HALF_EXTENT:g} m across): a size or position out of bounds")
+    wide = np.flatnonzero((model.geom_contype | model.geom_conaffinity) >= 1 << COLLISION_BITS)
+    if len(wide):
+        geom = int(wide[0])
+        body = model.body(model.geom_bodyid[geom]).name
+        raise LayoutError(layout.cell_path if body.startswith(CELL_ELEMENTS) else layout.path,
+                          f"scene geom {model.geom(geom).name or geom} of body {body}",
+                          f"contype and conaffinity must be below 2^{COLLISION_BITS} (the planner's "
+                          "collision checks use the bits above)")
     return model
 
 

@@ -11,12 +11,12 @@ import numpy as np
 
 from cell.agents import CellAgents
 from cell.arm import Arm
-from cell.assembly import Assembly, AssemblyState, add_pair_sensors, history_index
+from cell.assembly import Assembly, AssemblyState, add_attachment_sensors, history_index, threads_near
 from cell.layout import CELL_FRAME, Layout, PiecePlacement
 from cell.motion import CONTROL_SUBSTEPS_NUMERIC, ArmIK, arm_limits
 from cell.reach import COLLISION_CLEARANCE_M, COLLISION_DETECTION_M, SIDE, arm_joint_names, subtree_bodies
 from cell.recorder import PoseRecorder
-from cell.scene import build_scene_spec, compile_scene_spec, scene_attachments, thread_carrier
+from cell.scene import COLLISION_BITS, build_scene_spec, compile_scene_spec, scene_attachments, thread_carrier
 
 # Room a planned arm move keeps to everything it must not touch (m), and the most any check asks:
 # the clearance and detection distance the reach check of issue 4 holds its IK solutions to.
@@ -97,7 +97,7 @@ class CellSim:
         self.spec.add_numeric(name=CONTROL_SUBSTEPS_NUMERIC, data=[control_substeps])
         self.control_substeps = control_substeps
         _add_watch_sensors(self.spec, control_substeps)
-        add_pair_sensors(self.spec, scene_attachments(layout), control_substeps)
+        add_attachment_sensors(self.spec, scene_attachments(layout), control_substeps)
         self.model = compile_scene_spec(self.spec, layout)
         self.data = mujoco.MjData(self.model)
         self.arms = {side: Arm.of(self.model, side) for side in ("right", "left")}
@@ -131,6 +131,9 @@ class CellSim:
             self._watch_q_range[side][1].ravel(), -self._watch_q_range[side][0].ravel()]) for side in self.arms])
         self._watch_map = np.zeros((len(self._watch_threshold), len(self._watch_gather)))
         self._aim_watch_map()
+        # `quiet`'s one gather: the watch's, then the assembly's (while its indices are the same).
+        self._quiet_of: tuple[np.ndarray, np.ndarray] | None = None
+        self._quiet_gather, self._quiet_split = self._watch_gather, (0, 0)
         self.robot_bodies = frozenset(subtree_bodies(self.model, "yumi_body"))
         # Obstacles of a planned arm motion: everything fixed to the world (the cell, the robot's
         # body), the fixtures' moving parts (a press's lever), and the robot's arms.
@@ -221,6 +224,7 @@ class CellSim:
         model.geom_margin[held_geoms] = MAX_CHECKED_CLEARANCE
         try:
             touching = self._near_held(held, clearance) if held else None
+            self._collide_only(mine_mask[model.geom_bodyid])
             for q in configurations:
                 scratch.qpos[arm.qpos_adr] = q
                 mujoco.mj_kinematics(model, scratch)
@@ -248,12 +252,27 @@ class CellSim:
             return None
         finally:
             model.geom_margin[held_geoms] = self.model.geom_margin[held_geoms]
+            model.geom_contype[:], model.geom_conaffinity[:] = self._collision_bits
+
+    def _collide_only(self, mine: np.ndarray) -> None:
+        """Make the check model's collision detection find only the contacts of the geoms `mine`
+        (a mask) with the others, those the model would find anyway: the other pairs (the pieces
+        resting in their warehouses, most of the scene's contacts) cost narrow phases that no check
+        reads. Each pair's filter (contype_a & conaffinity_b or contype_b & conaffinity_a) is kept:
+        the mine geoms carry their conaffinity COLLISION_BITS up in their contype, the others their
+        contype as far up in their conaffinity and no contype (compile_scene_spec holds the model's
+        bits below COLLISION_BITS)."""
+        contype, conaffinity = self._collision_bits
+        model = self._check_model
+        model.geom_contype[:] = np.where(mine, contype | (conaffinity << COLLISION_BITS), 0)
+        model.geom_conaffinity[:] = np.where(mine, 0, conaffinity | (contype << COLLISION_BITS))
 
     def _near_held(self, held: set[int], clearance: float) -> np.ndarray:
         """Mask of the bodies within `clearance` of the held pieces where they are now."""
         model, scratch = self._check_model, self._scratch
         scratch.qpos[:] = self.data.qpos
         mujoco.mj_kinematics(model, scratch)
+        self._collide_only(np.isin(model.geom_bodyid, list(held)))
         mujoco.mj_collision(model, scratch)
         near = scratch.contact.dist[:scratch.ncon] < clearance
         pairs = model.geom_bodyid[scratch.contact.geom[:scratch.ncon][near]]
@@ -466,6 +485,20 @@ class CellSim:
                 self._watch_map[row + np.arange(q.size), column + np.arange(q.size)] = sign
                 row += q.size
             column += q.size
+
+    def quiet(self) -> bool:
+        """Whether the last control period left nothing to look at: no watch alarm (`watch_alarm`)
+        and nothing the attachments could switch on (`Assembly.may_switch`), for one gather of
+        the sensors' history, one product and two comparisons."""
+        indices = self.assembly.switch_indices(self.data)
+        if indices is not self._quiet_of:
+            self._quiet_of = indices
+            self._quiet_gather = np.concatenate([self._watch_gather, *indices])
+            self._quiet_split = (len(self._watch_gather), len(self._watch_gather) + len(indices[0]))
+        values = self.data.history[self._quiet_gather]
+        watch, found = self._quiet_split
+        return not ((self._watch_map @ values[:watch] > self._watch_threshold).any()
+                    or values[watch:found].any() or threads_near(values[found:]))
 
     def watch_alarm(self) -> bool:
         """Whether, in any physics step of the last control period, either arm touched a body outside

@@ -181,7 +181,8 @@ def test_a_contact_in_a_planned_stretch_is_caught(cell: CellSim) -> None:
     """Ticks that every skill planned ahead are stepped without the skills; a piece grazing the
     finger for one physics step in one of them still fails the arm there, as a tick run one by one
     does."""
-    from cell.controllers import Driven, hold_for
+    from cell.ahead import Driven
+    from cell.controllers import hold_for
     from cell.executor import Execution, _run_planned, _watch
 
     cell.reset()

@@ -12,7 +12,7 @@ import pytest
 
 from cell.assembly import THREAD_HOME as ROBOT_THREAD_HOME
 from cell.calibration import RunTask, human_setup, reference_means, run_task, setup_path
-from cell.controllers import Driven
+from cell.ahead import Driven
 from cell.executor import Execution, execute_step
 from cell.product import Product, load_product
 from cell.simulation import CellSim
@@ -359,16 +359,16 @@ def test_a_piece_of_another_product_knocked_during_a_sub_action_fails_it(cell: C
     """A shaker boxed before or a piece waiting in another cell must stay where it is: here the
     other product's vortex is knocked 20 mm aside while the human places product 1's glass."""
     knocked = cell.piece_body("vortex", 2)
-    step, steps = cell.step, []
+    step, steps = cell.step_physics, []
 
-    def step_and_knock() -> None:
+    def step_and_knock() -> None:  # every tick's physics, a tick planned ahead's too
         step()
         steps.append(None)
         if len(steps) == 100:
             position = cell.data.xpos[knocked].copy()
             put_piece(cell, knocked, position + [0.02, 0.0, 0.0])
 
-    monkeypatch.setattr(cell, "step", step_and_knock)
+    monkeypatch.setattr(cell, "step_physics", step_and_knock)
     [execution] = execute_step(cell, book, {HUMAN: "Place_Glass"}, PRODUCT, {HUMAN: HUMAN_SECONDS})
     assert (execution.ok, execution.cause) == (False, "collision")
     assert execution.detail.startswith(f"{cell.model.body(knocked).name}, of another product, moved 2")
