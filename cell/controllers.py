@@ -106,9 +106,14 @@ PRESS_TIMEOUT = 5.0
 # The contact force is low-passed (first order, 20 ms) as a wrist force sensor's signal is: a finger
 # rocking on a piece set down a millimetre off makes the raw per-step force chatter by ±15 %.
 PRESS_FORCE_FILTER_S = 0.02
-# Screwing by wrist strokes (§4.1: the YuMi screws by turning its wrist and regrasping).
-SCREW_STROKE = np.radians(150.0)
-SCREW_SPEED = 3.0  # rad/s of the wrist during a stroke
+# Screwing by wrist strokes (§4.1: the YuMi screws by turning its wrist and regrasping). The flange
+# (axis 6) turns ±229° at up to 400°/s (DS, facts/yumi.md): a stroke runs to the end of that range
+# (450° less the margins) or until the thread is tight, at 4 rad/s (229°/s: at 6 the fingers' grip
+# slipped on the small cap in cell 2).
+SCREW_STROKE = np.radians(450.0)
+SCREW_SPEED = 4.0  # rad/s of the wrist during a stroke
+# A regrasp turns back what the thread still needs and this much more (its stall at home included).
+SCREW_TURN_BACK_MARGIN = np.radians(30.0)
 # A thread is turned tight: to this fraction of its travel, or home and advancing less than
 # SCREW_STALL_PROGRESS of its travel in SCREW_STALL_WINDOW (seated on its face).
 SCREW_TIGHT = 0.98
@@ -211,6 +216,21 @@ def fingers_to(arm: Arm, data: mujoco.MjData, opening: float) -> Skill:
         held = np.tile(arm.q_ref, (len(openings), 1))
         yield Ahead(arm, held, np.append(arm.actuators, arm.finger_actuator), np.column_stack([held, openings]))
     yield from hold_for(arm, data, 0.05)
+
+
+def alongside(motion: Skill, hand: Skill) -> Skill:
+    """Run a hand's controller (the fingers, which hold the arm where it is) and an arm's motion in
+    the same steps, until both end: the hand's commands first, so that the motion's arm command
+    stands (a robot program opens or closes its gripper on the way, not after the move)."""
+    running = [hand, motion]
+    while running:
+        for controller in list(running):
+            try:
+                next(controller)
+            except StopIteration:
+                running.remove(controller)
+        if running:
+            yield
 
 
 def close_on(arm: Arm, data: mujoco.MjData, touching: Callable[[], bool], piece: str) -> Skill:
@@ -358,8 +378,10 @@ class Screwing:
                    spin, self.posture, wrist_speed=self.flange_sense * SCREW_SPEED)
 
     def turned_back(self) -> np.ndarray:
-        """The arm's joints where they are, the flange turned a stroke back within its range: where
-        the next stroke starts."""
+        """The arm's joints where they are, the flange turned back within its range by what the
+        thread still needs (a stroke at most): where the next stroke starts."""
+        remaining = self.thread.turns * (1.0 - self.assembly.thread_progress(self.carrier, self.data))
+        back = min(SCREW_STROKE, remaining + SCREW_TURN_BACK_MARGIN)
         q = self.arm.q_ref.copy()
-        q[-1] = np.clip(q[-1] - self.flange_sense * SCREW_STROKE, self.flange_low, self.flange_high)
+        q[-1] = np.clip(q[-1] - self.flange_sense * back, self.flange_low, self.flange_high)
         return q

@@ -17,8 +17,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from cell.arm import Arm
-from cell.controllers import (FINGER_HOME, FINGER_OPEN, VACUUM_SETTLE, Screwing, Skill, close_on, fingers_to,
-                              follow, hold_for, hold_until, hold_until_still, open_hand, press_down, stroke)
+from cell.controllers import (FINGER_HOME, FINGER_OPEN, VACUUM_SETTLE, Screwing, Skill, alongside, close_on,
+                              fingers_to, follow, hold_for, hold_until, hold_until_still, open_hand, press_down,
+                              stroke)
 from cell.failures import CAUSES, SkillFailure
 from cell.motion import MIN_LINE_LENGTH_M, JointTrajectory
 from cell.planner import ArmPlanner
@@ -52,6 +53,8 @@ SETTLE_TIMEOUT = 0.5
 # warehouse, 25 mm taller than a glass alone, which the left arm's elbow met.
 HOLD_OUT_RISES = (0.0, 0.035, 0.07, 0.105)
 SCREW_MAX_STROKES = 10
+# The fingers let go of a screwed piece this far clear of it on each side (m), to turn back round it.
+SCREW_RELEASE = 0.004
 # A regrasp takes the piece again at its first grasp's depth where it lies further than this from
 # it along the thread (m); nearer, the fingers close where they are.
 REGRASP_DEPTH_TOLERANCE = 0.002
@@ -118,6 +121,15 @@ class ArmSkills:
         for trajectory in trajectories:
             yield from follow(self.arm, self.data, trajectory)
 
+    def move_over(self, at: str, height: float, piece: str, tool: str = "fingers") -> Skill:
+        """Move the tool (`tool`: the fingers' TCP or the suction cup), pointing down and turned as a
+        pick of `piece` takes it, `height` over frame `at`: an arm waiting there for the other's
+        hand-off has only a short move left to take the piece."""
+        site = self.arm.tcp_site if tool == "fingers" else self.arm.vacuum_site
+        position, _ = self.cell.frame(at, self.product, self.agent)
+        yield from self.move_to(position + [0.0, 0.0, height], tool_down(self.cell.pick_yaw(self.arm.side, piece)),
+                                site=site)
+
     # ---- sensing -------------------------------------------------------------------------------
 
     def piece(self, name: str) -> int:
@@ -162,12 +174,13 @@ class ArmSkills:
 
     def finger_pick(self, piece: str, grasp_height: float = DEFAULT_GRASP_HEIGHT,
                     yaw: float | None = None, offset: float = 0.0, lift: float = LIFT,
-                    relative_to: str | None = None, **where: str) -> Skill:
+                    relative_to: str | None = None, opening: float = FINGER_OPEN, **where: str) -> Skill:
         """Fingers straddle the piece's axis (or, `offset` from it along the fingers' opening, a
         wall: the rim of a glass), tips `grasp_height` above its bottom, their opening at `yaw`
         degrees from world x (from the x axis of piece `relative_to`: a grasp that holds a product
-        the same way whatever way it stands); close; lift it `lift` (over whatever stands around
-        it). With `from`, the piece must be at that frame."""
+        the same way whatever way it stands), each `opening` open (a little wider than the piece: the
+        fingers close at 25 mm/s); close; lift it `lift` (over whatever stands around it). With
+        `from`, the piece must be at that frame."""
         body = self.piece(piece)
         self._check_present(body, where.get("from"))
         position, rotation = self.piece_pose(body)
@@ -176,8 +189,9 @@ class ArmSkills:
             yaw_rad += yaw_of(self.piece_pose(self.piece(relative_to))[1])
         tool = tool_down(yaw_rad)
         grasp = position + rotation[:, 2] * grasp_height + tool[:, 0] * offset
-        yield from fingers_to(self.arm, self.data, FINGER_OPEN)
-        yield from self.move_to(grasp + [0.0, 0.0, CLEARANCE], tool, avoiding=body)
+        # Opened on the way over the piece.
+        yield from alongside(self.move_to(grasp + [0.0, 0.0, CLEARANCE], tool, avoiding=body),
+                             fingers_to(self.arm, self.data, opening))
         yield from self.line_to(grasp)
         yield from self._close_on(body)
         self.held = Held(body, "fingers")
@@ -346,10 +360,13 @@ class ArmSkills:
                 # The arm stops pushing (its reference where it is) before the fingers let go, so that
                 # the piece, pressed on its seat, does not spring back up the thread.
                 self.arm.command(self.data, self.arm.q(self.data))
-            # Wide open: the fingers turn back round the piece without dragging it, even off its axis.
-            yield from fingers_to(self.arm, self.data, FINGER_OPEN)
+            # Opened SCREW_RELEASE clear of it: the fingers turn back round the piece without dragging it.
+            yield from fingers_to(self.arm, self.data,
+                                  min(float(self.data.qpos[self.arm.finger_qpos_adr]) + SCREW_RELEASE, FINGER_OPEN))
             self.held = None
-            if seated:
+            # Let go, a piece turned fast may spring back up its thread (the thread's coupling gives
+            # under the push): home is checked once it is free, and another stroke turns it on if not.
+            if seated and self.cell.assembly.is_home(carrier, self.data):
                 break
             yield from self._regrasp(body, screwing, depth)
         else:
@@ -438,8 +455,8 @@ class ArmSkills:
     def home(self) -> Skill:
         """Back to `home`, fingers at their home opening, vacuum off, at rest."""
         self.data.ctrl[self.arm.vacuum_actuator] = 0.0
-        yield from self.move_joints(self.cell.home_q(self.arm.side))
-        yield from fingers_to(self.arm, self.data, FINGER_HOME)
+        yield from alongside(self.move_joints(self.cell.home_q(self.arm.side)),
+                             fingers_to(self.arm, self.data, FINGER_HOME))
 
     def run(self, steps: tuple[Step, ...]) -> Skill:
         """Interpret a sub-action's steps, then return home (every sub-action ends at home)."""

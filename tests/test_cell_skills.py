@@ -12,7 +12,7 @@ import pytest
 
 from cell.assembly import THREAD_HOME as ROBOT_THREAD_HOME
 from cell.calibration import RunTask, human_setup, reference_means, run_task, setup_path
-from cell.controllers import Driven
+from cell.controllers import Driven, alongside
 from cell.executor import Execution, execute_step
 from cell.product import Product, load_product
 from cell.simulation import CellSim
@@ -159,6 +159,19 @@ def test_press_reaches_its_force_and_snaps_the_filter_into_the_large_cap(cell: C
     drive(cell, skills.press("filter.top", 20.0, ["filter", "large_cap"], tool="vacuum"), watch=watch)
     assert peak[0] >= 0.9 * 20.0
     assert cell.assembly.is_attached(filter_, large_cap)
+
+
+def test_a_hand_runs_alongside_a_motion_step_by_step_until_both_end() -> None:
+    steps: list[str] = []
+
+    def controller(name: str, count: int) -> Skill:
+        for _ in range(count):
+            steps.append(name)
+            yield
+
+    # One yield per physics step for both: the hand's command first, then the motion's.
+    assert sum(1 for _ in alongside(controller("motion", 3), controller("hand", 5))) == 5
+    assert steps == ["hand", "motion"] * 3 + ["hand"] * 2
 
 
 def _wip_before_screw_c1(cell: CellSim, book: SkillBook, mdp: AssemblyMDP) -> None:
