@@ -19,7 +19,8 @@ from twin.mdp import WAIT, AssemblyMDP
 
 # Each primitive with its required and optional keys (beyond `do`).
 PRIMITIVES: dict[str, tuple[frozenset[str], frozenset[str]]] = {
-    "finger_pick": (frozenset({"piece"}), frozenset({"grasp_height", "yaw", "offset", "lift", "from", "relative_to"})),
+    "finger_pick": (frozenset({"piece"}), frozenset({"grasp_height", "yaw", "offset", "lift", "from", "relative_to",
+                                                     "opening"})),
     "vacuum_pick": (frozenset({"piece"}), frozenset({"at", "offset", "pull", "lift", "from"})),
     "release": (frozenset(), frozenset({"retreat"})),
     "acc_set": (frozenset({"fraction"}), frozenset()),
@@ -28,6 +29,8 @@ PRIMITIVES: dict[str, tuple[frozenset[str], frozenset[str]]] = {
     "press": (frozenset({"at", "force", "attaches"}), frozenset({"tool", "offset"})),
     "screw": (frozenset({"piece", "thread"}), frozenset()),
     "present": (frozenset({"piece", "at"}), frozenset({"flipped"})),
+    # Over a frame, the tool pointing down as a pick of `piece` takes it: waiting for a hand-off there.
+    "move_over": (frozenset({"at", "height", "piece"}), frozenset({"tool"})),
     # Bimanual hand-offs: hold still until the other arm has attached a pair, taken the piece in
     # this hand, let go of it, held a piece out, or finished its steps.
     "wait_for": (frozenset(), frozenset({"attached", "held_by", "released_by", "idle", "presented_by"})),
@@ -53,6 +56,8 @@ STEP_BOUNDS = {
     "pull": Bound(0.0, REACH_M, "m"), "settle_above": Bound(0.0, REACH_M, "m"),
     "approach": Bound(MIN_LENGTH, REACH_M, "m"), "lift": Bound(MIN_LENGTH, REACH_M, "m"),
     "yaw": ANGLE, "frame_yaw": ANGLE,
+    # Each finger's opening (m): the Smart Gripper's stroke is 25 mm (facts/yumi.md, SG).
+    "opening": Bound(MIN_LENGTH, 0.025, "m"),
 }
 # Keys that are several lengths: (x, y) in a face's plane, a retreat's (x, y, z); and the flags.
 VECTOR_KEYS = {("vacuum_pick", "offset"): 2, ("press", "offset"): 2, ("release", "retreat"): 3}
@@ -175,7 +180,7 @@ def _step(path: Path, element: str, raw: object) -> Step:
             args[key] = [_bounded(path, element, key, value, LENGTH) for value in args[key]]
         elif key in STEP_BOUNDS:
             args[key] = _bounded(path, element, key, args[key], STEP_BOUNDS[key])
-    if primitive == "press" and args.get("tool", "fingers") not in PRESS_TOOLS:
+    if primitive in ("press", "move_over") and args.get("tool", "fingers") not in PRESS_TOOLS:
         raise SkillsError(path, f"'tool' is one of {', '.join(PRESS_TOOLS)}, got {args['tool']!r}", element)
     for key in ("piece", "by", "relative_to", "at", "from", "thread", *WAIT_KEYS[1:]):
         if key in args and not isinstance(args[key], str):
