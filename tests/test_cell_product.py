@@ -49,7 +49,7 @@ PLACE_C1_PICK = '{ do = "finger_pick", piece = "small_cap", from = "cell.small_c
     # A thread that does not exist.
     ('{ do = "screw", piece = "small_cap", thread = "large_cap.spout" }',
      '{ do = "screw", piece = "small_cap", thread = "large_cap.spot" }',
-     ["[Screw_C1.YuMiR] step 6 screw", "no thread 'large_cap.spot'", "(nearest: large_cap.spout)"]),
+     ["[Screw_C1.YuMiR] step 7 screw", "no thread 'large_cap.spot'", "(nearest: large_cap.spout)"]),
     # A robot panel of the workflow with no steps in the skills.
     ('[Place_C1.YuMiR]\nsteps = [\n  ' + PLACE_C1_PICK + ',\n'
      '  { do = "place", piece = "small_cap", at = "caps_support.small_cap_seat" },\n]\n', '',
@@ -64,7 +64,7 @@ PLACE_C1_PICK = '{ do = "finger_pick", piece = "small_cap", from = "cell.small_c
      ["[Place_C1.YuMiL]", "no panel of Place_C1 in the workflow", "selects YuMiL"]),
     # An arm waited on that is not an arm of the workflow.
     ('{ do = "wait_for", presented_by = "YuMiL" }', '{ do = "wait_for", presented_by = "YuMiM" }',
-     ["[Screw_C1.YuMiR] step 1 wait_for", "'YuMiM' is not an arm", "(nearest: YuMiR, YuMiL)"]),
+     ["[Screw_C1.YuMiR] step 2 wait_for", "'YuMiM' is not an arm", "(nearest: YuMiR, YuMiL)"]),
     # A press with a tool the gripper does not have.
     ('force = 20, attaches = ["filter", "large_cap"], tool = "vacuum" }',
      'force = 20, attaches = ["filter", "large_cap"], tool = "laser" }',
@@ -84,8 +84,8 @@ PLACE_C1_PICK = '{ do = "finger_pick", piece = "small_cap", from = "cell.small_c
                                                         "'grasp_height' must be a finite number, at least 0 and at most 0.559 m"]),
     ("fraction = 0.5 }", "fraction = 1e-400 }", ["[Press_Glass.YuMiL] step 4 acc_set", "'fraction' must be a finite number, at least 0.01 and at most 1"]),
     ("yaw = -135 }", "yaw = 1e9 }", ["'yaw' must be a finite number, at least -360 and at most 360 degrees, got 1000000000.0"]),
-    ("retreat = [0, 0.18, 0.08]", "retreat = [0, 0.18]", ["[Screw_C1.YuMiL] step 5 release", "'retreat' must be 3 numbers"]),
-    ("retreat = [0, 0.18, 0.08]", "retreat = [0, 0.18, nan]", ["[Screw_C1.YuMiL] step 5 release", "'retreat' must be a finite number"]),
+    ("retreat = [0, 0.18, 0.08]", "retreat = [0, 0.18]", ["[Screw_C1.YuMiL] step 6 release", "'retreat' must be 3 numbers"]),
+    ("retreat = [0, 0.18, 0.08]", "retreat = [0, 0.18, nan]", ["[Screw_C1.YuMiL] step 6 release", "'retreat' must be a finite number"]),
 ])
 def test_a_skills_mistake_is_one_line_before_any_physics(shaker_copy: Path, capsys, no_physics, old: str, new: str,
                                                          parts: list[str]) -> None:
