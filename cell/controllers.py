@@ -108,10 +108,10 @@ PRESS_TIMEOUT = 5.0
 PRESS_FORCE_FILTER_S = 0.02
 # Screwing by wrist strokes (§4.1: the YuMi screws by turning its wrist and regrasping). The flange
 # (axis 6) turns ±229° at up to 400°/s (DS, facts/yumi.md): a stroke runs to the end of that range
-# (450° less the margins) or until the thread is tight, at 4 rad/s (229°/s: at 6 the fingers' grip
-# slipped on the small cap in cell 2).
+# (450° less the margins) or until the thread is tight, at 5 rad/s (286°/s: at 6 the small cap slips
+# in the fingers, 0.78 of a turn for the range's 1.24 against 0.81 at 5, one regrasp more).
 SCREW_STROKE = np.radians(450.0)
-SCREW_SPEED = 4.0  # rad/s of the wrist during a stroke
+SCREW_SPEED = 4.5  # rad/s of the wrist during a stroke
 # A regrasp turns back what the thread still needs and this much more (its stall at home included).
 SCREW_TURN_BACK_MARGIN = np.radians(30.0)
 # A thread is turned tight: to this fraction of its travel, or home and advancing less than
@@ -220,7 +220,7 @@ def fingers_to(arm: Arm, data: mujoco.MjData, opening: float) -> Skill:
 
 def alongside(motion: Skill, hand: Skill) -> Skill:
     """Run a hand's controller (the fingers, which hold the arm where it is) and an arm's motion in
-    the same steps, until both end: the hand's commands first, so that the motion's arm command
+    the same control ticks, until both end: the hand's commands first, so that the motion's arm command
     stands (a robot program opens or closes its gripper on the way, not after the move)."""
     running = [hand, motion]
     while running:
@@ -289,17 +289,20 @@ def open_hand(arm: Arm, data: mujoco.MjData, mode: str) -> Skill:
 
 
 def press_down(arm: Arm, data: mujoco.MjData, site: int, force: float, contact_force: Callable[[], float],
-               attached: Callable[[], bool], at: str, pair: list[str]) -> Skill:
+               attached: Callable[[], bool], at: str, pair: list[str],
+               on_contact: Callable[[], None] = lambda: None) -> Skill:
     """Push tool `site` down until the contact force (`contact_force()`, low-passed) has held within
     10 % of `force` for PRESS_HOLD and the pair has `attached()`; `at` and `pair` name them in a
-    failure."""
+    failure. `on_contact()` is called once the guarded move has met the force (the rest is the hold)."""
     start, held_since, touched, measured = data.time, None, False, 0.0
     smoothing = min(control_period(arm.model) / PRESS_FORCE_FILTER_S, 1.0)
     while True:
         measured += smoothing * (contact_force() - measured)
         # A guarded move until the force builds (a lever first travels against its spring),
         # then the admittance law on the contact force.
-        touched = touched or measured > 0.5 * force
+        if not touched and measured > 0.5 * force:
+            touched = True
+            on_contact()
         speed = (float(np.clip(PRESS_ADMITTANCE * (force - measured), -PRESS_MAX_SPEED, PRESS_MAX_SPEED))
                  if touched else PRESS_MAX_SPEED)
         twist_step(arm, data, site, np.array([0.0, 0.0, -speed]), np.zeros(3))
@@ -312,6 +315,26 @@ def press_down(arm: Arm, data: mujoco.MjData, site: int, force: float, contact_f
             if held_since is None:
                 raise SkillFailure("force never reached", f"{measured:.1f} N of {force:.0f} N on {at}")
             raise SkillFailure("not attached", f"{pair[0]} did not attach to {pair[1]}")
+
+
+def flange_sense(arm: Arm, data: mujoco.MjData, axis: np.ndarray) -> float:
+    """+1 where turning the flange (the last joint) up its range turns the tool about `axis` (a
+    thread's: the screwing sense), -1 where down."""
+    return float(np.sign(arm.site_jacobian(data, arm.tcp_site)[3:, -1] @ axis))
+
+
+def flange_range(arm: Arm) -> np.ndarray:
+    """The flange's range less the margin a twist keeps to it (±229°, DS: facts/yumi.md)."""
+    return arm.model.jnt_range[arm.joint_ids[-1]] + [LIMIT_MARGIN, -LIMIT_MARGIN]
+
+
+def wound(arm: Arm, sense: float) -> np.ndarray:
+    """The arm's joints where they are, the flange at the end of its range a screwing in `sense`
+    starts from: the stroke after it turns the whole range (450°, 1.25 turns) before a regrasp."""
+    q = arm.q_ref.copy()
+    low, high = flange_range(arm)
+    q[-1] = low if sense > 0 else high
+    return q
 
 
 class Screwing:
@@ -328,28 +351,39 @@ class Screwing:
         # of the twist) does not push the threaded pieces across their seat.
         self.anchor = data.xpos[self.thread.carrier].copy()
         # The flange turns the piece: its joint's axis is the tool's, along or against the thread's.
-        self.flange_sense = np.sign(arm.site_jacobian(data, arm.tcp_site)[3:, -1] @ self.axis)
-        self.flange_low, self.flange_high = arm.model.jnt_range[arm.joint_ids[-1]] + [LIMIT_MARGIN, -LIMIT_MARGIN]
+        self.flange_sense = flange_sense(arm, data, self.axis)
+        self.flange_low, self.flange_high = flange_range(arm)
 
     @property
     def axis(self) -> np.ndarray:
         """The thread's axis now: the carrier's z (the piece advances along it, into the threaded one)."""
         return self.data.xmat[self.thread.carrier].reshape(3, 3)[:, 2]
 
+    def turned(self) -> float:
+        """How far the thread is screwed by its turn (its coupled advance, pushed on, runs ahead of it)."""
+        return float(self.data.qpos[self.thread.turn_qpos] / self.thread.turns)
+
     def stroke(self) -> Generator[None, None, bool]:
         """Turn the piece by one stroke of the wrist, or less where the flange would run out of its
         range; True where the thread is tight: at its end, or home and no longer advancing (the piece
-        seated on its face)."""
+        seated on its face). Both read by what the piece has turned (and the advance it had as the
+        stroke began): pushed down the thread, the coupled advance runs ahead of the turn (0.98 of
+        the travel at 0.67 of the turn in cell 1) and springs back once the fingers let go."""
         data, tcp, carrier = self.data, self.arm.tcp_site, self.thread.carrier
         turned = 0.0
         # Where along the axis the fingers hold the piece: they go down the thread with it.
         grasp_depth = (data.site_xpos[tcp] - data.xpos[carrier]) @ self.axis
+        ahead = self.assembly.thread_progress(self.carrier, data) - self.turned()
+
+        def screwed() -> float:
+            return min(self.assembly.thread_progress(self.carrier, data), self.turned() + ahead)
+
         window_end = data.time + SCREW_STALL_WINDOW
-        window_progress = self.assembly.thread_progress(self.carrier, data)
+        window_progress = screwed()
         # A stroke ends where the flange would run out of its range (the next starts a stroke back).
         while turned < SCREW_STROKE and self.flange_low < self.arm.q_ref[-1] + self.flange_sense * 0.01 \
                 < self.flange_high:
-            progress = self.assembly.thread_progress(self.carrier, data)
+            progress = screwed()
             if progress >= SCREW_TIGHT:
                 return True
             if data.time >= window_end:

@@ -25,6 +25,8 @@ VIA_HEIGHT = 0.15
 HOLD_OUT_CLEARANCE = 0.025
 # Room a screwing arm's joints (the flange's excepted) keep to their limits where the elbow allows.
 JOINT_ROOM = np.radians(20.0)
+# A place's other poses over its stop are taken where their line down is this much quicker (s).
+DOWN_SAVING_S = 0.3
 # Turns about the tool's axis whose IK solutions seed a pose that IK does not find from the arm's
 # seeds (rad), nearest first.
 SEED_TURNS = np.radians([10.0, -10.0, 20.0, -20.0])
@@ -59,17 +61,24 @@ class ArmPlanner:
         self.cell, self.arm, self.data = cell, arm, cell.data
         # The pieces the sub-action moves: not obstacles to its planned moves (a tethered piece dangles).
         self.handled = handled
-        # Acceleration and jerk as a fraction of the arm's limits (RAPID's AccSet).
+        # Acceleration and jerk as a fraction of the arm's limits (RAPID's AccSet); with `loaded_only`,
+        # only while a piece is in the hand (the load is what needs it).
         self.acceleration_fraction = 1.0
+        self.loaded_only = False
         # The piece in the hand: it moves with the hand, and must not hit anything either.
         self.in_hand: int | None = None
         # The piece a move goes to pick: an obstacle on the way there, though the sub-action moves it.
         self._avoiding: frozenset[int] = frozenset()
 
     @property
+    def fraction(self) -> float:
+        """The fraction of the arm's accelerations and jerks that a move planned now runs at."""
+        return 1.0 if self.loaded_only and self.in_hand is None else self.acceleration_fraction
+
+    @property
     def limits(self) -> JointLimits:
         limits = self.cell.limits[self.arm.side]
-        f = self.acceleration_fraction
+        f = self.fraction
         return JointLimits(limits.velocity, limits.acceleration * f, limits.jerk * f)
 
     # ---- moves -----------------------------------------------------------------------------------
@@ -221,6 +230,27 @@ class ArmPlanner:
         else:
             yield from sorted(found, key=lambda q: self.hit([q]) is not None)
 
+    def quickest_down(self, poses: list[tuple[np.ndarray, np.ndarray]], down: float, site: int | None = None) -> int:
+        """Of tool `site`'s poses, the index of the one from which a straight line `down` m down is
+        quickest (solved from where the arm is), the first unless another saves `DOWN_SAVING_S`: a
+        line that passes near a singularity of the arm crawls all the way (the glass's 15 cm into its
+        cell 1, 2 s at AccSet 50 %), and the first is the pose the skill was made for."""
+        name, best, quickest = self._site_name(site), 0, float("inf")
+        for index, (position, rotation) in enumerate(poses):
+            q = self.solve_or_none(position, rotation, name)
+            if q is None or self.hit([q]) is not None:
+                continue
+            qpos = self.data.qpos.copy()
+            qpos[self.arm.qpos_adr] = q
+            try:
+                duration = plan_tcp_line(self.cell.ik, qpos, self.arm.side, position - [0.0, 0.0, down], rotation,
+                                         site=name, limits=self.limits).duration
+            except MotionError:
+                continue
+            if duration < quickest - (DOWN_SAVING_S if index and not best else 0.0):
+                best, quickest = index, duration
+        return best
+
     def _solve_by_way_of_turn(self, seed: np.ndarray, position: np.ndarray, rotation: np.ndarray, site: str | None,
                               turn: float) -> np.ndarray | None:
         """The pose solved from the solution (from `seed`) of the same pose turned `turn` rad about
@@ -243,10 +273,23 @@ class ArmPlanner:
             return None
 
     def reachable(self, position: np.ndarray, rotations: list[np.ndarray], site: int) -> list[np.ndarray]:
-        """The rotations of tool `site` at `position` that IK reaches, those whose pose is itself
-        clear of the cell first."""
+        """The rotations of tool `site` at `position` that IK reaches, from where the arm is or from
+        `home` (as a move's goal is solved: an arm waiting over a hand-off is seeded far from a pose
+        turned over under it), those whose pose is itself clear of the cell first."""
         name = self._site_name(site)
-        solved = [(r, self.solve_or_none(position, r, name)) for r in rotations]
+        home_seed = self.data.qpos.copy()
+        home_seed[self.arm.qpos_adr] = self.cell.home_q(self.arm.side)
+
+        def solve(rotation: np.ndarray) -> np.ndarray | None:
+            q = self.solve_or_none(position, rotation, name)
+            if q is None:
+                try:
+                    q = self.cell.ik.solve_pose(home_seed, self.arm.side, position, rotation, site=name)
+                except MotionError:
+                    return None
+            return q
+
+        solved = [(r, solve(r)) for r in rotations]
         return [r for r, q in sorted((s for s in solved if s[1] is not None),
                                      key=lambda s: self.hit([s[1]]) is not None)]
 

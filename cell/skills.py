@@ -12,22 +12,34 @@ moves, the fingers and the suction cup, and the contact work of pressing and scr
 differential-kinematics loop on the tool's twist with the press force from MuJoCo's contact forces).
 """
 
+from collections.abc import Generator
 from dataclasses import dataclass
+from typing import TypeVar
+from weakref import WeakKeyDictionary
 
 import numpy as np
 
 from cell.arm import Arm
 from cell.controllers import (FINGER_HOME, FINGER_OPEN, VACUUM_SETTLE, Screwing, Skill, alongside, close_on,
-                              fingers_to, follow, hold_for, hold_until, hold_until_still, open_hand, press_down,
-                              stroke)
+                              fingers_to, flange_sense, follow, hold_for, hold_until, hold_until_still, open_hand,
+                              press_down, stroke, wound)
 from cell.failures import CAUSES, SkillFailure
-from cell.motion import MIN_LINE_LENGTH_M, JointTrajectory
+from cell.motion import MIN_LINE_LENGTH_M, JointTrajectory, control_period
 from cell.planner import ArmPlanner
 from cell.poses import tool_down, tool_facing, upright_on, yaw_of
 from cell.simulation import CellSim
 from cell.subactions import Step
 
-__all__ = ["CAUSES", "ArmSkills", "Held", "Skill", "SkillFailure"]
+__all__ = ["ACTIVITIES", "CAUSES", "ArmSkills", "Held", "Skill", "SkillFailure", "time_split"]
+
+# What an arm's simulated time is spent on (issue 18, item 6): moving at the arm's limits; moving
+# slowed (an AccSet below 100 %, a guarded approach, the screwing wrist's strokes); dwelling (the
+# fingers or the suction cup at work, a press holding its force, a piece settling in the hand);
+# waiting for the other arm; and a screwing's regrasps (letting go, turning back, taking it again).
+MOVING, SLOWED, DWELLING, WAITING, REGRASP = ACTIVITIES = ("moving", "slowed", "dwelling", "waiting", "regrasp")
+# The split of each arm's last sub-action, by cell and agent (`time_split`).
+_SPLITS: "WeakKeyDictionary[CellSim, dict[str, dict[str, float]]]" = WeakKeyDictionary()
+T = TypeVar("T")
 
 # Heights of the approach and retreat lines above a grasp, a seat or a press point (m), and of
 # the lift with a piece in the hand: over the neighbouring pieces, whatever swings below the hand.
@@ -58,6 +70,15 @@ SCREW_RELEASE = 0.004
 # A regrasp takes the piece again at its first grasp's depth where it lies further than this from
 # it along the thread (m); nearer, the fingers close where they are.
 REGRASP_DEPTH_TOLERANCE = 0.002
+# A screwing's flange further than this from the end of its range it starts from is wound there
+# first (rad): a stroke short of a whole range costs a regrasp, about 1 s.
+WIND_TOLERANCE = np.radians(30.0)
+# Turns about its axis tried for a piece on a place's long way down to a stop, where it may land at
+# any yaw: the arm's posture there decides how quick that straight line is.
+DOWN_TURNS = (0.0, 30.0, -30.0)  # degrees
+# A press's guarded move starts this far above where what it presses resists (m): a piece the
+# robots set down lies within millimetres of its frame in height.
+PRESS_GUARD = 0.005
 
 
 @dataclass
@@ -66,6 +87,12 @@ class Held:
 
     body: int
     mode: str  # "fingers" or "vacuum"
+
+
+def time_split(cell: CellSim, agent: str) -> dict[str, float]:
+    """Where the simulated time of `agent`'s last sub-action in `cell` went, by `ACTIVITIES` (s):
+    each control tick it ran counted once, in what it was doing; empty where it ran none."""
+    return dict(_SPLITS.get(cell, {}).get(agent, {}))
 
 
 class ArmSkills:
@@ -78,6 +105,10 @@ class ArmSkills:
         # `handled`: the pieces the sub-action moves, not obstacles to its planned moves.
         self.planner = ArmPlanner(cell, arm, handled)
         self.held = None
+        # What the arm does in the coming control tick (`ACTIVITIES`); None in a planned motion,
+        # counted as at the limits or slowed by the AccSet it runs at.
+        self.activity: str | None = None
+        self.split = dict.fromkeys(ACTIVITIES, 0.0)
 
     @property
     def held(self) -> Held | None:
@@ -90,14 +121,50 @@ class ArmSkills:
         self._held = held
         self.cell.holding[self.arm.side] = self.planner.in_hand = None if held is None else held.body
 
+    # ---- time split ----------------------------------------------------------------------------
+
+    def _doing(self, activity: str, skill: Generator[None, None, T]) -> Generator[None, None, T]:
+        """Run `skill` with its ticks counted as `activity` (inner ones, a press's hold in its
+        guarded move, count as their own)."""
+        outer, self.activity = self.activity, activity
+        try:
+            return (yield from skill)
+        finally:
+            self.activity = outer
+
+    def _dwell(self, skill: Generator[None, None, T]) -> Generator[None, None, T]:
+        return (yield from self._doing(DWELLING, skill))
+
+    def _on_the_way(self, motion: Skill, hand: Skill) -> Skill:
+        """A hand's controller run alongside a motion (`alongside`): its ticks are the motion's while
+        the motion runs, dwelling once only the hand is still at work."""
+        def motion_then_dwell() -> Skill:
+            yield from motion
+            self.activity = DWELLING
+
+        outer = self.activity
+        try:
+            yield from alongside(motion_then_dwell(), hand)
+        finally:
+            self.activity = outer
+
+    def _counted(self, skill: Skill) -> Skill:
+        """Yield what `skill` yields, counting each control tick in the activity it was spent in."""
+        period = control_period(self.model)
+        for _ in skill:
+            activity = self.activity or (MOVING if self.planner.fraction >= 1.0 else SLOWED)
+            self.split[activity] += period
+            yield
+
     # ---- motion ------------------------------------------------------------------------------
 
-    def acc_set(self, fraction: float) -> Skill:
+    def acc_set(self, fraction: float, loaded: bool = False) -> Skill:
         """Lower the arm's accelerations and jerks to `fraction` of its limits for the rest of the
-        sub-action (as RAPID's AccSet does): a tall, top-held shaker must not swing."""
+        sub-action (as RAPID's AccSet does): a tall, top-held shaker must not swing. With `loaded`,
+        only the moves with a piece in the hand: the empty hand goes at the arm's limits."""
         if not 0.0 < fraction <= 1.0:
             raise SkillFailure("ik", f"acc_set fraction {fraction} is not in (0, 1]")
-        self.planner.acceleration_fraction = fraction
+        self.planner.acceleration_fraction, self.planner.loaded_only = fraction, loaded
         yield
 
     def move_to(self, position: np.ndarray, rotation: np.ndarray, site: int | None = None,
@@ -160,10 +227,11 @@ class ArmSkills:
 
     def _close_on(self, body: int) -> Skill:
         fingers = set(self.arm.finger_geoms)
-        yield from close_on(self.arm, self.data, lambda: self.cell.touching(fingers, body), self.model.body(body).name)
+        yield from self._dwell(close_on(self.arm, self.data, lambda: self.cell.touching(fingers, body),
+                                        self.model.body(body).name))
 
     def _settle_in_hand(self, body: int) -> Skill:
-        yield from hold_until_still(self.arm, self.data, lambda: self.cell.at_rest(body), SETTLE_TIMEOUT)
+        yield from self._dwell(hold_until_still(self.arm, self.data, lambda: self.cell.at_rest(body), SETTLE_TIMEOUT))
 
     def _lift_and_check(self, body: int, site: int, height: float = LIFT) -> Skill:
         before = self.data.xpos[body, 2]
@@ -190,8 +258,8 @@ class ArmSkills:
         tool = tool_down(yaw_rad)
         grasp = position + rotation[:, 2] * grasp_height + tool[:, 0] * offset
         # Opened on the way over the piece.
-        yield from alongside(self.move_to(grasp + [0.0, 0.0, CLEARANCE], tool, avoiding=body),
-                             fingers_to(self.arm, self.data, opening))
+        yield from self._on_the_way(self.move_to(grasp + [0.0, 0.0, CLEARANCE], tool, avoiding=body),
+                                    fingers_to(self.arm, self.data, opening))
         yield from self.line_to(grasp)
         yield from self._close_on(body)
         self.held = Held(body, "fingers")
@@ -210,7 +278,7 @@ class ArmSkills:
         face = position + rotation @ np.array([*offset, height])
         normal = rotation[:, 2]
         site = self.arm.vacuum_site
-        yield from stroke(self.arm, self.data, extended=True)
+        yield from self._dwell(stroke(self.arm, self.data, extended=True))
         if normal[2] > FACING_UP:
             tools = [tool_down(self.cell.pick_yaw(self.arm.side, piece))]
         else:  # a side face: approached along its normal, the fingers up or down, whichever reaches
@@ -225,7 +293,7 @@ class ArmSkills:
         # and draws on a piece that its touch would push away (a glass sliding on a press's bed).
         self.data.ctrl[self.arm.vacuum_actuator] = 1.0
         yield from self.line_to(face, site=site)
-        yield from hold_for(self.arm, self.data, VACUUM_SETTLE)
+        yield from self._dwell(hold_for(self.arm, self.data, VACUUM_SETTLE))
         self.held = Held(body, "vacuum")
         if pull:
             yield from self._pull(body, normal, pull)
@@ -252,11 +320,11 @@ class ArmSkills:
         if self.held is None:
             raise SkillFailure("dropped", "nothing in the hand to release")
         site = self._held_site()
-        yield from open_hand(self.arm, self.data, self.held.mode)
+        yield from self._dwell(open_hand(self.arm, self.data, self.held.mode))
         if self.held.mode == "vacuum":
             # The cup draws back from the piece before the arm moves (a hand turned over, under the
             # piece, must not drop its elbow onto what is below).
-            yield from stroke(self.arm, self.data, extended=False)
+            yield from self._dwell(stroke(self.arm, self.data, extended=False))
         # From where the site is now: the drawn-back cup's face is 50 mm behind where it held.
         position, rotation = self.arm.site_pose(self.data, site)
         backed_off = position - rotation[:, 2] * RELEASE_BACKOFF
@@ -287,6 +355,15 @@ class ArmSkills:
         placed = self.piece(by) if by else body
         site = self._held_site()
         release, release_r = self._release_pose(placed, site, at, yaw, height + release_height, flipped)
+        if settle_above and yaw is None:
+            # A long way down to a stop, the piece's yaw free: turned about its own axis where that
+            # line is quicker; the aims below keep the yaw it has then.
+            held_yaw = np.degrees(yaw_of(self.piece_pose(placed)[1]))
+            poses = [self._release_pose(placed, site, at, held_yaw + turn, height + release_height, flipped)
+                     for turn in DOWN_TURNS]
+            quickest = self.planner.quickest_down([(p + [0.0, 0.0, approach], r) for p, r in poses],
+                                                  approach - settle_above, site)
+            release, release_r = poses[quickest]
         yield from self.move_to(release + [0.0, 0.0, approach], release_r, site=site)
         for above in ([settle_above] if settle_above else []) + [0.0]:
             yield from self._settle_in_hand(placed)
@@ -294,11 +371,13 @@ class ArmSkills:
             # hand, held far from its base (a glass on its foot by the rim), would land millimetres off.
             release, release_r = self._release_pose(placed, site, at, None, height + release_height, flipped)
             yield from self.line_to(release + [0.0, 0.0, above], site=site, rotation=release_r)
-        yield from open_hand(self.arm, self.data, self.held.mode)
+        yield from self._dwell(open_hand(self.arm, self.data, self.held.mode))
         self.held = None
-        yield from self.line_to(release + [0.0, 0.0, CLEARANCE], site=site)
-        if site == self.arm.vacuum_site:
-            yield from stroke(self.arm, self.data, extended=False)
+        back_up = self.line_to(release + [0.0, 0.0, CLEARANCE], site=site)
+        if site == self.arm.vacuum_site:  # drawn in on the way up, away from the piece let go
+            yield from self._on_the_way(back_up, stroke(self.arm, self.data, extended=False))
+        else:
+            yield from back_up
 
     def _tool_for(self, body: int, site: int, target_p: np.ndarray,
                   target_r: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -318,27 +397,35 @@ class ArmSkills:
     # ---- contact work --------------------------------------------------------------------------
 
     def press(self, at: str, force: float, attaches: list[str], tool: str = "fingers",
-              offset: tuple[float, float] = (0.0, 0.0)) -> Skill:
-        """Press down on a frame until the contact force holds at `force` and the pair attaches."""
+              offset: tuple[float, float] = (0.0, 0.0), travel: float = 0.0) -> Skill:
+        """Press down on a frame until the contact force holds at `force` and the pair attaches.
+        With `travel`, what is pressed gives that far before it resists (a sprung lever): the arm
+        pushes it down at its own speed to PRESS_GUARD short of that, and is guarded only from there."""
         site = self.arm.tcp_site if tool == "fingers" else self.arm.vacuum_site
         frame_p, _ = self.cell.frame(at, self.product, self.agent)
         point = frame_p + [*offset, 0.0]
         _, current_r = self.arm.site_pose(self.data, site)
-        if tool == "fingers":
-            yield from fingers_to(self.arm, self.data, 0.0)
-        else:
-            yield from stroke(self.arm, self.data, extended=True)
-        yield from self.move_to(point + [0.0, 0.0, CLEARANCE], tool_down(yaw_of(current_r)), site=site)
-        yield from self.line_to(point + [0.0, 0.0, 0.01], site=site)
+        approach = self.move_to(point + [0.0, 0.0, CLEARANCE], tool_down(yaw_of(current_r)), site=site)
+        if tool == "fingers":  # closed on the way (the TCP is between the fingertips either way)
+            yield from self._on_the_way(approach, fingers_to(self.arm, self.data, 0.0))
+        else:  # the cup's face is the site: out before the move is planned to it
+            yield from self._dwell(stroke(self.arm, self.data, extended=True))
+            yield from approach
+        yield from self.line_to(point + [0.0, 0.0, PRESS_GUARD - travel], site=site)
         child, parent = (self.piece(name) for name in attaches)
-        yield from press_down(self.arm, self.data, site, force, lambda: self.cell.contact_force(self.arm.bodies, None),
-                              lambda: self.cell.assembly.is_attached(child, parent), at, attaches)
+
+        def holding() -> None:
+            self.activity = DWELLING
+
+        yield from self._doing(SLOWED, press_down(
+            self.arm, self.data, site, force, lambda: self.cell.contact_force(self.arm.bodies, None),
+            lambda: self.cell.assembly.is_attached(child, parent), at, attaches, on_contact=holding))
         position, _ = self.arm.site_pose(self.data, site)
-        yield from self.line_to(position + [0.0, 0.0, CLEARANCE], site=site)
+        back_up = self.line_to(position + [0.0, 0.0, CLEARANCE], site=site)
         if tool == "fingers":
-            yield from fingers_to(self.arm, self.data, FINGER_HOME)
-        else:
-            yield from stroke(self.arm, self.data, extended=False)
+            yield from self._on_the_way(back_up, fingers_to(self.arm, self.data, FINGER_HOME))
+        else:  # drawn in on the way up, clear of what it pressed
+            yield from self._on_the_way(back_up, stroke(self.arm, self.data, extended=False))
 
     def screw(self, piece: str, thread: str) -> Skill:
         """Set the held piece on the thread's start, coaxial, and turn it home by wrist strokes
@@ -353,7 +440,7 @@ class ArmSkills:
         # takes it there again.
         depth = float((self.data.site_xpos[self.arm.tcp_site] - self.data.xpos[body]) @ screwing.axis)
         for _ in range(SCREW_MAX_STROKES):
-            seated = yield from screwing.stroke()
+            seated = yield from self._doing(SLOWED, screwing.stroke())
             if not self.cell.assembly.is_engaged(carrier, self.data):
                 raise SkillFailure("thread not engaged", f"{self.model.body(body).name} did not catch on {thread}")
             if seated:
@@ -361,14 +448,15 @@ class ArmSkills:
                 # the piece, pressed on its seat, does not spring back up the thread.
                 self.arm.command(self.data, self.arm.q(self.data))
             # Opened SCREW_RELEASE clear of it: the fingers turn back round the piece without dragging it.
-            yield from fingers_to(self.arm, self.data,
-                                  min(float(self.data.qpos[self.arm.finger_qpos_adr]) + SCREW_RELEASE, FINGER_OPEN))
+            yield from self._dwell(fingers_to(self.arm, self.data, min(
+                float(self.data.qpos[self.arm.finger_qpos_adr]) + SCREW_RELEASE, FINGER_OPEN)))
             self.held = None
-            # Let go, a piece turned fast may spring back up its thread (the thread's coupling gives
-            # under the push): home is checked once it is free, and another stroke turns it on if not.
-            if seated and self.cell.assembly.is_home(carrier, self.data):
+            # Let go, a piece pushed down its thread springs back up it (the thread's coupling gives
+            # under the push): home is checked once it is free (a stroke to the flange's end may leave
+            # it there already), and another stroke turns it on if not.
+            if self.cell.assembly.is_home(carrier, self.data):
                 break
-            yield from self._regrasp(body, screwing, depth)
+            yield from self._doing(REGRASP, self._regrasp(body, screwing, depth))
         else:
             raise SkillFailure("timeout", f"{thread} not at its end after {SCREW_MAX_STROKES} strokes")
         position, _ = self.arm.site_pose(self.data, self.arm.tcp_site)
@@ -380,6 +468,16 @@ class ArmSkills:
         goal, goal_r = self._thread_start_tool_pose(body, carrier)
         yield from self.move_to(goal + [0.0, 0.0, CLEARANCE], goal_r)
         yield from self._follow(self.planner.roomier_elbow())
+        # The flange wound to the end of its range the screwing starts from, where the move left it
+        # elsewhere: the piece turns with it about its own axis (the TCP is on the flange's axis).
+        axis = self.data.xmat[self.cell.assembly.threads[carrier].carrier].reshape(3, 3)[:, 2]
+        start = wound(self.arm, flange_sense(self.arm, self.data, axis))
+        if abs(start[-1] - self.arm.q_ref[-1]) > WIND_TOLERANCE:
+            try:
+                yield from self._follow(self.planner.first_clear([[start]]))
+            except SkillFailure as failure:  # not clear: the strokes start where the flange is
+                if failure.cause != "collision":
+                    raise
         yield from self._settle_in_hand(body)
         goal, _ = self._thread_start_tool_pose(body, carrier)
         yield from self.line_to(goal)
@@ -449,21 +547,22 @@ class ArmSkills:
             child, parent = (self.piece(name) for name in attached)
             return self.cell.assembly.is_attached(child, parent)
 
-        yield from hold_until(self.arm, self.data, done, timeout,
-                              f"{attached or held_by or released_by or idle or presented_by}")
+        yield from self._doing(WAITING, hold_until(self.arm, self.data, done, timeout,
+                                                   f"{attached or held_by or released_by or idle or presented_by}"))
 
     def home(self) -> Skill:
         """Back to `home`, fingers at their home opening, vacuum off, at rest."""
         self.data.ctrl[self.arm.vacuum_actuator] = 0.0
-        yield from alongside(self.move_joints(self.cell.home_q(self.arm.side)),
-                             fingers_to(self.arm, self.data, FINGER_HOME))
+        yield from self._on_the_way(self.move_joints(self.cell.home_q(self.arm.side)),
+                                    fingers_to(self.arm, self.data, FINGER_HOME))
 
     def run(self, steps: tuple[Step, ...]) -> Skill:
         """Interpret a sub-action's steps, then return home (every sub-action ends at home)."""
         self.cell.busy[self.agent] = True
+        self.split = _SPLITS.setdefault(self.cell, {})[self.agent] = dict.fromkeys(ACTIVITIES, 0.0)
         try:
             for step in steps:
-                yield from getattr(self, step.primitive)(**step.args)
-            yield from self.home()
+                yield from self._counted(getattr(self, step.primitive)(**step.args))
+            yield from self._counted(self.home())
         finally:
             self.cell.busy[self.agent] = False

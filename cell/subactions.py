@@ -23,10 +23,10 @@ PRIMITIVES: dict[str, tuple[frozenset[str], frozenset[str]]] = {
                                                      "opening"})),
     "vacuum_pick": (frozenset({"piece"}), frozenset({"at", "offset", "pull", "lift", "from"})),
     "release": (frozenset(), frozenset({"retreat"})),
-    "acc_set": (frozenset({"fraction"}), frozenset()),
+    "acc_set": (frozenset({"fraction"}), frozenset({"loaded"})),
     "place": (frozenset({"piece", "at"}), frozenset({"yaw", "release_height", "by", "height", "flipped",
                                                      "approach", "settle_above", "frame_yaw"})),
-    "press": (frozenset({"at", "force", "attaches"}), frozenset({"tool", "offset"})),
+    "press": (frozenset({"at", "force", "attaches"}), frozenset({"tool", "offset", "travel"})),
     "screw": (frozenset({"piece", "thread"}), frozenset()),
     "present": (frozenset({"piece", "at"}), frozenset({"flipped"})),
     # Over a frame, the tool pointing down as a pick of `piece` takes it: waiting for a hand-off there.
@@ -53,7 +53,7 @@ STEP_BOUNDS = {
     "force": Bound(0.1, 100.0, "N"),
     "fraction": Bound(0.01, 1.0, "(of the arm's limits)"),
     "grasp_height": Bound(0.0, REACH_M, "m"), "release_height": LENGTH, "height": LENGTH, "offset": LENGTH,
-    "pull": Bound(0.0, REACH_M, "m"), "settle_above": Bound(0.0, REACH_M, "m"),
+    "pull": Bound(0.0, REACH_M, "m"), "settle_above": Bound(0.0, REACH_M, "m"), "travel": Bound(0.0, REACH_M, "m"),
     "approach": Bound(MIN_LENGTH, REACH_M, "m"), "lift": Bound(MIN_LENGTH, REACH_M, "m"),
     "yaw": ANGLE, "frame_yaw": ANGLE,
     # Each finger's opening (m): the Smart Gripper's stroke is 25 mm (facts/yumi.md, SG).
@@ -61,7 +61,7 @@ STEP_BOUNDS = {
 }
 # Keys that are several lengths: (x, y) in a face's plane, a retreat's (x, y, z); and the flags.
 VECTOR_KEYS = {("vacuum_pick", "offset"): 2, ("press", "offset"): 2, ("release", "retreat"): 3}
-FLAG_KEYS = {("vacuum_pick", "lift"), ("place", "flipped"), ("present", "flipped")}
+FLAG_KEYS = {("vacuum_pick", "lift"), ("place", "flipped"), ("present", "flipped"), ("acc_set", "loaded")}
 # The file's tolerances, for every result: wider would pass a piece beside its seat (the shaker's
 # small cap is 17 mm in radius) or tipped half over, a check that cannot fail. One result may be
 # looser, for a piece that lies loose in a container (the shaker's manual in its glass: 35 mm, 50

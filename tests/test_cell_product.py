@@ -82,10 +82,15 @@ PLACE_C1_PICK = '{ do = "finger_pick", piece = "small_cap", from = "cell.small_c
     ("force = 25,", "force = 1e308,", ["[Press_Leash.YuMiR] step 1 press", "'force' must be a finite number, at least 0.1 and at most 100 N"]),
     ("grasp_height = 0.095,", "grasp_height = 1e300,", ["[Press_Glass.YuMiL] step 5 finger_pick",
                                                         "'grasp_height' must be a finite number, at least 0 and at most 0.559 m"]),
-    ("fraction = 0.5 }", "fraction = 1e-400 }", ["[Press_Glass.YuMiL] step 4 acc_set", "'fraction' must be a finite number, at least 0.01 and at most 1"]),
-    ("yaw = -135 }", "yaw = 1e9 }", ["'yaw' must be a finite number, at least -360 and at most 360 degrees, got 1000000000.0"]),
-    ("retreat = [0, 0.18, 0.08]", "retreat = [0, 0.18]", ["[Screw_C1.YuMiL] step 6 release", "'retreat' must be 3 numbers"]),
-    ("retreat = [0, 0.18, 0.08]", "retreat = [0, 0.18, nan]", ["[Screw_C1.YuMiL] step 6 release", "'retreat' must be a finite number"]),
+    ("fraction = 0.5, loaded = true }", "fraction = 1e-400, loaded = true }",
+     ["[Press_Glass.YuMiL] step 4 acc_set", "'fraction' must be a finite number, at least 0.01 and at most 1"]),
+    # A flag that is not true or false.
+    ("fraction = 0.5, loaded = true }", "fraction = 0.5, loaded = 1 }", ["[Press_Glass.YuMiL] step 4 acc_set", "'loaded'"]),
+    ("yaw = -135,", "yaw = 1e9,", ["'yaw' must be a finite number, at least -360 and at most 360 degrees, got 1000000000.0"]),
+    # A press whose free travel is past the arm's reach.
+    ("travel = 0.04 }", "travel = 5 }", ["[Press_Glass.YuMiL] step 1 press", "'travel' must be a finite number, at least 0 and at most 0.559 m"]),
+    ("retreat = [0, 0.12, 0.06]", "retreat = [0, 0.12]", ["[Screw_C1.YuMiL] step 6 release", "'retreat' must be 3 numbers"]),
+    ("retreat = [0, 0.12, 0.06]", "retreat = [0, 0.12, nan]", ["[Screw_C1.YuMiL] step 6 release", "'retreat' must be a finite number"]),
 ])
 def test_a_skills_mistake_is_one_line_before_any_physics(shaker_copy: Path, capsys, no_physics, old: str, new: str,
                                                          parts: list[str]) -> None:

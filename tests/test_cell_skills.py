@@ -12,11 +12,12 @@ import pytest
 
 from cell.assembly import THREAD_HOME as ROBOT_THREAD_HOME
 from cell.calibration import RunTask, human_setup, reference_means, run_task, setup_path
-from cell.controllers import Driven, alongside
+from cell.controllers import PRESS_HOLD, Driven, alongside
 from cell.executor import Execution, execute_step
+from cell.motion import control_period
 from cell.product import Product, load_product
 from cell.simulation import CellSim
-from cell.skills import ArmSkills, Skill
+from cell.skills import ACTIVITIES, ArmSkills, Skill
 from cell.subactions import SkillBook, SkillsError, SubAction, load_skills
 from conftest import THESIS_DURATIONS
 from twin.mdp import AssemblyMDP
@@ -169,7 +170,7 @@ def test_a_hand_runs_alongside_a_motion_step_by_step_until_both_end() -> None:
             steps.append(name)
             yield
 
-    # One yield per physics step for both: the hand's command first, then the motion's.
+    # One yield per control tick for both: the hand's command first, then the motion's.
     assert sum(1 for _ in alongside(controller("motion", 3), controller("hand", 5))) == 5
     assert steps == ["hand", "motion"] * 3 + ["hand"] * 2
 
@@ -206,24 +207,25 @@ def test_the_robot_screws_the_small_cap_to_the_thread_end(cell: CellSim, book: S
 
 # ---- every robot sub-action in cell 1 and cell 6 -----------------------------------------------
 
-# Outside the issue's 0.5-2x of table 5.1, each explained in docs/calibration.md; strict: one that
-# comes within it turns its test red until unmarked.
+# Outside the issue's 0.5-2x of table 5.1, each explained in docs/calibration.md, by sub-action (or
+# sub-action-cellN where only that cell is); strict: one that comes within it turns its test red
+# until unmarked.
 TOO_FAST = {
     "Place_C2": "3.7 s (cell 1) and 3.9 s (cell 6) against thesis 9.81 s: 0.38-0.40 of it",
+    "Place_Manual-cell6": "3.9 s against thesis 8.785 s (0.45): the manuals' cell 6 is the nearest to its glass, "
+                          "the fingers open on the way and the manual is let go 7 cm over the glass's floor",
 }
-TOO_SLOW = {
-    "Press_Glass": "15-19 s against thesis 6.1 s: the lever pressed at the press's 30 mm/s guarded speed (5.6 s), "
-                   "the glass slid out from under the ram and taken again by its rim, and carried at AccSet 50 %",
-    "Screw_C1": "the right arm 20-21 s against thesis 6.1 s: it waits for the left's hand-off (about 3.7 s), sets "
-                "the cap down, and screws 1.5 turns by 150-degree flange strokes with a regrasp after each",
-}
+TOO_SLOW: dict[str, str] = {}
 CELLS = (1, 6)
 ROBOT_RUNS = SHAKER.skills.robot_runs()
 
 
 def _params(known: dict[str, str]) -> list:
-    return [pytest.param(name, agents, product, id=f"{name}-cell{product}",
-                         marks=[pytest.mark.xfail(strict=True, reason=known[name])] if name in known else [])
+    def marks(name: str, product: int) -> list:
+        reason = known.get(f"{name}-cell{product}", known.get(name))
+        return [pytest.mark.xfail(strict=True, reason=reason)] if reason else []
+
+    return [pytest.param(name, agents, product, id=f"{name}-cell{product}", marks=marks(name, product))
             for name, agents in ROBOT_RUNS for product in CELLS]
 
 
@@ -231,6 +233,7 @@ def _params(known: dict[str, str]) -> list:
 class Outcome:
     executions: list[Execution]
     problems: list[str]  # result checks that do not hold, checked here from the simulated state
+    splits: dict[str, dict[str, float]]  # each arm's time split (cell.skills.time_split)
 
 
 @dataclasses.dataclass
@@ -274,7 +277,8 @@ def _outcome(outcomes: Outcomes, cell: CellSim, book: SkillBook, mdp: AssemblyMD
         task = RunTask(name, agents, product, 0, human_setup(mdp, name, agents, HUMAN), 0.0, 0.0, 0)
         result = run_task(cell, book, task, outcomes.setups)
         outcomes.runs[key] = Outcome(result.executions,
-                                     _result_problems(cell, book, book.sub_action(name), product, agents[0]))
+                                     _result_problems(cell, book, book.sub_action(name), product, agents[0]),
+                                     result.splits)
     return outcomes.runs[key]
 
 
@@ -300,6 +304,30 @@ def test_each_robot_sub_action_takes_about_the_thesis_time(outcomes: Outcomes, c
         reference = thesis[(name, execution.agent)]
         assert low * reference <= execution.duration <= high * reference, \
             f"{execution.agent}: {execution.duration:.2f} s against the thesis' {reference} s"
+
+
+def test_each_arms_time_is_split_tick_by_tick_by_what_it_did(outcomes: Outcomes, cell: CellSim, book: SkillBook,
+                                                              mdp: AssemblyMDP) -> None:
+    def split(name: str, agents: tuple[str, ...], agent: str) -> dict[str, float]:
+        outcome = _outcome(outcomes, cell, book, mdp, name, agents, PRODUCT)
+        [execution] = [e for e in outcome.executions if e.agent == agent]
+        assert execution.ok, f"{execution.cause}: {execution.detail}"
+        parts = outcome.splits[agent]
+        # Every control tick of the execution in one activity: the parts add up to its duration.
+        assert set(parts) == set(ACTIVITIES)
+        assert abs(sum(parts.values()) - execution.duration) < 1.5 * control_period(cell.model)
+        return parts
+
+    place = split("Place_C1", ("YuMiR",), "YuMiR")
+    # No AccSet, no press, no other arm: moving at the limits and the fingers' dwelling only.
+    assert place["slowed"] == place["waiting"] == place["regrasp"] == 0.0
+    assert place["moving"] > place["dwelling"] > 0.0
+    right = split("Screw_C1", ("YuMiR", "YuMiL"), "YuMiR")
+    # The right arm waits for the left's hand-off and turns the wrist at its screwing speed.
+    assert right["waiting"] > 0.5 and right["slowed"] > 1.0
+    glass = split("Press_Glass", ("YuMiL",), "YuMiL")
+    # Guarded near the glass, the force held, and the carry at AccSet 50 %.
+    assert glass["slowed"] > 1.0 and glass["dwelling"] > PRESS_HOLD and glass["waiting"] == 0.0
 
 
 # ---- failures and their causes -------------------------------------------------------------------
