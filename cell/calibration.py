@@ -31,6 +31,7 @@ from cell.agents import BUILDERS, CellAgents
 from cell.executor import Execution, execute_step
 from cell.layout import Layout
 from cell.simulation import CellSim, CellState
+from cell.skills import ACTIVITIES, time_split
 from cell.subactions import SkillBook
 from twin.durations import DurationTable, read_durations
 from twin.errors import OutputFileError
@@ -69,6 +70,8 @@ class RunResult:
     sim_time: float  # the timed execution
     physics_wall: float  # wall time of MuJoCo's steps in the timed part
     total_sim_time: float  # what this run simulated: the untimed setup (where it built it) and settling too
+    # Where each arm's timed execution went, by cell.skills.ACTIVITIES (s), for those that ended well.
+    splits: dict[str, dict[str, float]] = field(default_factory=dict)
 
 
 @dataclass
@@ -83,6 +86,8 @@ class CalibrationRow:
     failures: list[dict[str, object]] = field(default_factory=list)
     by_setup: dict[str, list[float]] = field(default_factory=dict)
     runs_by_setup: dict[str, int] = field(default_factory=dict)
+    # Each successful run's time split (cell.skills.ACTIVITIES), in the order of `durations`.
+    splits: list[dict[str, float]] = field(default_factory=list)
 
     @property
     def mean(self) -> float | None:
@@ -97,6 +102,14 @@ class CalibrationRow:
     def setup_means(self) -> dict[str, float | None]:
         """The mean duration from each kind of setup that ran."""
         return {builder: _mean(self.by_setup.get(builder, [])) for builder in self.runs_by_setup}
+
+    def split_means(self) -> dict[str, float] | None:
+        """The mean time per activity over the successful runs that recorded one (their sum is the
+        mean of those runs' durations); None where none did."""
+        if not self.splits:
+            return None
+        return {activity: float(np.mean([split.get(activity, 0.0) for split in self.splits]))
+                for activity in ACTIVITIES}
 
 
 def _mean(durations: list[float]) -> float | None:
@@ -237,8 +250,9 @@ def run_task(cell: CellSim, book: SkillBook, task: RunTask,
     _settle(cell, SETTLE_SECONDS)
     start, physics_start = cell.data.time, cell.physics_seconds
     executions = execute_step(cell, book, {agent: task.sub_action for agent in task.agents}, task.cell)
+    splits = {e.agent: time_split(cell, e.agent) for e in executions if e.ok}
     return RunResult(task, executions, cell.data.time - start, cell.physics_seconds - physics_start,
-                     cell.data.time - simulated_from)
+                     cell.data.time - simulated_from, {agent: split for agent, split in splits.items() if split})
 
 
 def calibration_tasks(mdp: AssemblyMDP, agents: CellAgents, runs: list[tuple[str, tuple[str, ...]]],
@@ -272,6 +286,8 @@ def summarise(results: list[RunResult]) -> list[CalibrationRow]:
             if execution.ok:
                 row.durations.append(float(execution.duration))
                 row.by_setup.setdefault(builder, []).append(float(execution.duration))
+                if execution.agent in result.splits:
+                    row.splits.append(result.splits[execution.agent])
             else:
                 row.failures.append({"cell": result.task.cell, "run": result.task.run, "setup": builder,
                                      "cause": execution.cause, "detail": execution.detail})

@@ -269,6 +269,8 @@ def run_calibrate(args: argparse.Namespace) -> int:
                       "by_setup": {builder: {"runs": r.runs_by_setup[builder],
                                              "successes": len(r.by_setup.get(builder, [])), "mean": mean}
                                    for builder, mean in r.setup_means().items()},
+                      # Where the mean's time went (cell.skills.ACTIVITIES), from the simulated ticks.
+                      "split": r.split_means(),
                       **({"reference_mean": reference.get((r.sub_action, r.agent))} if reference is not None else {})}
                      for r in rows],
             "sim_time": sim_time, "wall_time": wall_time, "out": args.out,

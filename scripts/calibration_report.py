@@ -23,6 +23,7 @@ from cell.calibration import (CalibrationRow, calibration_tasks, durations_toml,
                               summarise)
 from cell.commands import _cell_list
 from cell.product import load_product
+from cell.skills import ACTIVITIES
 from scheduler.policy_iteration import reference_optimum
 from scheduler.schedule import expected_cycle_time, schedule_steps
 from twin.atomic import write_text_atomic
@@ -92,17 +93,19 @@ class ReportRow:
     failures: list[dict[str, object]] = field(default_factory=list)
     # The mean from each kind of setup that ran (cell/calibration.py: the human's and the robots' WIPs).
     setup_means: dict[str, float | None] = field(default_factory=dict)
+    # Where the mean's time went, by cell.skills.ACTIVITIES (s): counted tick by tick in the simulation.
+    split: dict[str, float] | None = None
 
 
 def rows_from_calibration(rows: list[CalibrationRow]) -> list[ReportRow]:
-    return [ReportRow(r.sub_action, r.agent, r.runs, r.mean, r.var, list(r.durations), r.failures, r.setup_means())
-            for r in rows]
+    return [ReportRow(r.sub_action, r.agent, r.runs, r.mean, r.var, list(r.durations), r.failures, r.setup_means(),
+                      r.split_means()) for r in rows]
 
 
 def rows_from_json(path: Path) -> list[ReportRow]:
     document = json.loads(path.read_text(encoding="utf-8"))
     return [ReportRow(r["sub_action"], r["agent"], r["runs"], r["mean"], r["var"], [], r["failures"],
-                      {builder: setup["mean"] for builder, setup in r["by_setup"].items()})
+                      {builder: setup["mean"] for builder, setup in r["by_setup"].items()}, r.get("split"))
             for r in document["rows"]]
 
 
@@ -195,6 +198,36 @@ def setup_differences(rows: list[ReportRow]) -> list[str]:
     return lines
 
 
+# What each column of the time split holds (cell/skills.py counts every control tick of an arm's
+# sub-action in one of them).
+ACTIVITY_HEADINGS = {
+    "moving": "At the limits s", "slowed": "Slowed s", "dwelling": "Dwelling s", "waiting": "Waiting s",
+    "regrasp": "Regrasps s",
+}
+SPLIT_TEXT = """Each row's mean split by what the arm did in each control tick of the simulation (`cell/skills.py`
+counts them as they run; the columns add up to the mean): moving at the arm's limits (planned moves
+and lines at full accelerations, with the fingers or the cup at work on the way); moving slowed (an
+AccSet below 100 %, a press's guarded approach at 30 mm/s, the screwing wrist's strokes at 5 rad/s);
+dwelling (the fingers opening and closing or the cup extending where the arm stands, the vacuum
+sealing and decaying, a press holding its force, a piece settling in the hand); waiting for the
+other arm (a hand-off); and a screwing's regrasps (turning back over the let-go piece and taking
+it again)."""
+
+
+def split_section(rows: list[ReportRow]) -> list[str]:
+    """The time split of every row that recorded one."""
+    split_rows = [row for row in rows if row.split]
+    if not split_rows:
+        return ["No row recorded its time split."]
+    lines = [SPLIT_TEXT, "",
+             "| Sub-action | Arm | Mean s | " + " | ".join(ACTIVITY_HEADINGS[a] for a in ACTIVITIES) + " |",
+             "|---|---|---:|" + "---:|" * len(ACTIVITIES)]
+    for row in split_rows:
+        lines.append(f"| {row.sub_action} | {row.agent} | {sum(row.split.values()):.2f} | "
+                     + " | ".join(f"{row.split.get(a, 0.0):.2f}" for a in ACTIVITIES) + " |")
+    return lines
+
+
 def report(rows: list[ReportRow], facts: str, command: str) -> str:
     thesis = reference_means(THESIS_DURATIONS)
     lines = ["# Duration calibration", "",
@@ -225,6 +258,7 @@ def report(rows: list[ReportRow], facts: str, command: str) -> str:
                              + (f" ({failure['detail']})" if failure.get("detail") else ""))
     lines += ["", f"## Large differences (ratio outside {CLOSE_ENOUGH[0]}–{CLOSE_ENOUGH[1]}) and failures", "",
               *(explained or ["None."])]
+    lines += ["", "## Where the time goes", "", *split_section(rows)]
     lines += ["", "## The two kinds of setup", "", SETUPS, "", *setup_differences(rows)]
     mdp = SHAKER.mdp
     table, missing = calibrated_table(rows)
