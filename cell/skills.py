@@ -20,6 +20,7 @@ from weakref import WeakKeyDictionary
 import numpy as np
 
 from cell.arm import Arm
+from cell.assembly import THREAD_HOME
 from cell.controllers import (FINGER_HOME, FINGER_OPEN, VACUUM_SETTLE, Screwing, Skill, alongside, close_on,
                               fingers_to, flange_sense, follow, hold_for, hold_until, hold_until_still, open_hand,
                               press_down, stroke, wound)
@@ -65,6 +66,9 @@ SETTLE_TIMEOUT = 0.5
 # warehouse, 25 mm taller than a glass alone, which the left arm's elbow met.
 HOLD_OUT_RISES = (0.0, 0.035, 0.07, 0.105)
 SCREW_MAX_STROKES = 10
+# How far past home (of the thread's travel) a piece let go after a stroke that did not tighten it
+# must be to count as screwed home.
+SCREW_HOME_MARGIN = 0.05
 # The fingers let go of a screwed piece this far clear of it on each side (m), to turn back round it.
 SCREW_RELEASE = 0.004
 # A regrasp takes the piece again at its first grasp's depth where it lies further than this from
@@ -452,9 +456,13 @@ class ArmSkills:
                 float(self.data.qpos[self.arm.finger_qpos_adr]) + SCREW_RELEASE, FINGER_OPEN)))
             self.held = None
             # Let go, a piece pushed down its thread springs back up it (the thread's coupling gives
-            # under the push): home is checked once it is free (a stroke to the flange's end may leave
-            # it there already), and another stroke turns it on if not.
-            if self.cell.assembly.is_home(carrier, self.data):
+            # under the push): home is checked once it is free, and another stroke turns it on if not.
+            # A stroke that ran out of the flange's range (1.24 of the thread's 1.5 turns) leaves it
+            # only just home (0.89-0.92 of the travel, drifting back 0.02 after): it must be home by a
+            # margin to count without the stroke that tightens it.
+            progress = self.cell.assembly.thread_progress(carrier, self.data)
+            if (seated and self.cell.assembly.is_home(carrier, self.data)) or \
+                    progress >= THREAD_HOME + SCREW_HOME_MARGIN:
                 break
             yield from self._doing(REGRASP, self._regrasp(body, screwing, depth))
         else:

@@ -49,8 +49,9 @@ EXPLANATIONS = {
                 "-90° yaw on the way, and its rigid leash simply comes to lie on the small cap; table 4.1 says "
                 "the thesis' trajectory is shaped so that the leash lays down on the small cap, which ours "
                 "does not need (its leash is rigid geometry) and table 5.1's 9.81 s presumably includes",
-    "Press_Leash": "ours is one press with closed fingers: a guarded line down at 30 mm/s, the 25 N held within "
-                   "10 % for 0.25 s, and back up, after one joint move from home",
+    "Press_Leash": "ours is one press with closed fingers (closed on the way there): a guarded line down at "
+                   "30 mm/s from 5 mm over the leash, the 25 N held within 10 % for 0.25 s, and back up, after one "
+                   "joint move from home",
     "Press_Filter": "a vacuum pick, a place in the cup and a 20 N press with the suction cup",
     "Press_Vortex": "ours is the same three steps as Press_Filter (vacuum pick, place on the filter, a 20 N "
                     "press held 0.25 s) and takes about as long; table 5.1 gives Press_Vortex half of "
@@ -58,25 +59,27 @@ EXPLANATIONS = {
     "Press_VortexFilter": "the right arm picks the vortex while the left presses the filter, then waits for the "
                           "filter to snap in and the left arm to be home before it places and presses: its time "
                           "holds the left arm's whole sub-action",
-    "Press_Glass": "ours pushes the hand press's lever knob 11 cm down at the press's 30 mm/s guarded speed "
-                   "until the glass snaps into the foot (about 5.6 s), slides the glass on its foot 86 mm out "
-                   "from under the ram with the suction cup on its side, lets go, takes it again by the rim "
-                   "with the fingers and carries it to its cell at AccSet 50 % (held 37 mm off its axis, it "
-                   "would turn in the fingers at full accelerations), lowered in from 17 cm over the glasses "
-                   "around its cell: a press, a slide, a regrasp and a careful place",
+    "Press_Glass": "ours pushes the hand press's lever knob down at the arm's own speed for 35 mm of the 55 mm "
+                   "it drops before the ram meets the glass, and guarded at 30 mm/s only from there until the "
+                   "glass snaps into the foot, slides the glass on its foot 86 mm out from under the ram with the "
+                   "suction cup on its side, lets go, takes it again by the rim with the fingers and carries it "
+                   "to its cell at AccSet 50 % (held 37 mm off its axis, it would turn in the fingers at full "
+                   "accelerations; the empty hand moves at the limits), lowered in from 17 cm over the glasses "
+                   "around its cell, turned about its axis where that straight line is quicker: a press, a "
+                   "slide, a regrasp and a careful place",
     "Manual_ready": "ours picks the label with the suction cup, places it on the manual beside it and presses "
                     "10 N with the fingers: three short moves at the datasheet's limits",
     "Place_Manual": "ours lets the rolled manual go 7 cm above the glass and it drops in; there is no slow line "
                     "down into the glass",
-    "Place_inBox": "ours lowers the arm's accelerations and jerks to 30 % (AccSet) for the whole sub-action so "
-                   "that the 19 cm shaker held by its top does not swing, lifts it 17 cm over the glasses "
-                   "still in their warehouse and lowers it 21 cm into its slot of the six-slot box, from over "
-                   "the shakers boxed before",
+    "Place_inBox": "ours lowers the arm's accelerations and jerks to 30 % (AccSet) while it carries the shaker "
+                   "so that the 19 cm shaker held by its top does not swing (the empty hand's way to it and home "
+                   "at the limits), lifts it 17 cm over the glasses still in their warehouse and lowers it 21 cm "
+                   "into its slot of the six-slot box, from over the shakers boxed before",
     "Screw_C1": "ours is a hand-off: the left arm lifts the large cap by the vortex, turns it over at AccSet 25 % "
-                "and holds it out; the right waits for it (about 2.4 s), takes it by its floor, waits for the "
-                "left to draw back (1.3 s), sets it spout up, picks the small cap and screws it 1.5 turns by "
-                "150° strokes of the flange at 3 rad/s with a regrasp after each (four strokes, about 1.7 s each) "
-                "until it is seated; each arm's time holds its waits for the other",
+                "and holds it out; the right waits over the hand-off for it, takes it by its floor, waits for the "
+                "left to draw back, sets it spout up, picks the small cap and screws it 1.5 turns: one stroke "
+                "of the flange over its whole ±229° range at 4.5 rad/s (1.24 turns), one regrasp and a short "
+                "stroke that tightens it; each arm's time holds its waits for the other (the split below)",
 }
 
 
