@@ -109,9 +109,9 @@ PRESS_FORCE_FILTER_S = 0.02
 # Screwing by wrist strokes (§4.1: the YuMi screws by turning its wrist and regrasping). The flange
 # (axis 6) turns ±229° at up to 400°/s (DS, facts/yumi.md): a stroke runs to the end of that range
 # (450° less the margins) or until the thread is tight, at 5 rad/s (286°/s: at 6 the small cap slips
-# in the fingers, 0.78 of a turn for the range's 1.24 against 0.81 at 5, one regrasp more).
+# in the fingers, 0.78 of a turn for the range's 1.24 against 0.81 at 5 and 0.82 at 4.5).
 SCREW_STROKE = np.radians(450.0)
-SCREW_SPEED = 4.5  # rad/s of the wrist during a stroke
+SCREW_SPEED = 5.0  # rad/s of the wrist during a stroke
 # A regrasp turns back what the thread still needs and this much more (its stall at home included).
 SCREW_TURN_BACK_MARGIN = np.radians(30.0)
 # A thread is turned tight: to this fraction of its travel, or home and advancing less than

@@ -21,12 +21,13 @@ import numpy as np
 
 from cell.arm import Arm
 from cell.assembly import THREAD_HOME
-from cell.controllers import (FINGER_HOME, FINGER_OPEN, VACUUM_SETTLE, Screwing, Skill, alongside, close_on,
-                              fingers_to, flange_sense, follow, hold_for, hold_until, hold_until_still, open_hand,
+from cell.controllers import (FINGER_HOME, FINGER_OPEN, STROKE_TOLERANCE, VACUUM_SETTLE, Screwing, Skill, alongside,
+                              close_on, fingers_to, flange_sense, follow, hold_for, hold_until, hold_until_still, open_hand,
                               press_down, stroke, wound)
 from cell.failures import CAUSES, SkillFailure
 from cell.motion import MIN_LINE_LENGTH_M, JointTrajectory, control_period
 from cell.planner import ArmPlanner
+from cell.reach import VACUUM_EXTENDED
 from cell.poses import tool_down, tool_facing, upright_on, yaw_of
 from cell.simulation import CellSim
 from cell.subactions import Step
@@ -80,6 +81,8 @@ WIND_TOLERANCE = np.radians(30.0)
 # Turns about its axis tried for a piece on a place's long way down to a stop, where it may land at
 # any yaw: the arm's posture there decides how quick that straight line is.
 DOWN_TURNS = (0.0, 30.0, -30.0)  # degrees
+# A press with the cup goes straight down where the cup is already this near over its point (m).
+PRESS_OVER_M = 0.005
 # A press's guarded move starts this far above where what it presses resists (m): a piece the
 # robots set down lies within millimetres of its frame in height.
 PRESS_GUARD = 0.005
@@ -341,7 +344,8 @@ class ArmSkills:
 
     def place(self, piece: str, at: str, yaw: float | None = None, release_height: float = 0.002,
               by: str | None = None, height: float = 0.0, flipped: bool = False,
-              approach: float = LIFT, settle_above: float = 0.0, frame_yaw: float | None = None) -> Skill:
+              approach: float = LIFT, settle_above: float = 0.0, frame_yaw: float | None = None,
+              retreat: float = CLEARANCE) -> Skill:
         """Carry the held piece over a frame and let go `release_height` above it.
 
         The piece `by` (the held one by default; another of the held, attached group otherwise) ends
@@ -350,7 +354,9 @@ class ArmSkills:
         says which way its piece must face), or as it is held. The arm comes `approach` above the
         release, waits for the piece to settle in the hand (a suction cup is compliant) and aims the
         last, straight line down from there; with `settle_above`, it stops that high above the
-        release, waits and aims again (a piece held off its axis swings on the long way down).
+        release, waits and aims again (a piece held off its axis swings on the long way down). It
+        backs up `retreat` after letting go; less than CLEARANCE, the suction cup stays out (a press
+        with it follows, from there).
         """
         body = self.piece(piece)
         self._require_held(body)
@@ -377,8 +383,8 @@ class ArmSkills:
             yield from self.line_to(release + [0.0, 0.0, above], site=site, rotation=release_r)
         yield from self._dwell(open_hand(self.arm, self.data, self.held.mode))
         self.held = None
-        back_up = self.line_to(release + [0.0, 0.0, CLEARANCE], site=site)
-        if site == self.arm.vacuum_site:  # drawn in on the way up, away from the piece let go
+        back_up = self.line_to(release + [0.0, 0.0, retreat], site=site)
+        if site == self.arm.vacuum_site and retreat >= CLEARANCE:  # drawn in on the way up
             yield from self._on_the_way(back_up, stroke(self.arm, self.data, extended=False))
         else:
             yield from back_up
@@ -408,9 +414,15 @@ class ArmSkills:
         site = self.arm.tcp_site if tool == "fingers" else self.arm.vacuum_site
         frame_p, _ = self.cell.frame(at, self.product, self.agent)
         point = frame_p + [*offset, 0.0]
-        _, current_r = self.arm.site_pose(self.data, site)
+        current_p, current_r = self.arm.site_pose(self.data, site)
         approach = self.move_to(point + [0.0, 0.0, CLEARANCE], tool_down(yaw_of(current_r)), site=site)
-        if tool == "fingers":  # closed on the way (the TCP is between the fingertips either way)
+        over = current_p - point
+        if tool == "vacuum" and self._cup_out() and np.hypot(*over[:2]) < PRESS_OVER_M and \
+                0.0 < over[2] <= CLEARANCE and current_r[2, 2] < -FACING_UP:
+            # Already over the point, the cup out and pointing down (a place just let go there):
+            # straight down from here.
+            pass
+        elif tool == "fingers":  # closed on the way (the TCP is between the fingertips either way)
             yield from self._on_the_way(approach, fingers_to(self.arm, self.data, 0.0))
         else:  # the cup's face is the site: out before the move is planned to it
             yield from self._dwell(stroke(self.arm, self.data, extended=True))
@@ -430,6 +442,9 @@ class ArmSkills:
             yield from self._on_the_way(back_up, fingers_to(self.arm, self.data, FINGER_HOME))
         else:  # drawn in on the way up, clear of what it pressed
             yield from self._on_the_way(back_up, stroke(self.arm, self.data, extended=False))
+
+    def _cup_out(self) -> bool:
+        return abs(float(self.data.qpos[self.arm.stroke_qpos_adr]) - VACUUM_EXTENDED) <= STROKE_TOLERANCE
 
     def screw(self, piece: str, thread: str) -> Skill:
         """Set the held piece on the thread's start, coaxial, and turn it home by wrist strokes

@@ -25,7 +25,7 @@ PRIMITIVES: dict[str, tuple[frozenset[str], frozenset[str]]] = {
     "release": (frozenset(), frozenset({"retreat"})),
     "acc_set": (frozenset({"fraction"}), frozenset({"loaded"})),
     "place": (frozenset({"piece", "at"}), frozenset({"yaw", "release_height", "by", "height", "flipped",
-                                                     "approach", "settle_above", "frame_yaw"})),
+                                                     "approach", "settle_above", "frame_yaw", "retreat"})),
     "press": (frozenset({"at", "force", "attaches"}), frozenset({"tool", "offset", "travel"})),
     "screw": (frozenset({"piece", "thread"}), frozenset()),
     "present": (frozenset({"piece", "at"}), frozenset({"flipped"})),
@@ -54,6 +54,8 @@ STEP_BOUNDS = {
     "fraction": Bound(0.01, 1.0, "(of the arm's limits)"),
     "grasp_height": Bound(0.0, REACH_M, "m"), "release_height": LENGTH, "height": LENGTH, "offset": LENGTH,
     "pull": Bound(0.0, REACH_M, "m"), "settle_above": Bound(0.0, REACH_M, "m"), "travel": Bound(0.0, REACH_M, "m"),
+    # A place's retreat is one length up (a release's, a vector: VECTOR_KEYS).
+    "retreat": Bound(MIN_LENGTH, REACH_M, "m"),
     "approach": Bound(MIN_LENGTH, REACH_M, "m"), "lift": Bound(MIN_LENGTH, REACH_M, "m"),
     "yaw": ANGLE, "frame_yaw": ANGLE,
     # Each finger's opening (m): the Smart Gripper's stroke is 25 mm (facts/yumi.md, SG).

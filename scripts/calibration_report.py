@@ -54,8 +54,9 @@ EXPLANATIONS = {
                    "joint move from home",
     "Press_Filter": "a vacuum pick, a place in the cup and a 20 N press with the suction cup",
     "Press_Vortex": "ours is the same three steps as Press_Filter (vacuum pick, place on the filter, a 20 N "
-                    "press held 0.25 s) and takes about as long; table 5.1 gives Press_Vortex half of "
-                    "Press_Filter's time, which the text does not explain",
+                    "press held 0.25 s), the press straight down from where the place let go (the cup kept out "
+                    "1 cm over the vortex); table 5.1 gives Press_Vortex half of Press_Filter's time, which the "
+                    "text does not explain",
     "Press_VortexFilter": "the right arm picks the vortex while the left presses the filter, then waits for the "
                           "filter to snap in and the left arm to be home before it places and presses: its time "
                           "holds the left arm's whole sub-action",
@@ -78,7 +79,7 @@ EXPLANATIONS = {
     "Screw_C1": "ours is a hand-off: the left arm lifts the large cap by the vortex, turns it over at AccSet 25 % "
                 "and holds it out; the right waits over the hand-off for it, takes it by its floor, waits for the "
                 "left to draw back, sets it spout up, picks the small cap and screws it 1.5 turns: one stroke "
-                "of the flange over its whole ±229° range at 4.5 rad/s (1.24 turns), one regrasp and a short "
+                "of the flange over its whole ±229° range at 5 rad/s (1.24 turns), one regrasp and a short "
                 "stroke that tightens it; each arm's time holds its waits for the other (the split below)",
 }
 

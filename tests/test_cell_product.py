@@ -89,6 +89,9 @@ PLACE_C1_PICK = '{ do = "finger_pick", piece = "small_cap", from = "cell.small_c
     ("yaw = -135,", "yaw = 1e9,", ["'yaw' must be a finite number, at least -360 and at most 360 degrees, got 1000000000.0"]),
     # A press whose free travel is past the arm's reach.
     ("travel = 0.04 }", "travel = 5 }", ["[Press_Glass.YuMiL] step 1 press", "'travel' must be a finite number, at least 0 and at most 0.559 m"]),
+    # A place's retreat is one length up, a release's three.
+    ("approach = 0.04, retreat = 0.01 }", "approach = 0.04, retreat = -1 }",
+     ["[Press_Vortex.YuMiR] step 2 place", "'retreat' must be a finite number, at least"]),
     ("retreat = [0, 0.12, 0.06]", "retreat = [0, 0.12]", ["[Screw_C1.YuMiL] step 6 release", "'retreat' must be 3 numbers"]),
     ("retreat = [0, 0.12, 0.06]", "retreat = [0, 0.12, nan]", ["[Screw_C1.YuMiL] step 6 release", "'retreat' must be a finite number"]),
 ])
