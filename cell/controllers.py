@@ -218,19 +218,81 @@ def fingers_to(arm: Arm, data: mujoco.MjData, opening: float) -> Skill:
     yield from hold_for(arm, data, 0.05)
 
 
-def alongside(motion: Skill, hand: Skill) -> Skill:
-    """Run a hand's controller (the fingers, which hold the arm where it is) and an arm's motion in
-    the same control ticks, until both end: the hand's commands first, so that the motion's arm command
-    stands (a robot program opens or closes its gripper on the way, not after the move)."""
-    running = [hand, motion]
-    while running:
-        for controller in list(running):
-            try:
-                next(controller)
-            except StopIteration:
-                running.remove(controller)
-        if running:
+class _Running:
+    """One of the skills `alongside` runs: its commands planned ahead and the next row of them, or
+    `closed` where it wrote this tick's commands itself; `done` once it has ended."""
+
+    def __init__(self, skill: Skill) -> None:
+        self.skill, self.plan, self.row, self.closed, self.done = skill, None, 0, False, False
+
+    @property
+    def left(self) -> int:
+        return len(self.plan) - self.row if self.plan is not None else 0
+
+    def advance(self) -> None:
+        """Run the skill on to its next commands where none of this tick are planned."""
+        self.closed = False
+        if self.done or self.left:
+            return
+        try:
+            self.plan, self.row = next(self.skill), 0
+        except StopIteration:
+            self.plan, self.done = None, True
+            return
+        self.closed = self.plan is None
+
+
+def alongside(arm: Arm, data: mujoco.MjData, motion: Skill, hand: Skill) -> Skill:
+    """Run a hand's controller (the fingers or the cup) and an arm's motion in the same control
+    ticks, until both end: the hand's commands first, so that the motion's arm command stands (a
+    robot program opens or closes its gripper on the way, not after the move). Of the hand's
+    commands only its own actuators' are taken (its plan holds the arm where it was when it began);
+    once the motion has ended, the arm holds where the motion left it. Where both have planned
+    their commands ahead (`Ahead`), they go on planned together, as far as both have."""
+    hand_run, motion_run = _Running(hand), _Running(motion)
+    while True:
+        hand_run.advance()
+        motion_run.advance()
+        if hand_run.done and motion_run.done:
+            return
+        if hand_run.closed or motion_run.closed:
+            # One tick: each planned row written in turn after what the closed one wrote itself.
+            for run in (hand_run, motion_run):
+                if run.left:
+                    _write_row(arm, data, run, own_only=run is hand_run)
             yield
+            continue
+        if hand_run.done:  # the motion's plan, as it is
+            plan, rows = motion_run.plan, slice(motion_run.row, len(motion_run.plan))
+            motion_run.row = len(motion_run.plan)
+            yield Ahead(arm, plan.q_ref[rows], plan.actuators, plan.ctrl[rows])
+            continue
+        own = ~np.isin(hand_run.plan.actuators, arm.actuators)
+        ticks = hand_run.left if motion_run.done else min(hand_run.left, motion_run.left)
+        hand_rows = hand_run.plan.ctrl[hand_run.row:hand_run.row + ticks, own]
+        if motion_run.done:  # the arm held where it is, the hand's own actuators as planned
+            q_ref = np.tile(arm.q_ref, (ticks, 1))
+            commands = Ahead(arm, q_ref, np.append(arm.actuators, hand_run.plan.actuators[own]),
+                             np.column_stack([q_ref, hand_rows]))
+        else:
+            plan, rows = motion_run.plan, slice(motion_run.row, motion_run.row + ticks)
+            motion_run.row += ticks
+            commands = Ahead(arm, plan.q_ref[rows], np.append(plan.actuators, hand_run.plan.actuators[own]),
+                             np.column_stack([plan.ctrl[rows], hand_rows]))
+        hand_run.row += ticks
+        yield commands
+
+
+def _write_row(arm: Arm, data: mujoco.MjData, run: _Running, own_only: bool) -> None:
+    """Write the next planned row of `run`: only its actuators that are not the arm's (`own_only`:
+    the hand's), or the whole row (the motion's)."""
+    plan = run.plan
+    if own_only:
+        own = ~np.isin(plan.actuators, arm.actuators)
+        data.ctrl[plan.actuators[own]] = plan.ctrl[run.row, own]
+    else:
+        plan.write(data, run.row)
+    run.row += 1
 
 
 def close_on(arm: Arm, data: mujoco.MjData, touching: Callable[[], bool], piece: str) -> Skill:

@@ -151,17 +151,18 @@ class ArmSkills:
 
         outer = self.activity
         try:
-            yield from alongside(motion_then_dwell(), hand)
+            yield from alongside(self.arm, self.data, motion_then_dwell(), hand)
         finally:
             self.activity = outer
 
     def _counted(self, skill: Skill) -> Skill:
-        """Yield what `skill` yields, counting each control tick in the activity it was spent in."""
+        """Yield what `skill` yields, counting each control tick in the activity it was spent in (a
+        stretch planned ahead, `Ahead`, as many ticks as it has rows)."""
         period = control_period(self.model)
-        for _ in skill:
+        for commands in skill:
             activity = self.activity or (MOVING if self.planner.fraction >= 1.0 else SLOWED)
-            self.split[activity] += period
-            yield
+            self.split[activity] += period * (1 if commands is None else len(commands))
+            yield commands
 
     # ---- motion ------------------------------------------------------------------------------
 

@@ -13,12 +13,14 @@ from cell.calibration import (CalibrationRow, RunTask, calibration_tasks, durati
                               robot_setup, run_groups, run_task, setup_path)
 from cell.product import Product, load_product
 from cell.simulation import CellSim
+from cell.skills import ACTIVITIES
 from conftest import CALIBRATED, SHAKER, THESIS_DURATIONS
 from scheduler.cli import main
 from twin.durations import read_durations, reward_model
 from twin.mdp import WAIT, AssemblyMDP
 
-ROW_KEYS = {"sub_action", "agent", "runs", "successes", "mean", "var", "reference_mean", "failures", "by_setup"}
+ROW_KEYS = {"sub_action", "agent", "runs", "successes", "mean", "var", "reference_mean", "failures", "by_setup",
+            "split"}
 HUMAN_TABLE = SHAKER.with_name("human.toml")
 # One cheap robot sub-action, whose WIP is the null one (no human setup).
 PLACE_C1_ONLY = ("--sub-actions", "Place_C1")
@@ -174,6 +176,9 @@ def test_calibrate_json_lists_each_row_with_its_statistics(tmp_path: Path, capsy
     assert row["failures"] == [] and row["var"] == 0.0
     assert row["reference_mean"] == thesis_means()[("Place_C1", "YuMiR")]
     assert 0.5 * row["reference_mean"] <= row["mean"] <= 3 * row["reference_mean"]
+    # Where the time went, from the simulated ticks (issue 18): it adds up to the mean.
+    assert set(row["split"]) == set(ACTIVITIES)
+    assert sum(row["split"].values()) == pytest.approx(row["mean"], abs=1e-6)
     # The run's simulated time holds the sub-action and the settling before it.
     assert row["mean"] <= output["sim_time"] and output["wall_time"] > 0
     assert output["out"] == str(out)

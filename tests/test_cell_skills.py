@@ -12,7 +12,7 @@ import pytest
 
 from cell.assembly import THREAD_HOME as ROBOT_THREAD_HOME
 from cell.calibration import RunTask, human_setup, reference_means, run_task, setup_path
-from cell.controllers import PRESS_HOLD, Driven, alongside
+from cell.controllers import FINGER_OPEN, PRESS_HOLD, Driven, alongside, fingers_to
 from cell.executor import Execution, execute_step
 from cell.motion import control_period
 from cell.product import Product, load_product
@@ -162,7 +162,7 @@ def test_press_reaches_its_force_and_snaps_the_filter_into_the_large_cap(cell: C
     assert cell.assembly.is_attached(filter_, large_cap)
 
 
-def test_a_hand_runs_alongside_a_motion_step_by_step_until_both_end() -> None:
+def test_a_hand_runs_alongside_a_motion_step_by_step_until_both_end(cell: CellSim) -> None:
     steps: list[str] = []
 
     def controller(name: str, count: int) -> Skill:
@@ -171,8 +171,26 @@ def test_a_hand_runs_alongside_a_motion_step_by_step_until_both_end() -> None:
             yield
 
     # One yield per control tick for both: the hand's command first, then the motion's.
-    assert sum(1 for _ in alongside(controller("motion", 3), controller("hand", 5))) == 5
+    arm = cell.arms["right"]
+    assert sum(1 for _ in alongside(arm, cell.data, controller("motion", 3), controller("hand", 5))) == 5
     assert steps == ["hand", "motion"] * 3 + ["hand"] * 2
+
+
+def test_fingers_stroking_on_after_a_motion_hold_the_arm_where_the_motion_left_it(cell: CellSim) -> None:
+    arm = cell.arms["right"]
+    start = arm.q_ref.copy()
+    moved = start + np.radians(5.0)
+
+    def motion() -> Skill:
+        for _ in range(3):
+            arm.command(cell.data, moved)
+            yield
+
+    # The fingers' stroke is planned ahead from the arm at `start`; it outlasts the motion.
+    drive(cell, alongside(arm, cell.data, motion(), fingers_to(arm, cell.data, FINGER_OPEN)))
+    np.testing.assert_allclose(arm.q_ref, moved)
+    np.testing.assert_allclose(cell.data.ctrl[arm.actuators], moved)
+    assert cell.data.ctrl[arm.finger_actuator] == pytest.approx(FINGER_OPEN)
 
 
 def _wip_before_screw_c1(cell: CellSim, book: SkillBook, mdp: AssemblyMDP) -> None:
