@@ -50,9 +50,14 @@ PRESS_TIMEOUT = 5.0
 # The contact force is low-passed (first order, 20 ms) as a wrist force sensor's signal is: a finger
 # rocking on a piece set down a millimetre off makes the raw per-step force chatter by ±15 %.
 PRESS_FORCE_FILTER_S = 0.02
-# Screwing by wrist strokes (§4.1: the YuMi screws by turning its wrist and regrasping).
-SCREW_STROKE = np.radians(150.0)
-SCREW_SPEED = 3.0  # rad/s of the wrist during a stroke
+# Screwing by wrist strokes (§4.1: the YuMi screws by turning its wrist and regrasping). The flange
+# (axis 6) turns ±229° at up to 400°/s (DS, facts/yumi.md): a stroke runs to the end of that range
+# (450° less the margins) or until the thread is tight, at 5 rad/s (286°/s: at 6 the small cap slips
+# in the fingers, 0.78 of a turn for the range's 1.24 against 0.81 at 5 and 0.82 at 4.5).
+SCREW_STROKE = np.radians(450.0)
+SCREW_SPEED = 5.0  # rad/s of the wrist during a stroke
+# A regrasp turns back what the thread still needs and this much more (its stall at home included).
+SCREW_TURN_BACK_MARGIN = np.radians(30.0)
 # A thread is turned tight: to this fraction of its travel, or home and advancing less than
 # SCREW_STALL_PROGRESS of its travel in SCREW_STALL_WINDOW (seated on its face).
 SCREW_TIGHT = 0.98
@@ -156,6 +161,92 @@ def fingers_to(arm: Arm, data: mujoco.MjData, opening: float) -> Skill:
     yield from hold_for(arm, data, 0.05)
 
 
+class _Running:
+    """One of the skills `alongside` runs: its commands planned ahead and the next row of them, or
+    `closed` where it wrote this tick's commands itself; `done` once it has ended."""
+
+    def __init__(self, skill: Skill) -> None:
+        self.skill, self.plan, self.row, self.closed, self.done = skill, None, 0, False, False
+
+    @property
+    def left(self) -> int:
+        """Rows of the plan still to write (none once its `until()` holds: the skill runs on)."""
+        plan = self.plan
+        if plan is None or self.row >= plan.ticks or (plan.until is not None and plan.until()):
+            return 0
+        return plan.ticks - self.row
+
+    @property
+    def conditional(self) -> bool:
+        """Whether the rows left may be cut short by the plan's `until()`: they go one tick at a time."""
+        return self.plan is not None and self.plan.until is not None
+
+    def advance(self) -> None:
+        """Run the skill on to its next commands where none of this tick are planned."""
+        self.closed = False
+        if self.done or self.left:
+            return
+        try:
+            self.plan, self.row = next(self.skill), 0
+        except StopIteration:
+            self.plan, self.done = None, True
+            return
+        self.closed = self.plan is None
+
+
+def alongside(arm: Arm, data: mujoco.MjData, motion: Skill, hand: Skill) -> Skill:
+    """Run a hand's controller (the fingers or the cup) and an arm's motion in the same control
+    ticks, until both end: the hand's commands first, so that the motion's arm command stands (a
+    robot program opens or closes its gripper on the way, not after the move). Of the hand's
+    commands only its own actuators' are taken (its plan holds the arm where it was when it began);
+    once the motion has ended, the arm holds where the motion left it. Where both have planned
+    their commands ahead (`Ahead`, unconditionally), they go on planned together, as far as both have."""
+    hand_run, motion_run = _Running(hand), _Running(motion)
+    while True:
+        hand_run.advance()
+        motion_run.advance()
+        if hand_run.done and motion_run.done:
+            return
+        if not (hand_run.closed or motion_run.closed) and hand_run.done:
+            # The motion's plan, as it is (cut short where its until() says).
+            plan, rows = motion_run.plan, slice(motion_run.row, motion_run.plan.ticks)
+            motion_run.row = plan.ticks
+            yield Ahead(rows.stop - rows.start, arm, plan.q_ref[rows], plan.actuators, plan.ctrl[rows],
+                        until=plan.until)
+            continue
+        if hand_run.closed or motion_run.closed or hand_run.conditional or motion_run.conditional:
+            # One tick: each planned row written in turn after what the closed one wrote itself.
+            for run in (hand_run, motion_run):
+                if run.left:
+                    _write_row(arm, data, run, own_only=run is hand_run)
+            yield
+            continue
+        own = ~np.isin(hand_run.plan.actuators, arm.actuators)
+        ticks = hand_run.left if motion_run.done else min(hand_run.left, motion_run.left)
+        hand_rows = hand_run.plan.ctrl[hand_run.row:hand_run.row + ticks, own]
+        if motion_run.done:  # the arm held where it is, the hand's own actuators as planned
+            commands = hold(arm, ticks, actuators=tuple(hand_run.plan.actuators[own]), values=hand_rows)
+        else:
+            plan, rows = motion_run.plan, slice(motion_run.row, motion_run.row + ticks)
+            motion_run.row += ticks
+            commands = Ahead(ticks, arm, plan.q_ref[rows], np.append(plan.actuators, hand_run.plan.actuators[own]),
+                             np.column_stack([plan.ctrl[rows], hand_rows]))
+        hand_run.row += ticks
+        yield commands
+
+
+def _write_row(arm: Arm, data: mujoco.MjData, run: _Running, own_only: bool) -> None:
+    """Write the next planned row of `run`: only its actuators that are not the arm's (`own_only`:
+    the hand's), or the whole row (the motion's)."""
+    plan = run.plan
+    if own_only:
+        own = ~np.isin(plan.actuators, arm.actuators)
+        data.ctrl[plan.actuators[own]] = plan.ctrl[run.row, own]
+    else:
+        plan.write(data, run.row)
+    run.row += 1
+
+
 def close_on(arm: Arm, data: mujoco.MjData, touching: Callable[[], bool], piece: str) -> Skill:
     """Close at stroke speed until both fingers touch the piece (`touching()`), then squeeze with
     the full force."""
@@ -217,17 +308,20 @@ def open_hand(arm: Arm, data: mujoco.MjData, mode: str) -> Skill:
 
 
 def press_down(arm: Arm, data: mujoco.MjData, site: int, force: float, contact_force: Callable[[], float],
-               attached: Callable[[], bool], at: str, pair: list[str]) -> Skill:
+               attached: Callable[[], bool], at: str, pair: list[str],
+               on_contact: Callable[[], None] = lambda: None) -> Skill:
     """Push tool `site` down until the contact force (`contact_force()`, low-passed) has held within
     10 % of `force` for PRESS_HOLD and the pair has `attached()`; `at` and `pair` name them in a
-    failure."""
+    failure. `on_contact()` is called once the guarded move has met the force (the rest is the hold)."""
     start, held_since, touched, measured = data.time, None, False, 0.0
     smoothing = min(control_period(arm.model) / PRESS_FORCE_FILTER_S, 1.0)
     while True:
         measured += smoothing * (contact_force() - measured)
         # A guarded move until the force builds (a lever first travels against its spring),
         # then the admittance law on the contact force.
-        touched = touched or measured > 0.5 * force
+        if not touched and measured > 0.5 * force:
+            touched = True
+            on_contact()
         speed = (float(np.clip(PRESS_ADMITTANCE * (force - measured), -PRESS_MAX_SPEED, PRESS_MAX_SPEED))
                  if touched else PRESS_MAX_SPEED)
         twist_step(arm, data, site, np.array([0.0, 0.0, -speed]), np.zeros(3))
@@ -240,6 +334,26 @@ def press_down(arm: Arm, data: mujoco.MjData, site: int, force: float, contact_f
             if held_since is None:
                 raise SkillFailure("force never reached", f"{measured:.1f} N of {force:.0f} N on {at}")
             raise SkillFailure("not attached", f"{pair[0]} did not attach to {pair[1]}")
+
+
+def flange_sense(arm: Arm, data: mujoco.MjData, axis: np.ndarray) -> float:
+    """+1 where turning the flange (the last joint) up its range turns the tool about `axis` (a
+    thread's: the screwing sense), -1 where down."""
+    return float(np.sign(arm.site_jacobian(data, arm.tcp_site)[3:, -1] @ axis))
+
+
+def flange_range(arm: Arm) -> np.ndarray:
+    """The flange's range less the margin a twist keeps to it (±229°, DS: facts/yumi.md)."""
+    return arm.model.jnt_range[arm.joint_ids[-1]] + [LIMIT_MARGIN, -LIMIT_MARGIN]
+
+
+def wound(arm: Arm, sense: float) -> np.ndarray:
+    """The arm's joints where they are, the flange at the end of its range a screwing in `sense`
+    starts from: the stroke after it turns the whole range (450°, 1.25 turns) before a regrasp."""
+    q = arm.q_ref.copy()
+    low, high = flange_range(arm)
+    q[-1] = low if sense > 0 else high
+    return q
 
 
 class Screwing:
@@ -256,28 +370,39 @@ class Screwing:
         # of the twist) does not push the threaded pieces across their seat.
         self.anchor = data.xpos[self.thread.carrier].copy()
         # The flange turns the piece: its joint's axis is the tool's, along or against the thread's.
-        self.flange_sense = np.sign(arm.site_jacobian(data, arm.tcp_site)[3:, -1] @ self.axis)
-        self.flange_low, self.flange_high = arm.model.jnt_range[arm.joint_ids[-1]] + [LIMIT_MARGIN, -LIMIT_MARGIN]
+        self.flange_sense = flange_sense(arm, data, self.axis)
+        self.flange_low, self.flange_high = flange_range(arm)
 
     @property
     def axis(self) -> np.ndarray:
         """The thread's axis now: the carrier's z (the piece advances along it, into the threaded one)."""
         return self.data.xmat[self.thread.carrier].reshape(3, 3)[:, 2]
 
+    def turned(self) -> float:
+        """How far the thread is screwed by its turn (its coupled advance, pushed on, runs ahead of it)."""
+        return float(self.data.qpos[self.thread.turn_qpos] / self.thread.turns)
+
     def stroke(self) -> Generator[None, None, bool]:
         """Turn the piece by one stroke of the wrist, or less where the flange would run out of its
         range; True where the thread is tight: at its end, or home and no longer advancing (the piece
-        seated on its face)."""
+        seated on its face). Both read by what the piece has turned (and the advance it had as the
+        stroke began): pushed down the thread, the coupled advance runs ahead of the turn (0.98 of
+        the travel at 0.67 of the turn in cell 1) and springs back once the fingers let go."""
         data, tcp, carrier = self.data, self.arm.tcp_site, self.thread.carrier
         turned = 0.0
         # Where along the axis the fingers hold the piece: they go down the thread with it.
         grasp_depth = (data.site_xpos[tcp] - data.xpos[carrier]) @ self.axis
+        ahead = self.assembly.thread_progress(self.carrier, data) - self.turned()
+
+        def screwed() -> float:
+            return min(self.assembly.thread_progress(self.carrier, data), self.turned() + ahead)
+
         window_end = data.time + SCREW_STALL_WINDOW
-        window_progress = self.assembly.thread_progress(self.carrier, data)
+        window_progress = screwed()
         # A stroke ends where the flange would run out of its range (the next starts a stroke back).
         while turned < SCREW_STROKE and self.flange_low < self.arm.q_ref[-1] + self.flange_sense * 0.01 \
                 < self.flange_high:
-            progress = self.assembly.thread_progress(self.carrier, data)
+            progress = screwed()
             if progress >= SCREW_TIGHT:
                 return True
             if data.time >= window_end:
@@ -306,8 +431,10 @@ class Screwing:
                    spin, self.posture, wrist_speed=self.flange_sense * SCREW_SPEED)
 
     def turned_back(self) -> np.ndarray:
-        """The arm's joints where they are, the flange turned a stroke back within its range: where
-        the next stroke starts."""
+        """The arm's joints where they are, the flange turned back within its range by what the
+        thread still needs (a stroke at most): where the next stroke starts."""
+        remaining = self.thread.turns * (1.0 - self.assembly.thread_progress(self.carrier, self.data))
+        back = min(SCREW_STROKE, remaining + SCREW_TURN_BACK_MARGIN)
         q = self.arm.q_ref.copy()
-        q[-1] = np.clip(q[-1] - self.flange_sense * SCREW_STROKE, self.flange_low, self.flange_high)
+        q[-1] = np.clip(q[-1] - self.flange_sense * back, self.flange_low, self.flange_high)
         return q

@@ -19,15 +19,18 @@ from twin.mdp import WAIT, AssemblyMDP
 
 # Each primitive with its required and optional keys (beyond `do`).
 PRIMITIVES: dict[str, tuple[frozenset[str], frozenset[str]]] = {
-    "finger_pick": (frozenset({"piece"}), frozenset({"grasp_height", "yaw", "offset", "lift", "from", "relative_to"})),
+    "finger_pick": (frozenset({"piece"}), frozenset({"grasp_height", "yaw", "offset", "lift", "from", "relative_to",
+                                                     "opening"})),
     "vacuum_pick": (frozenset({"piece"}), frozenset({"at", "offset", "pull", "lift", "from"})),
     "release": (frozenset(), frozenset({"retreat"})),
-    "acc_set": (frozenset({"fraction"}), frozenset()),
+    "acc_set": (frozenset({"fraction"}), frozenset({"loaded"})),
     "place": (frozenset({"piece", "at"}), frozenset({"yaw", "release_height", "by", "height", "flipped",
-                                                     "approach", "settle_above", "frame_yaw"})),
-    "press": (frozenset({"at", "force", "attaches"}), frozenset({"tool", "offset"})),
+                                                     "approach", "settle_above", "frame_yaw", "retreat"})),
+    "press": (frozenset({"at", "force", "attaches"}), frozenset({"tool", "offset", "travel"})),
     "screw": (frozenset({"piece", "thread"}), frozenset()),
     "present": (frozenset({"piece", "at"}), frozenset({"flipped"})),
+    # Over a frame, the tool pointing down as a pick of `piece` takes it: waiting for a hand-off there.
+    "move_over": (frozenset({"at", "height", "piece"}), frozenset({"tool"})),
     # Bimanual hand-offs: hold still until the other arm has attached a pair, taken the piece in
     # this hand, let go of it, held a piece out, or finished its steps.
     "wait_for": (frozenset(), frozenset({"attached", "held_by", "released_by", "idle", "presented_by"})),
@@ -50,13 +53,17 @@ STEP_BOUNDS = {
     "force": Bound(0.1, 100.0, "N"),
     "fraction": Bound(0.01, 1.0, "(of the arm's limits)"),
     "grasp_height": Bound(0.0, REACH_M, "m"), "release_height": LENGTH, "height": LENGTH, "offset": LENGTH,
-    "pull": Bound(0.0, REACH_M, "m"), "settle_above": Bound(0.0, REACH_M, "m"),
+    "pull": Bound(0.0, REACH_M, "m"), "settle_above": Bound(0.0, REACH_M, "m"), "travel": Bound(0.0, REACH_M, "m"),
+    # A place's retreat is one length up (a release's, a vector: VECTOR_KEYS).
+    "retreat": Bound(MIN_LENGTH, REACH_M, "m"),
     "approach": Bound(MIN_LENGTH, REACH_M, "m"), "lift": Bound(MIN_LENGTH, REACH_M, "m"),
     "yaw": ANGLE, "frame_yaw": ANGLE,
+    # Each finger's opening (m): the Smart Gripper's stroke is 25 mm (facts/yumi.md, SG).
+    "opening": Bound(MIN_LENGTH, 0.025, "m"),
 }
 # Keys that are several lengths: (x, y) in a face's plane, a retreat's (x, y, z); and the flags.
 VECTOR_KEYS = {("vacuum_pick", "offset"): 2, ("press", "offset"): 2, ("release", "retreat"): 3}
-FLAG_KEYS = {("vacuum_pick", "lift"), ("place", "flipped"), ("present", "flipped")}
+FLAG_KEYS = {("vacuum_pick", "lift"), ("place", "flipped"), ("present", "flipped"), ("acc_set", "loaded")}
 # The file's tolerances, for every result: wider would pass a piece beside its seat (the shaker's
 # small cap is 17 mm in radius) or tipped half over, a check that cannot fail. One result may be
 # looser, for a piece that lies loose in a container (the shaker's manual in its glass: 35 mm, 50
@@ -175,7 +182,7 @@ def _step(path: Path, element: str, raw: object) -> Step:
             args[key] = [_bounded(path, element, key, value, LENGTH) for value in args[key]]
         elif key in STEP_BOUNDS:
             args[key] = _bounded(path, element, key, args[key], STEP_BOUNDS[key])
-    if primitive == "press" and args.get("tool", "fingers") not in PRESS_TOOLS:
+    if primitive in ("press", "move_over") and args.get("tool", "fingers") not in PRESS_TOOLS:
         raise SkillsError(path, f"'tool' is one of {', '.join(PRESS_TOOLS)}, got {args['tool']!r}", element)
     for key in ("piece", "by", "relative_to", "at", "from", "thread", *WAIT_KEYS[1:]):
         if key in args and not isinstance(args[key], str):

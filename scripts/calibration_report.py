@@ -23,6 +23,7 @@ from cell.calibration import (CalibrationRow, calibration_tasks, durations_toml,
                               summarise)
 from cell.commands import _cell_list
 from cell.product import load_product
+from cell.skills import ACTIVITIES
 from scheduler.policy_iteration import reference_optimum
 from scheduler.schedule import expected_cycle_time, schedule_steps
 from twin.atomic import write_text_atomic
@@ -48,34 +49,38 @@ EXPLANATIONS = {
                 "-90° yaw on the way, and its rigid leash simply comes to lie on the small cap; table 4.1 says "
                 "the thesis' trajectory is shaped so that the leash lays down on the small cap, which ours "
                 "does not need (its leash is rigid geometry) and table 5.1's 9.81 s presumably includes",
-    "Press_Leash": "ours is one press with closed fingers: a guarded line down at 30 mm/s, the 25 N held within "
-                   "10 % for 0.25 s, and back up, after one joint move from home",
+    "Press_Leash": "ours is one press with closed fingers (closed on the way there): a guarded line down at "
+                   "30 mm/s from 5 mm over the leash, the 25 N held within 10 % for 0.25 s, and back up, after one "
+                   "joint move from home",
     "Press_Filter": "a vacuum pick, a place in the cup and a 20 N press with the suction cup",
     "Press_Vortex": "ours is the same three steps as Press_Filter (vacuum pick, place on the filter, a 20 N "
-                    "press held 0.25 s) and takes about as long; table 5.1 gives Press_Vortex half of "
-                    "Press_Filter's time, which the text does not explain",
+                    "press held 0.25 s), the press straight down from where the place let go (the cup kept out "
+                    "1 cm over the vortex); table 5.1 gives Press_Vortex half of Press_Filter's time, which the "
+                    "text does not explain",
     "Press_VortexFilter": "the right arm picks the vortex while the left presses the filter, then waits for the "
                           "filter to snap in and the left arm to be home before it places and presses: its time "
                           "holds the left arm's whole sub-action",
-    "Press_Glass": "ours pushes the hand press's lever knob 11 cm down at the press's 30 mm/s guarded speed "
-                   "until the glass snaps into the foot (about 5.6 s), slides the glass on its foot 86 mm out "
-                   "from under the ram with the suction cup on its side, lets go, takes it again by the rim "
-                   "with the fingers and carries it to its cell at AccSet 50 % (held 37 mm off its axis, it "
-                   "would turn in the fingers at full accelerations), lowered in from 17 cm over the glasses "
-                   "around its cell: a press, a slide, a regrasp and a careful place",
+    "Press_Glass": "ours pushes the hand press's lever knob down at the arm's own speed for 35 mm of the 55 mm "
+                   "it drops before the ram meets the glass, and guarded at 30 mm/s only from there until the "
+                   "glass snaps into the foot, slides the glass on its foot 86 mm out from under the ram with the "
+                   "suction cup on its side, lets go, takes it again by the rim with the fingers and carries it "
+                   "to its cell at AccSet 50 % (held 37 mm off its axis, it would turn in the fingers at full "
+                   "accelerations; the empty hand moves at the limits), lowered in from 17 cm over the glasses "
+                   "around its cell, turned about its axis where that straight line is quicker: a press, a "
+                   "slide, a regrasp and a careful place",
     "Manual_ready": "ours picks the label with the suction cup, places it on the manual beside it and presses "
                     "10 N with the fingers: three short moves at the datasheet's limits",
     "Place_Manual": "ours lets the rolled manual go 7 cm above the glass and it drops in; there is no slow line "
                     "down into the glass",
-    "Place_inBox": "ours lowers the arm's accelerations and jerks to 30 % (AccSet) for the whole sub-action so "
-                   "that the 19 cm shaker held by its top does not swing, lifts it 17 cm over the glasses "
-                   "still in their warehouse and lowers it 21 cm into its slot of the six-slot box, from over "
-                   "the shakers boxed before",
+    "Place_inBox": "ours lowers the arm's accelerations and jerks to 30 % (AccSet) while it carries the shaker "
+                   "so that the 19 cm shaker held by its top does not swing (the empty hand's way to it and home "
+                   "at the limits), lifts it 17 cm over the glasses still in their warehouse and lowers it 21 cm "
+                   "into its slot of the six-slot box, from over the shakers boxed before",
     "Screw_C1": "ours is a hand-off: the left arm lifts the large cap by the vortex, turns it over at AccSet 25 % "
-                "and holds it out; the right waits for it (about 2.4 s), takes it by its floor, waits for the "
-                "left to draw back (1.3 s), sets it spout up, picks the small cap and screws it 1.5 turns by "
-                "150° strokes of the flange at 3 rad/s with a regrasp after each (four strokes, about 1.7 s each) "
-                "until it is seated; each arm's time holds its waits for the other",
+                "and holds it out; the right waits over the hand-off for it, takes it by its floor, waits for the "
+                "left to draw back, sets it spout up, picks the small cap and screws it 1.5 turns: one stroke "
+                "of the flange over its whole ±229° range at 5 rad/s (1.24 turns), one regrasp and a short "
+                "stroke that tightens it; each arm's time holds its waits for the other (the split below)",
 }
 
 
@@ -92,17 +97,19 @@ class ReportRow:
     failures: list[dict[str, object]] = field(default_factory=list)
     # The mean from each kind of setup that ran (cell/calibration.py: the human's and the robots' WIPs).
     setup_means: dict[str, float | None] = field(default_factory=dict)
+    # Where the mean's time went, by cell.skills.ACTIVITIES (s): counted tick by tick in the simulation.
+    split: dict[str, float] | None = None
 
 
 def rows_from_calibration(rows: list[CalibrationRow]) -> list[ReportRow]:
-    return [ReportRow(r.sub_action, r.agent, r.runs, r.mean, r.var, list(r.durations), r.failures, r.setup_means())
-            for r in rows]
+    return [ReportRow(r.sub_action, r.agent, r.runs, r.mean, r.var, list(r.durations), r.failures, r.setup_means(),
+                      r.split_means()) for r in rows]
 
 
 def rows_from_json(path: Path) -> list[ReportRow]:
     document = json.loads(path.read_text(encoding="utf-8"))
     return [ReportRow(r["sub_action"], r["agent"], r["runs"], r["mean"], r["var"], [], r["failures"],
-                      {builder: setup["mean"] for builder, setup in r["by_setup"].items()})
+                      {builder: setup["mean"] for builder, setup in r["by_setup"].items()}, r.get("split"))
             for r in document["rows"]]
 
 
@@ -195,6 +202,36 @@ def setup_differences(rows: list[ReportRow]) -> list[str]:
     return lines
 
 
+# What each column of the time split holds (cell/skills.py counts every control tick of an arm's
+# sub-action in one of them).
+ACTIVITY_HEADINGS = {
+    "moving": "At the limits s", "slowed": "Slowed s", "dwelling": "Dwelling s", "waiting": "Waiting s",
+    "regrasp": "Regrasps s",
+}
+SPLIT_TEXT = """Each row's mean split by what the arm did in each control tick of the simulation (`cell/skills.py`
+counts them as they run; the columns add up to the mean): moving at the arm's limits (planned moves
+and lines at full accelerations, with the fingers or the cup at work on the way); moving slowed (an
+AccSet below 100 %, a press's guarded approach at 30 mm/s, the screwing wrist's strokes at 5 rad/s);
+dwelling (the fingers opening and closing or the cup extending where the arm stands, the vacuum
+sealing and decaying, a press holding its force, a piece settling in the hand); waiting for the
+other arm (a hand-off); and a screwing's regrasps (turning back over the let-go piece and taking
+it again)."""
+
+
+def split_section(rows: list[ReportRow]) -> list[str]:
+    """The time split of every row that recorded one."""
+    split_rows = [row for row in rows if row.split]
+    if not split_rows:
+        return ["No row recorded its time split."]
+    lines = [SPLIT_TEXT, "",
+             "| Sub-action | Arm | Mean s | " + " | ".join(ACTIVITY_HEADINGS[a] for a in ACTIVITIES) + " |",
+             "|---|---|---:|" + "---:|" * len(ACTIVITIES)]
+    for row in split_rows:
+        lines.append(f"| {row.sub_action} | {row.agent} | {sum(row.split.values()):.2f} | "
+                     + " | ".join(f"{row.split.get(a, 0.0):.2f}" for a in ACTIVITIES) + " |")
+    return lines
+
+
 def report(rows: list[ReportRow], facts: str, command: str) -> str:
     thesis = reference_means(THESIS_DURATIONS)
     lines = ["# Duration calibration", "",
@@ -225,6 +262,7 @@ def report(rows: list[ReportRow], facts: str, command: str) -> str:
                              + (f" ({failure['detail']})" if failure.get("detail") else ""))
     lines += ["", f"## Large differences (ratio outside {CLOSE_ENOUGH[0]}–{CLOSE_ENOUGH[1]}) and failures", "",
               *(explained or ["None."])]
+    lines += ["", "## Where the time goes", "", *split_section(rows)]
     lines += ["", "## The two kinds of setup", "", SETUPS, "", *setup_differences(rows)]
     mdp = SHAKER.mdp
     table, missing = calibrated_table(rows)
