@@ -68,6 +68,13 @@ def ticks_while(model: mujoco.MjModel, data: mujoco.MjData, before: Callable[[fl
     return list(islice(takewhile(before, tick_times(model, data)), most))
 
 
+def rows_left(plan: Ahead | None, row: int) -> int:
+    """Rows of `plan` from `row` on still to write: none once its `until()` holds (the skill runs on)."""
+    if plan is None or row >= plan.ticks or (plan.until is not None and plan.until()):
+        return 0
+    return plan.ticks - row
+
+
 class Driven:
     """A skill driven one control tick at a time: the next row of the commands it planned ahead,
     or else the skill run on to its next command. `tick` raises what the skill raises (its end,
@@ -81,10 +88,7 @@ class Driven:
     @property
     def planned(self) -> int:
         """Ticks from this one on whose commands are planned: the skill need not run in them."""
-        plan = self._plan
-        if plan is None or self._row >= plan.ticks or (plan.until is not None and plan.until()):
-            return 0
-        return plan.ticks - self._row
+        return rows_left(self._plan, self._row)
 
     def tick(self, data: mujoco.MjData) -> None:
         if self.planned:

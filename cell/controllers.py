@@ -16,7 +16,7 @@ from collections.abc import Callable, Generator
 import mujoco
 import numpy as np
 
-from cell.ahead import WAIT_PLAN_TICKS, Ahead, Skill, hold, ticks_while
+from cell.ahead import WAIT_PLAN_TICKS, Ahead, Skill, hold, rows_left, ticks_while
 from cell.arm import Arm
 from cell.assembly import Assembly
 from cell.failures import SkillFailure
@@ -170,11 +170,7 @@ class _Running:
 
     @property
     def left(self) -> int:
-        """Rows of the plan still to write (none once its `until()` holds: the skill runs on)."""
-        plan = self.plan
-        if plan is None or self.row >= plan.ticks or (plan.until is not None and plan.until()):
-            return 0
-        return plan.ticks - self.row
+        return rows_left(self.plan, self.row)
 
     @property
     def conditional(self) -> bool:
