@@ -70,6 +70,9 @@ SCREW_MAX_STROKES = 10
 # How far past home (of the thread's travel) a piece let go after a stroke that did not tighten it
 # must be to count as screwed home.
 SCREW_HOME_MARGIN = 0.05
+# And one seated on its face by the stroke: let go, it drifts back up to 0.02 of the travel (measured
+# on the shaker's perturbed calibration: 0.90 at the let-go, 0.89 at the check).
+SCREW_SEATED_MARGIN = 0.02
 # The fingers let go of a screwed piece this far clear of it on each side (m), to turn back round it.
 SCREW_RELEASE = 0.004
 # A regrasp takes the piece again at its first grasp's depth where it lies further than this from
@@ -477,8 +480,7 @@ class ArmSkills:
             # only just home (0.89-0.92 of the travel, drifting back 0.02 after): it must be home by a
             # margin to count without the stroke that tightens it.
             progress = self.cell.assembly.thread_progress(carrier, self.data)
-            if (seated and self.cell.assembly.is_home(carrier, self.data)) or \
-                    progress >= THREAD_HOME + SCREW_HOME_MARGIN:
+            if progress >= THREAD_HOME + (SCREW_SEATED_MARGIN if seated else SCREW_HOME_MARGIN):
                 break
             yield from self._doing(REGRASP, self._regrasp(body, screwing, depth))
         else:

@@ -182,6 +182,10 @@ SETUP_EXPLANATIONS = {
                    "large cap's leash (so that it holds the shaker the same way), but in cell 2 IK finds "
                    "that grasp only by way of a pose turned about the tool's axis and the arm takes a "
                    "longer route there (8.63 s against 6.74 s from the human's WIP)",
+    "Screw_C1": "one run: in cell 5, from the robots' WIP, the small cap slips in the fingers on the first "
+                "stroke (0.30 of a turn for the flange's 436°, measured in that run) and takes more strokes "
+                "(18.3 s); the other robot-built runs take about 11.6 s, as the human-built ones do. Why "
+                "it slips there is not found yet",
 }
 
 
