@@ -227,9 +227,9 @@ class Assembly:
         self._pair_sensors = [pair for _, pair in present]
         # Per pair sensor, per sample, PAIR_CONTACTS slots of (found, normal force, two tangential):
         # the history indices of each sample's `found` (every slot repeats it) and of the normals.
-        if present:
-            index = np.array([history_index(model, s).reshape(-1, PAIR_CONTACTS, 4) for s, _ in present])
-            self._pair_found, self._pair_normals = index[:, :, 0, 0], index[:, :, :, 1]
+        index = (np.array([history_index(model, s).reshape(-1, PAIR_CONTACTS, 4) for s, _ in present])
+                 if present else np.zeros((0, 1, PAIR_CONTACTS, 4), dtype=int))  # a product without fits
+        self._pair_found, self._pair_normals = index[:, :, 0, 0], index[:, :, :, 1]
         # Rigid attachments (press fits, threads) and tethers, as (child, parent) pieces: a tethered
         # pair may be screwed together too.
         self._links: list[tuple[int, int]] = []
@@ -248,8 +248,8 @@ class Assembly:
         sensors = [mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SENSOR,
                                      _thread_sensor(model.body(child).name, model.body(thread.carrier).name))
                    for thread, child, _ in self._thread_welds]
-        self._thread_positions = (np.array([history_index(model, k)[0] for k in sensors]).reshape(-1, 3)
-                                  if sensors and min(sensors) >= 0 else None)
+        self._thread_positions = (np.array([history_index(model, k)[0] for k in sensors], dtype=int).reshape(-1, 3)
+                                  if min(sensors, default=0) >= 0 else None)
         self._thread_eqs = np.array([weld for _, _, weld in self._thread_welds], dtype=int)
         # Per watched pair, the least force any of its attachments needs: less has nothing to switch on.
         least: dict[tuple[int, int], float] = {}
@@ -409,7 +409,7 @@ class Assembly:
         """Whether `update` could switch anything on in this state: a pair with an attachment still
         off in contact in a step of the period, or a piece near a thread it has not engaged (a
         model without the sensors of `add_attachment_sensors`: always True)."""
-        if not self._pair_sensors or self._thread_positions is None:
+        if self._thread_positions is None or (self._fits or self._tether_specs) and not self._pair_sensors:
             return True
         found, threads = self.switch_indices(data)
         return bool(data.history[found].any()) or threads_near(data.history[threads])

@@ -155,3 +155,18 @@ def test_the_products_counts_come_from_its_data() -> None:
     """Six cells per shaker warehouse and six box slots; the bracket's warehouses have four cells."""
     assert load_product().layout.max_products == 6
     assert load_product("bracket").layout.max_products == 4
+
+
+def test_a_product_without_threads_runs_its_sub_actions_in_the_cell() -> None:
+    """The bracket (press fits only: no thread, no tether) in physics: its first press, from the
+    WIP the human builds, ends well with its fit switched on, planned stretches and all."""
+    from cell.calibration import RunTask, human_setup, run_task
+    from cell.simulation import CellSim
+
+    bracket = load_product("bracket")
+    cell = CellSim(bracket.layout, bracket.agents)
+    task = RunTask("Press_Peg", ("YuMiR",), 2, 0, human_setup(bracket.mdp, "Press_Peg", ("YuMiR",), "Human"),
+                   0.0, 0.0, 0)
+    result = run_task(cell, bracket.skills, task)
+    assert [e.ok for e in result.executions] == [True]
+    assert any(event.kind == "snap" for event in cell.assembly.events)
