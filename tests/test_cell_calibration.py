@@ -218,7 +218,7 @@ def test_a_calibration_with_an_unmeasured_row_writes_no_table(tmp_path: Path,
     # The fingers close 10 cm above the small cap: Place_C1 fails, so there is no robot duration for it.
     skills = tmp_path / "skills.toml"
     text = SHAKER.with_name("skills.toml").read_text(encoding="utf-8")
-    pick = '{ do = "finger_pick", piece = "small_cap", from = "cell.small_caps" }'
+    pick = '{ do = "finger_pick", piece = "small_cap", from = "cell.small_caps", opening = 0.021 }'
     assert pick in text
     skills.write_text(text.replace(pick, pick.replace("piece =", "grasp_height = 0.1, piece =")), encoding="utf-8")
     out = tmp_path / "durations.toml"

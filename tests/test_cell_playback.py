@@ -253,8 +253,12 @@ def test_both_dispatches_draw_the_same_human_durations_for_the_same_sub_action()
     steps = planned_steps(mdp, rewards, reference_optimum(mdp, rewards).path, 3, seed=7)
     events = planned_events(mdp, rewards, EventTwin(mdp, rewards).optimal_schedule(), 3, seed=7)
     human = {job.sub_action: job.human_seconds for job in steps if "Human" in job.agents}
-    assert human == {job.sub_action: job.human_seconds for job in events if "Human" in job.agents}
-    assert set(human) == {"Place_Glass", "Press_Glass", "Press_VortexFilter", "Screw_C1", "Screw_C2"}
+    by_events = {job.sub_action: job.human_seconds for job in events if "Human" in job.agents}
+    # The two optima may give a sub-action to different sub-agents (Press_Glass: the human in the
+    # synchronous one, the left arm event-driven); what both give the human is drawn alike.
+    shared = set(human) & set(by_events)
+    assert shared >= {"Place_Glass", "Press_VortexFilter", "Screw_C1", "Screw_C2"}
+    assert {name: human[name] for name in shared} == {name: by_events[name] for name in shared}
     assert len({human["Screw_C2"][p] for p in (1, 2, 3)}) == 3  # each product its own draw
     again = planned_steps(mdp, rewards, reference_optimum(mdp, rewards).path, 3, seed=8)
     assert {j.sub_action: j.human_seconds for j in again if "Human" in j.agents} != human

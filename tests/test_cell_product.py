@@ -25,7 +25,7 @@ def _one_line_error(capsys: pytest.CaptureFixture[str], argv: list[str]) -> str:
     return err.strip()
 
 
-PLACE_C1_PICK = '{ do = "finger_pick", piece = "small_cap", from = "cell.small_caps" }'
+PLACE_C1_PICK = '{ do = "finger_pick", piece = "small_cap", from = "cell.small_caps", opening = 0.021 }'
 
 
 @pytest.mark.parametrize(("old", "new", "parts"), [
