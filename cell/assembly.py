@@ -121,11 +121,17 @@ def _aligned(child_pos: np.ndarray, child_rot: np.ndarray, axis_pos: np.ndarray,
     return axial_tolerance is None or abs(local[2]) <= axial_tolerance
 
 
-def threads_near(positions: np.ndarray) -> bool:
-    """Whether any of the pieces at `positions` (3 numbers each, in their threads' carrier frames)
-    is within THREAD_NEAR_M of its thread's carrier."""
+def _pair_of(a: int, b: int) -> tuple[int, int]:
+    """Two bodies as a watched pair: the lower id first."""
+    return (a, b) if a < b else (b, a)
+
+
+def switch_shown(found: np.ndarray, positions: np.ndarray) -> bool:
+    """What `Assembly.may_switch` reads at the history indices of `switch_indices`: whether any
+    pair of `found` counts touches, or any of the pieces at `positions` (3 numbers each, in their
+    threads' carrier frames) is within THREAD_NEAR_M of its thread's carrier."""
     positions = positions.reshape(-1, 3)
-    return bool((np.einsum("ij,ij->i", positions, positions) < THREAD_NEAR_M ** 2).any())
+    return bool(found.any()) or bool((np.einsum("ij,ij->i", positions, positions) < THREAD_NEAR_M ** 2).any())
 
 
 def relative_pose(data: mujoco.MjData, body1: int, body2: int) -> np.ndarray:
@@ -223,7 +229,7 @@ class Assembly:
         # histories; else the contacts of the one step before each update.
         sensed = [(mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SENSOR, _pair_sensor(a, b)), a, b)
                   for a, b in _pairs(attachments)]
-        present = [(s, tuple(sorted((body(a), body(b))))) for s, a, b in sensed if s >= 0]
+        present = [(s, _pair_of(body(a), body(b))) for s, a, b in sensed if s >= 0]
         self._pair_sensors = [pair for _, pair in present]
         # Per pair sensor, per sample, PAIR_CONTACTS slots of (found, normal force, two tangential):
         # the history indices of each sample's `found` (every slot repeats it) and of the normals.
@@ -236,7 +242,7 @@ class Assembly:
         self._tethers: list[tuple[int, int]] = []
         self._fits_by_pair: dict[tuple[int, int], list[_Fit]] = {}
         for fit in self._fits:
-            self._fits_by_pair.setdefault((min(fit.child, fit.parent), max(fit.child, fit.parent)), []).append(fit)
+            self._fits_by_pair.setdefault(_pair_of(fit.child, fit.parent), []).append(fit)
         # Every (thread, child, weld), and their bodies as arrays for the per-step distance test.
         self._thread_welds = [(thread, child, weld) for thread in self.threads.values()
                               for child, weld in thread.welds.items()]
@@ -252,18 +258,12 @@ class Assembly:
                                   if min(sensors, default=0) >= 0 else None)
         self._thread_eqs = np.array([weld for _, _, weld in self._thread_welds], dtype=int)
         # Per watched pair, the least force any of its attachments needs: less has nothing to switch on.
-        least: dict[tuple[int, int], float] = {}
-        for fit in self._fits:
-            pair = (min(fit.child, fit.parent), max(fit.child, fit.parent))
-            least[pair] = min(least.get(pair, np.inf), fit.force)
-        for tether in self._tether_specs:
-            pair = (min(tether.source, tether.target), max(tether.source, tether.target))
-            least[pair] = min(least.get(pair, np.inf), tether.force)
-        self._least_force = least
         self._tethers_by_pair: dict[tuple[int, int], list[_Tether]] = {}
         for tether in self._tether_specs:
-            self._tethers_by_pair.setdefault((min(tether.source, tether.target), max(tether.source, tether.target)),
-                                             []).append(tether)
+            self._tethers_by_pair.setdefault(_pair_of(tether.source, tether.target), []).append(tether)
+        self._least_force = {pair: min([f.force for f in self._fits_by_pair.get(pair, ())]
+                                       + [t.force for t in self._tethers_by_pair.get(pair, ())])
+                             for pair in {*self._fits_by_pair, *self._tethers_by_pair}}
         # The sensed pairs that still have an attachment to switch on, with their history indices:
         # found anew after each event and restore (a pair whose attachments are all on is not read,
         # though its pieces, assembled, touch at every tick).
@@ -364,8 +364,8 @@ class Assembly:
             if near.any():  # usually not: pieces are far from the threads they go on
                 new.extend(self._catch_turning(data, np.flatnonzero(near & (data.eq_active[self._thread_eqs] == 0))))
         for tether in self._tether_specs if forces else ():
-            pair = (min(tether.source, tether.target), max(tether.source, tether.target))
-            if (tether.source, tether.target) not in self._tethers and forces.get(pair, 0.0) > tether.force:
+            if (tether.source, tether.target) not in self._tethers and \
+                    forces.get(_pair_of(tether.source, tether.target), 0.0) > tether.force:
                 new.append(self._tether(data, tether))
         self.events.extend(new)
         return new
@@ -400,8 +400,7 @@ class Assembly:
         wrench = np.zeros(6)
         for index in watched:
             mujoco.mj_contactForce(self.model, data, int(index), wrench)
-            a, b = int(bodies[index, 0]), int(bodies[index, 1])
-            pair = (a, b) if a < b else (b, a)
+            pair = _pair_of(int(bodies[index, 0]), int(bodies[index, 1]))
             forces[pair] = forces.get(pair, 0.0) + wrench[0]
         return forces
 
@@ -412,7 +411,7 @@ class Assembly:
         if self._thread_positions is None or (self._fits or self._tether_specs) and not self._pair_sensors:
             return True
         found, threads = self.switch_indices(data)
-        return bool(data.history[found].any()) or threads_near(data.history[threads])
+        return switch_shown(data.history[found], data.history[threads])
 
     def switch_indices(self, data: mujoco.MjData) -> tuple[np.ndarray, np.ndarray]:
         """History indices of what `may_switch` reads: the `found` counts of the pairs with an

@@ -23,8 +23,6 @@ from cell.failures import SkillFailure
 from cell.motion import JointTrajectory, control_period
 from cell.reach import VACUUM_EXTENDED, VACUUM_RETRACTED
 
-
-
 # Fingers: stroke speed of the Smart Gripper (25 mm/s, facts SG) and the squeeze once in contact.
 FINGER_SPEED = 0.025
 FINGER_OPEN = 0.025
@@ -123,23 +121,31 @@ def hold_for(arm: Arm, data: mujoco.MjData, seconds: float) -> Skill:
         yield hold(arm, ticks)
 
 
+def _hold_while(arm: Arm, data: mujoco.MjData, done: Callable[[], bool], within: Callable[[float], bool],
+                timeout: str | None = None) -> Skill:
+    """Hold still until `done()`, in the ticks whose time is `within` the wait: planned ahead,
+    `done()` tested at each tick. Past them, a "timeout" failure with the detail `timeout`, or
+    (None) the end of the wait."""
+    while not done():
+        ticks = len(ticks_while(arm.model, data, within, WAIT_PLAN_TICKS))
+        if not ticks:
+            if timeout is None:
+                return
+            raise SkillFailure("timeout", timeout)
+        yield hold(arm, ticks, until=done)
+
+
 def hold_until_still(arm: Arm, data: mujoco.MjData, still: Callable[[], bool], timeout: float) -> Skill:
-    """Hold still until `still()` (a piece settled in the hand), or at most `timeout` s: planned
-    ahead, `still()` tested at each tick."""
+    """Hold still until `still()` (a piece settled in the hand), or at most `timeout` s."""
     end = data.time + timeout
-    while not still() and data.time < end:
-        yield hold(arm, len(ticks_while(arm.model, data, lambda t: t < end, WAIT_PLAN_TICKS)), until=still)
+    yield from _hold_while(arm, data, still, lambda t: t < end)
 
 
 def hold_until(arm: Arm, data: mujoco.MjData, done: Callable[[], bool], timeout: float, waiting_for: str) -> Skill:
-    """Hold still until `done()` (the other arm's part of a hand-off); after `timeout` s, a failure:
-    planned ahead, `done()` tested at each tick."""
+    """Hold still until `done()` (the other arm's part of a hand-off); after `timeout` s, a failure."""
     start = data.time
-    while not done():
-        ticks = len(ticks_while(arm.model, data, lambda t: not t - start > timeout, WAIT_PLAN_TICKS))
-        if not ticks:
-            raise SkillFailure("timeout", f"waited {timeout:.0f} s for {waiting_for}")
-        yield hold(arm, ticks, until=done)
+    yield from _hold_while(arm, data, done, lambda t: not t - start > timeout,
+                           f"waited {timeout:.0f} s for {waiting_for}")
 
 
 # ---- the hand --------------------------------------------------------------------------------
@@ -276,14 +282,8 @@ def stroke(arm: Arm, data: mujoco.MjData, extended: bool) -> Skill:
     data.ctrl[arm.stroke_actuator] = goal
     end = data.time + STROKE_TIMEOUT
 
-    def reached() -> bool:
-        return abs(data.qpos[arm.stroke_qpos_adr] - goal) <= STROKE_TOLERANCE
-
-    while not reached():
-        ticks = len(ticks_while(arm.model, data, lambda t: not t > end, WAIT_PLAN_TICKS))
-        if not ticks:
-            raise SkillFailure("timeout", f"the {arm.side} suction cup did not reach its stroke's end")
-        yield hold(arm, ticks, until=reached)
+    yield from _hold_while(arm, data, lambda: abs(data.qpos[arm.stroke_qpos_adr] - goal) <= STROKE_TOLERANCE,
+                           lambda t: not t > end, f"the {arm.side} suction cup did not reach its stroke's end")
 
 
 def open_hand(arm: Arm, data: mujoco.MjData, mode: str) -> Skill:

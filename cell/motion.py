@@ -141,7 +141,7 @@ class JointPath:
     s: np.ndarray  # (n,) increasing
     q: np.ndarray  # (n, 7)
 
-    @property
+    @cached_property
     def slopes(self) -> np.ndarray:
         """dq/ds of each segment, (n - 1, 7)."""
         return np.diff(self.q, axis=0) / np.diff(self.s)[:, None]
@@ -150,17 +150,19 @@ class JointPath:
     def _breaks(self) -> list[float]:
         return self.s.tolist()
 
-    @cached_property
-    def _segment_slopes(self) -> np.ndarray:
-        return self.slopes
-
     def at(self, s: float) -> tuple[np.ndarray, np.ndarray]:
         """q(s) and dq/ds there."""
         # Python's bisect and clamps: numpy's scalar calls cost microseconds each, and this runs every tick.
         breaks = self._breaks
         k = min(max(bisect.bisect_right(breaks, s) - 1, 0), len(breaks) - 2)
-        slope = self._segment_slopes[k]
+        slope = self.slopes[k]
         return self.q[k] + (s - breaks[k]) * slope, slope
+
+    def at_many(self, s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """`at` at each of `s`: (n, 7) positions and slopes, the same numbers."""
+        k = np.clip(np.searchsorted(self.s, s, side="right") - 1, 0, len(self.s) - 2)
+        slope = self.slopes[k]
+        return self.q[k] + (s - self.s[k])[:, None] * slope, slope
 
 
 class JointTrajectory:
@@ -187,11 +189,8 @@ class JointTrajectory:
         velocities = np.array([v for _, v in states]).reshape(len(states), dofs)
         if self._path is None:
             return positions, velocities
-        s = positions[:, 0]
-        breaks = self._path.s
-        k = np.clip(np.searchsorted(breaks, s, side="right") - 1, 0, len(breaks) - 2)
-        slope = self._path.slopes[k]
-        return self._path.q[k] + (s - breaks[k])[:, None] * slope, slope * velocities[:, :1]
+        q, dq_ds = self._path.at_many(positions[:, 0])
+        return q, dq_ds * velocities[:, :1]
 
     def sample(self, t: float) -> tuple[np.ndarray, np.ndarray]:
         """Joint positions and velocities at time t from the start (held at the ends outside)."""

@@ -207,8 +207,7 @@ class ArmPlanner:
                 errors.append(failure)
                 return None
 
-        home_seed = self.data.qpos.copy()
-        home_seed[self.arm.qpos_adr] = self.cell.home_q(self.arm.side)
+        home_seed = self._home_seed()
         first = solve(self.data.qpos.copy())
         first_clear = first is not None and self.hit([first]) is None
         if first_clear:
@@ -277,8 +276,7 @@ class ArmPlanner:
         `home` (as a move's goal is solved: an arm waiting over a hand-off is seeded far from a pose
         turned over under it), those whose pose is itself clear of the cell first."""
         name = self._site_name(site)
-        home_seed = self.data.qpos.copy()
-        home_seed[self.arm.qpos_adr] = self.cell.home_q(self.arm.side)
+        home_seed = self._home_seed()
 
         def solve(rotation: np.ndarray) -> np.ndarray | None:
             q = self.solve_or_none(position, rotation, name)
@@ -355,6 +353,12 @@ class ArmPlanner:
 
     def _site_name(self, site: int | None) -> str | None:
         return None if site is None else self.cell.model.site(site).name
+
+    def _home_seed(self) -> np.ndarray:
+        """The full qpos with this arm at `home`: the other seed of a pose's IK."""
+        qpos = self.data.qpos.copy()
+        qpos[self.arm.qpos_adr] = self.cell.home_q(self.arm.side)
+        return qpos
 
     def _reference_qpos(self) -> np.ndarray:
         """The full qpos with this arm at its commanded reference (a line starts where it is told to be)."""

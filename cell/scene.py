@@ -451,21 +451,22 @@ def compile_scene_spec(spec: mujoco.MjSpec, layout: Layout) -> mujoco.MjModel:
     if not np.all(np.isfinite(reach) & (reach <= MAX_MODEL_EXTENT)):
         far = (np.abs(model.geom_pos).max(axis=1) + model.geom_rbound
                + np.abs(model.body_pos[model.geom_bodyid]).max(axis=1))
-        geom = int(np.argmax(np.nan_to_num(far, nan=np.inf)))
-        body = model.body(model.geom_bodyid[geom]).name
-        path = layout.cell_path if body.startswith(CELL_ELEMENTS) else layout.path
-        raise LayoutError(path, f"scene geom {model.geom(geom).name or geom} of body {body}",
-                          f"the scene reaches beyond {MAX_MODEL_EXTENT:g} m (the cell is "
-                          f"{2 * CELL_HALF_EXTENT:g} m across): a size or position out of bounds")
+        raise _geom_refusal(layout, model, int(np.argmax(np.nan_to_num(far, nan=np.inf))),
+                            f"the scene reaches beyond {MAX_MODEL_EXTENT:g} m (the cell is "
+                            f"{2 * CELL_HALF_EXTENT:g} m across): a size or position out of bounds")
     wide = np.flatnonzero((model.geom_contype | model.geom_conaffinity) >= 1 << COLLISION_BITS)
     if len(wide):
-        geom = int(wide[0])
-        body = model.body(model.geom_bodyid[geom]).name
-        raise LayoutError(layout.cell_path if body.startswith(CELL_ELEMENTS) else layout.path,
-                          f"scene geom {model.geom(geom).name or geom} of body {body}",
-                          f"contype and conaffinity must be below 2^{COLLISION_BITS} (the planner's "
-                          "collision checks use the bits above)")
+        raise _geom_refusal(layout, model, int(wide[0]), f"contype and conaffinity must be below "
+                            f"2^{COLLISION_BITS} (the planner's collision checks use the bits above)")
     return model
+
+
+def _geom_refusal(layout: Layout, model: mujoco.MjModel, geom: int, message: str) -> LayoutError:
+    """The error of a compiled scene's geom, naming the file it came from (the cell file for the
+    table's elements) and the geom."""
+    body = model.body(model.geom_bodyid[geom]).name
+    return LayoutError(layout.cell_path if body.startswith(CELL_ELEMENTS) else layout.path,
+                       f"scene geom {model.geom(geom).name or geom} of body {body}", message)
 
 
 def compile_scene(layout: Layout | None = None, free_pieces: bool = True) -> mujoco.MjModel:

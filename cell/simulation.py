@@ -11,7 +11,7 @@ import numpy as np
 
 from cell.agents import CellAgents
 from cell.arm import Arm
-from cell.assembly import Assembly, AssemblyState, add_attachment_sensors, history_index, threads_near
+from cell.assembly import Assembly, AssemblyState, add_attachment_sensors, history_index, switch_shown
 from cell.layout import CELL_FRAME, Layout, PiecePlacement
 from cell.motion import CONTROL_SUBSTEPS_NUMERIC, ArmIK, arm_limits
 from cell.reach import COLLISION_CLEARANCE_M, COLLISION_DETECTION_M, SIDE, arm_joint_names, subtree_bodies
@@ -497,14 +497,17 @@ class CellSim:
             self._quiet_split = (len(self._watch_gather), len(self._watch_gather) + len(indices[0]))
         values = self.data.history[self._quiet_gather]
         watch, found = self._quiet_split
-        return not ((self._watch_map @ values[:watch] > self._watch_threshold).any()
-                    or values[watch:found].any() or threads_near(values[found:]))
+        return not (self._watch_shown(values[:watch]) or switch_shown(values[watch:found], values[found:]))
 
     def watch_alarm(self) -> bool:
         """Whether, in any physics step of the last control period, either arm touched a body outside
         itself and what `watch` gave it, or had a joint past its limit; False on nearly every tick,
         for one gather and one product (`touched_outside` and `joint_limit_violation` tell which)."""
-        return bool((self._watch_map @ self.data.history[self._watch_gather] > self._watch_threshold).any())
+        return self._watch_shown(self.data.history[self._watch_gather])
+
+    def _watch_shown(self, values: np.ndarray) -> bool:
+        """`watch_alarm` on the history's values at `_watch_gather`."""
+        return bool((self._watch_map @ values > self._watch_threshold).any())
 
     def touched_outside(self, side: str) -> bool:
         """Whether, in any physics step of the last control period, the arm touched a body other than

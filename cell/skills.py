@@ -203,7 +203,7 @@ class ArmSkills:
         """Move the tool (`tool`: the fingers' TCP or the suction cup), pointing down and turned as a
         pick of `piece` takes it, `height` over frame `at`: an arm waiting there for the other's
         hand-off has only a short move left to take the piece."""
-        site = self.arm.tcp_site if tool == "fingers" else self.arm.vacuum_site
+        site = self._tool_site(tool)
         position, _ = self.cell.frame(at, self.product, self.agent)
         yield from self.move_to(position + [0.0, 0.0, height], tool_down(self.cell.pick_yaw(self.arm.side, piece)),
                                 site=site)
@@ -219,6 +219,10 @@ class ArmSkills:
     def _require_held(self, body: int) -> None:
         if self.held is None or self.held.body != body:
             raise SkillFailure("dropped", f"{self.model.body(body).name} is not in the hand")
+
+    def _tool_site(self, tool: str) -> int:
+        """The site of a tool by its name in a skills file: the fingers' TCP or the suction cup's face."""
+        return self.arm.tcp_site if tool == "fingers" else self.arm.vacuum_site
 
     def _held_site(self) -> int:
         """The tool site holding the piece in the hand: the fingertips or the suction cup's face."""
@@ -415,7 +419,7 @@ class ArmSkills:
         """Press down on a frame until the contact force holds at `force` and the pair attaches.
         With `travel`, what is pressed gives that far before it resists (a sprung lever): the arm
         pushes it down at its own speed to PRESS_GUARD short of that, and is guarded only from there."""
-        site = self.arm.tcp_site if tool == "fingers" else self.arm.vacuum_site
+        site = self._tool_site(tool)
         frame_p, _ = self.cell.frame(at, self.product, self.agent)
         point = frame_p + [*offset, 0.0]
         current_p, current_r = self.arm.site_pose(self.data, site)

@@ -187,3 +187,15 @@ def test_ruckig_failures_raise_a_motion_error(sim: mujoco.MjModel) -> None:
     broken = type(limits)(-limits.velocity, limits.acceleration, limits.jerk)
     with pytest.raises(MotionError, match="joint move"):
         plan_joint_move(np.zeros(7), np.ones(7), broken)
+
+
+def test_a_stretch_sampled_at_once_gives_the_numbers_sampled_tick_by_tick(sim, ik, ptp, line_start) -> None:
+    """What a planned stretch writes (`sample_many`, at the tick times the physics reaches) is what a
+    controller run every tick would write (`sample`), to the last bit: a joint move and a line."""
+    line = plan_tcp_line(ik, line_start, ARM, ik.tcp_pose(line_start, ARM)[0] - [0.0, 0.0, LINE_LENGTH_M])
+    for trajectory in (ptp, line):
+        times = np.linspace(-0.01, trajectory.duration + 0.01, 257)
+        q, qd = trajectory.sample_many(times)
+        for k, t in enumerate(times):
+            one_q, one_qd = trajectory.sample(t)
+            assert np.array_equal(q[k], one_q) and np.array_equal(qd[k], one_qd)
