@@ -203,11 +203,22 @@ class Box:
 
     def _slots(self) -> list[tuple[int, np.ndarray]]:
         """(row, centre) of each slot, numbered from the corner farthest from the robot, the far row
-        first: an arm lowers each product in beside the ones boxed before, never reaching over them
-        (for the shaker: the near row, beside the glasses warehouse, fills last; a large cap screwed
-        on in the warehouse turns its leash through 87 mm around it, which swept a shaker boxed in the
-        near row off its slot)."""
-        return sorted(grid_places(self.center, self.grid, self.pitch), key=lambda place: (-place[0], -place[1][0]))
+        first and each next row back from where the last one ended (a serpentine): an arm lowers each
+        product in beside the ones boxed before, never reaching over them, and the near row's slot
+        on the far row's starting side fills last. For the shaker that slot is beside the glasses
+        warehouse and the hand press: a large cap screwed on in the warehouse turns its leash through
+        87 mm around it, which swept a shaker boxed there off its slot, and the left arm's elbow
+        passes over it to reach the glass under the press (with a product boxed there, none of 60
+        IK solutions of the suction cup's approach, from random seeds, was clear of it or of the
+        next glass in its warehouse)."""
+        far_row = self.grid[1] - 1
+
+        def order(place: tuple[int, np.ndarray]) -> tuple[int, float]:
+            row, xy = place
+            rows_before = far_row - row
+            return rows_before, -xy[0] if rows_before % 2 == 0 else xy[0]
+
+        return sorted(grid_places(self.center, self.grid, self.pitch), key=order)
 
     def slot_centers(self) -> list[np.ndarray]:
         """Centres of the slots (xy, world), product k's k-th."""

@@ -85,15 +85,15 @@ def cell() -> CellSim:
 
 def test_a_two_step_schedule_plays_and_completes_in_the_box(cell: CellSim, book) -> None:
     cell.reset()
-    steps = [PlannedStep({"YuMiR": "Place_C1", "Human": "Place_Glass"}, 5.0, {4: {"Human": 4.0}}),
+    steps = [PlannedStep({"YuMiR": "Place_C1", "Human": "Place_Glass"}, 5.0, {6: {"Human": 4.0}}),
              PlannedStep({"YuMiL": "Box_Cap"}, 6.0)]
-    [product] = play(cell, book, jobs_of_steps(steps), [4], AGENTS, progress=False)
+    [product] = play(cell, book, jobs_of_steps(steps), [6], AGENTS, progress=False)
     assert [[(e.agent, e.ok) for e in job] for job in product.jobs] == [
         [("YuMiR", True)], [("Human", True)], [("YuMiL", True)]]
     assert product.complete and product.in_box and product.ok, product.problems
-    # Product 4 is boxed in slot 4 (the near row's first); the human took product 4's glass, on its own time.
-    cap = cell.piece_body("small_cap", 4, "YuMiL")
-    slot, _ = cell.frame("box.slot", 4)
+    # Product 6 is boxed in slot 6 (the near row's last); the human took product 6's glass, on its own time.
+    cap = cell.piece_body("small_cap", 6, "YuMiL")
+    slot, _ = cell.frame("box.slot", 6)
     assert np.linalg.norm(cell.data.xpos[cap][:2] - slot[:2]) < 0.004
     [robot], [human], [boxing] = product.jobs
     assert human.duration == pytest.approx(4.0, abs=0.01)

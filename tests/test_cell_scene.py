@@ -75,12 +75,17 @@ def test_warehouses_are_on_the_side_of_the_arm_that_uses_them(layout) -> None:
 
 
 def test_the_box_fills_its_far_row_first_beyond_a_leash_from_the_glasses(layout) -> None:
-    """Product k goes to slot k: the far row (from the robot's far end) first, so a large cap turned
-    on in a glasses cell (its rigid leash reaching 87 mm) never meets a shaker boxed before it."""
+    """Product k goes to slot k: the far row (from the robot's far end) first, then the near row back
+    the other way, so a large cap turned on in a glasses cell (its rigid leash reaching 87 mm) never
+    meets a shaker boxed before it and the slot beside the hand press, over which the left arm reaches
+    the glass under the press, fills last."""
     slots = [np.asarray(xy) for xy in layout.box.slot_centers()]
     far, near = slots[:3], slots[3:]
     assert all(f[1] > n[1] for f in far for n in near)
     assert [s[0] for s in far] == sorted((s[0] for s in far), reverse=True)
+    assert [s[0] for s in near] == sorted(s[0] for s in near)
+    press = layout.fixtures["hand_press"].center
+    assert min(range(3, 6), key=lambda k: np.linalg.norm(slots[k] - press)) == 5
     glasses = layout.warehouses["glasses"]
     cells = [np.asarray(xy) for _, xy in grid_places(glasses.center, glasses.grid, glasses.pitch)]
     leash, cap_radius = 0.087, 0.042
