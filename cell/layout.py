@@ -181,6 +181,10 @@ class Fixture:
     mjcf: Path | None = None
     # The sites an MJCF fixture names (read from its file), or those of `sites`.
     site_names: tuple[str, ...] = ()
+    # When the sub-action that takes a product's pieces off the fixture frees it for the next
+    # product: at its start (a seat, emptied as the piece is taken) or at its end (a press, worked
+    # on its piece until then): `cell/resources.py`.
+    freed_at: str = "start"
 
 
 @dataclass(frozen=True)
@@ -667,13 +671,18 @@ def _warehouse(section: _Section, name: str, pieces: dict[str, PieceKind]) -> Wa
                      targets=section.targets())
 
 
+# A fixture's `freed_at`: the default first.
+FREED_AT = ("start", "end")
+
+
 def _fixture(section: _Section, name: str, folder: Path) -> Fixture:
     center = section.vector("center", 2, CELL_POSITION)
+    freed_at = section.text("freed_at", FREED_AT) if section.has("freed_at") else FREED_AT[0]
     if section.has("mjcf"):
         mjcf = folder / section.text("mjcf")
         top, site_names = _read_mjcf(section, mjcf)
         return Fixture(name, f"{name}_{top}", center, section.vector("footprint", 2, CELL_LENGTH),
-                       section.targets(site_names), mjcf=mjcf, site_names=site_names)
+                       section.targets(site_names), mjcf=mjcf, site_names=site_names, freed_at=freed_at)
     geoms = []
     for index, geom in enumerate(section.tables("geoms")):
         kind = geom.text("type", GEOM_TYPES)
@@ -695,7 +704,7 @@ def _fixture(section: _Section, name: str, folder: Path) -> Fixture:
     # What stands on the table: the extent of its primitives unless given.
     footprint = section.vector("footprint", 2, CELL_LENGTH) if section.has("footprint") else (high - low)[:2]
     return Fixture(name, name, center, footprint, section.targets(tuple(sites)), tuple(geoms), sites,
-                   site_names=tuple(sites))
+                   site_names=tuple(sites), freed_at=freed_at)
 
 
 def top_bodies(spec: "object") -> list:

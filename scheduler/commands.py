@@ -7,10 +7,12 @@ import os
 
 import numpy as np
 
+from cell.commands import add_product_arguments
 from scheduler.experiments import (ALGORITHMS, DEFAULT_EPISODES, MAX_DELAYED_M, MAX_EPISODES, MAX_EPS1_S,
                                    MAX_JOBS, MAX_SEEDS,
                                    TrainingConfig, check_jobs, check_run_size, median_episodes, train_seeds)
 from scheduler.metrics import WaitSplit, schedule_indexes
+from scheduler.pipeline_command import add_pipeline_arguments
 from scheduler.policy_iteration import GAMMA, reference_optimum
 from scheduler.recording import write_learning_curves
 from scheduler.scenarios import THESIS_SCENARIOS, build_scenario
@@ -43,6 +45,12 @@ def _rate(value: float | None, decimals: int, unit: str = "") -> str:
 
 
 def _plan(args: argparse.Namespace) -> int:
+    if args.dispatch == "pipeline":
+        from scheduler.pipeline_command import plan_pipeline
+
+        return plan_pipeline(args)
+    if args.products is not None:
+        raise YumiCellError("--products: one product is planned at a time but with --dispatch pipeline")
     mdp, rewards = load_model(args)
     optimum = reference_optimum(mdp, rewards)
     if args.dispatch == "event":
@@ -180,10 +188,12 @@ def add_model_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--json", action="store_true", help="print one JSON object")
 
 
-def add_dispatch_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--dispatch", choices=DISPATCHES, default="steps",
+def add_dispatch_arguments(parser: argparse.ArgumentParser, dispatches: tuple[str, ...] = DISPATCHES) -> None:
+    pipeline = ("; pipeline: several products at once, sharing the sub-agents and the fixtures"
+                if "pipeline" in dispatches else "")
+    parser.add_argument("--dispatch", choices=dispatches, default="steps",
                         help="steps: the thesis' synchronous steps (a step lasts as long as its slowest "
-                             "sub-action; default); event: each sub-agent starts as soon as it is free")
+                             "sub-action; default); event: each sub-agent starts as soon as it is free" + pipeline)
     parser.add_argument("--max-search-states", type=_search_states, default=DEFAULT_MAX_SEARCH_STATES, metavar="N",
                         help=f"--dispatch event: refuse a search of more than N states, at most "
                              f"{MAX_SEARCH_STATES:,} (default {DEFAULT_MAX_SEARCH_STATES:,})")
@@ -195,9 +205,13 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "plan", help="optimal schedule by policy iteration at the expected durations",
         description="Policy iteration (thesis algorithm 13) at the expected durations: the optimal "
                     "schedule, its expected cycle time, wait times, throughput and OEE; with --dispatch "
-                    "event, the exact optimum when every sub-agent starts as soon as it is free.")
+                    "event, the exact optimum when every sub-agent starts as soon as it is free; with "
+                    "--dispatch pipeline, the shortest schedule of --products N at once (OR-Tools CP-SAT), "
+                    "the sub-agents and the fixtures each product holds shared among them.")
     add_model_arguments(plan)
-    add_dispatch_arguments(plan)
+    add_dispatch_arguments(plan, (*DISPATCHES, "pipeline"))
+    add_pipeline_arguments(plan)
+    add_product_arguments(plan, skills=True, product=False)
     plan.set_defaults(func=_plan)
 
     train = subparsers.add_parser(

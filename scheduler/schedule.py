@@ -37,7 +37,7 @@ def schedule_steps(mdp: AssemblyMDP, path: list[int]) -> list[dict[str, str]]:
     return [dict(zip(mdp.sub_agents, mdp.action_vector(action))) for action in path]
 
 
-def _table(header: list[str], rows: list[list[str]], numbers: tuple[int, ...] = ()) -> str:
+def table(header: list[str], rows: list[list[str]], numbers: tuple[int, ...] = ()) -> str:
     """Columns padded to their widest cell; the `numbers` columns right-aligned."""
     widths = [max(len(row[col]) for row in [header, *rows]) for col in range(len(header))]
     lines = ["  ".join(cell.rjust(width) if col in numbers else cell.ljust(width)
@@ -48,7 +48,7 @@ def _table(header: list[str], rows: list[list[str]], numbers: tuple[int, ...] = 
 
 def format_schedule(mdp: AssemblyMDP, path: list[int], rewards: RewardModel) -> str:
     """The schedule as a text table in the layout of thesis table 5.9, with each step's duration."""
-    return _table(["Order", *mdp.sub_agents, "Expected [s]"],
+    return table(["Order", *mdp.sub_agents, "Expected [s]"],
                   [[f"{step}", *mdp.action_vector(action), f"{rewards.expected_duration[action]:.4f}"]
                    for step, action in enumerate(path, start=1)])
 
@@ -59,4 +59,4 @@ def format_event_schedule(agents: tuple[str, ...], schedule: EventSchedule) -> s
     rows = [[agent, entry.sub_action, f"{entry.start:.4f}", f"{entry.end:.4f}",
              " + ".join(a for a in entry.agents if a != agent)]
             for agent in agents for entry in schedule.entries if agent in entry.agents]
-    return _table(["Sub-agent", "Sub-action", "Start [s]", "End [s]", "Together with"], rows, numbers=(2, 3))
+    return table(["Sub-agent", "Sub-action", "Start [s]", "End [s]", "Together with"], rows, numbers=(2, 3))

@@ -1,0 +1,308 @@
+"""Several products through the cell at once (thesis chapter 8): the shortest schedule of N products
+whose sub-actions share the sub-agents and the cell's fixtures, each product choosing its own way
+through the workflow's alternatives and who does what.
+
+It is an OR-Tools CP-SAT model over the workflow's graph of gstates (the rules of `twin/events.py`:
+a panel needs the gstates it is reached from, a robot's selected arms execute a sub-action together,
+a sub-agent does one thing at a time), with each fixture a product holds (`cell/resources.py`) an
+interval that no other product's hold of it may overlap (or, with several copies of a fixture, no
+more than that many at once). Durations are the expected ones, in whole milliseconds (CP-SAT is
+an integer solver). The search runs on one worker with a deterministic time limit, so the same
+inputs give the same schedule on any machine.
+"""
+
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
+
+from ortools.sat.python import cp_model
+
+from cell.resources import FixtureHold
+from twin.errors import YumiCellError
+from twin.graph import WorkflowGraph
+from twin.mdp import executor_groups, robot_arms
+
+SCALE = 1000  # model time units per second
+# The deterministic time (CP-SAT's unit; here one of it took 4-5 s of wall time) a search may take
+# by default: three shakers are proven optimal within it, six are not.
+DEFAULT_TIME_LIMIT = 10.0
+
+
+@dataclass(frozen=True)
+class PipelineEntry:
+    """One sub-action of one product: who executes it (both arms of a bimanual one), from when to when."""
+
+    product: int
+    agents: tuple[str, ...]
+    sub_action: str
+    start: float
+    end: float
+
+
+@dataclass(frozen=True)
+class HeldFixture:
+    """A product's hold of a fixture, from when to when."""
+
+    product: int
+    fixture: str
+    start: float
+    end: float
+
+
+@dataclass(frozen=True)
+class PipelineSchedule:
+    """The schedule found: its entries and holds, its makespan and the proven lower bound on it
+    (equal when the search proved it optimal)."""
+
+    products: int
+    entries: tuple[PipelineEntry, ...]
+    holds: tuple[HeldFixture, ...]
+    makespan: float
+    bound: float
+    optimal: bool
+
+    def takt(self, alone: float) -> float | None:
+        """What each product after the first adds to the makespan, one product taking `alone` s
+        (None for one product)."""
+        return (self.makespan - alone) / (self.products - 1) if self.products > 1 else None
+
+    def to_json(self) -> list[dict[str, Any]]:
+        """One entry per sub-agent and sub-action (a bimanual sub-action: one per arm), by start."""
+        return [{"product": e.product, "agent": agent, "sub_action": e.sub_action, "start": e.start, "end": e.end}
+                for e in sorted(self.entries, key=lambda e: (e.start, e.product)) for agent in e.agents]
+
+    def utilisation(self, agents: tuple[str, ...], fixtures: tuple[str, ...]) -> dict[str, float]:
+        """Each sub-agent's and fixture's busy share of the makespan."""
+        busy = dict.fromkeys((*agents, *fixtures), 0.0)
+        for entry in self.entries:
+            for agent in entry.agents:
+                busy[agent] += entry.end - entry.start
+        for hold in self.holds:
+            busy[hold.fixture] += hold.end - hold.start
+        return {name: seconds / self.makespan if self.makespan > 0 else 0.0 for name, seconds in busy.items()}
+
+
+class _Product:
+    """One product's variables in a CP-SAT model: the route it takes, when each sub-action runs and
+    each fixture hold, per the rules of the module's docstring."""
+
+    def __init__(self, model: cp_model.CpModel, graph: WorkflowGraph, means: dict[tuple[str, str], int],
+                 agents: tuple[str, ...], holds: tuple[FixtureHold, ...], horizon: int, tag: str) -> None:
+        self.model, self.graph = model, graph
+        arms = robot_arms(agents)
+        work = [g for g in graph.gstates if not g.is_object]
+        reach = {g.id: model.new_bool_var(f"{tag}reach{g.id}") for g in work}
+        self.end = {g.id: model.new_int_var(0, horizon, f"{tag}end{g.id}") for g in work}
+        model.add(reach[graph.root] == 1)
+        consumers: dict[int, list[cp_model.IntVar]] = {g.id: [] for g in graph.gstates}
+        # (panel name, executor group, is-chosen literal, start var, length) of every option.
+        self.options: list[tuple[str, tuple[str, ...], cp_model.IntVar, cp_model.IntVar, int]] = []
+        self.intervals: dict[str, list[tuple[cp_model.IntVar, int, cp_model.IntVar]]] = {a: [] for a in agents}
+        for g in work:
+            panel_uses = []
+            for panel in g.panels:
+                use = model.new_bool_var(f"{tag}use{panel.id}")
+                panel_uses.append(use)
+                needs = g.panel_inputs[panel.id]
+                for n in needs:
+                    model.add_implication(use, reach[n])
+                    consumers[n].append(use)
+                if not needs:  # a leaf panel: fed by its branch's object
+                    consumers[next(o.id for o in graph.gstates if o.is_object and g.id in o.outputs)].append(use)
+                choices = []
+                for group in executor_groups(panel, arms):
+                    chosen = model.new_bool_var(f"{tag}by{panel.id}{group}")
+                    choices.append(chosen)
+                    length = max(means[(panel.name, agent)] for agent in group)
+                    start = model.new_int_var(0, horizon, f"{tag}start{panel.id}{group}")
+                    model.add(self.end[g.id] == start + length).only_enforce_if(chosen)
+                    for n in needs:
+                        model.add(start >= self.end[n]).only_enforce_if(chosen)
+                    for agent in group:
+                        self.intervals[agent].append((start, length, chosen))
+                    self.options.append((panel.name, group, chosen, start, length))
+                model.add(sum(choices) == use)
+            model.add(sum(panel_uses) == reach[g.id])
+        for g in graph.gstates:
+            if g.is_object:
+                model.add(sum(consumers[g.id]) == 1)
+            elif g.id != graph.root:
+                model.add(sum(consumers[g.id]) == reach[g.id])
+        self.finish = self.end[graph.root]
+        # Each fixture hold: from the start of the sub-action that takes it to the start (or end) of
+        # the one that frees it, or to the product's finish.
+        self.holds: list[tuple[str, cp_model.IntVar, cp_model.IntVar]] = []
+        for hold in holds:
+            taken, freed = model.new_int_var(0, horizon, ""), model.new_int_var(0, horizon, "")
+            for name, _, chosen, start, length in self.options:
+                if name == hold.taken_by:
+                    model.add(taken == start).only_enforce_if(chosen)
+                if name == hold.freed_by:
+                    model.add(freed == start + (length if hold.freed_at_end else 0)).only_enforce_if(chosen)
+            if hold.freed_by is None:
+                model.add(freed == self.finish)
+            model.add(freed >= taken)
+            self.holds.append((hold.fixture, taken, freed))
+
+    def entries(self, solver: cp_model.CpSolver, product: int) -> list[PipelineEntry]:
+        return [PipelineEntry(product, group, name, solver.value(start) / SCALE, (solver.value(start) + length) / SCALE)
+                for name, group, chosen, start, length in self.options if solver.boolean_value(chosen)]
+
+
+def _scaled_means(means: dict[tuple[str, str], float]) -> dict[tuple[str, str], int]:
+    return {key: round(mean * SCALE) for key, mean in means.items()}
+
+
+def _horizon(graph: WorkflowGraph, means: dict[tuple[str, str], int], products: int) -> int:
+    """Every panel executed by its slowest sub-agent, one after the other: no schedule is longer."""
+    one = sum(max(m for (name, _), m in means.items() if name == p.name) for g in graph.gstates for p in g.panels)
+    return max(one * products, 1)
+
+
+def _solver(time_limit: float) -> cp_model.CpSolver:
+    solver = cp_model.CpSolver()
+    solver.parameters.num_workers = 1  # deterministic
+    solver.parameters.random_seed = 0
+    solver.parameters.max_deterministic_time = time_limit
+    return solver
+
+
+def _hold_interval(model: cp_model.CpModel, taken: cp_model.IntVar, freed: cp_model.IntVar,
+                   least: int, horizon: int) -> cp_model.IntervalVar:
+    length = model.new_int_var(least, horizon, "")
+    model.add(length == freed - taken)
+    return model.new_interval_var(taken, length, freed, "")
+
+
+@dataclass(frozen=True)
+class _Alone:
+    """One product with the cell to itself (model units): its optimal schedule (option (name,
+    group) -> start), its makespan, each hold's span in it, and each hold's shortest length over
+    every schedule: what every product needs whatever the others do, which lets the search of
+    several products prove far better bounds than the precedences alone."""
+
+    starts: dict[tuple[str, tuple[str, ...]], int]
+    finish: int
+    spans: list[tuple[int, int]]
+    least_holds: list[int]
+    # Per hold, the least time from the product's start to it and from its end to the product's finish.
+    least_before: list[int]
+    least_after: list[int]
+
+    def bound(self, products: int, copies: dict[str, int], holds: tuple[FixtureHold, ...]) -> int:
+        """A lower bound on the makespan of `products`: one product's makespan, and through each
+        fixture, the products' holds one after the other on each of its copies."""
+        through = [before + -(-products // copies.get(hold.fixture, 1)) * least + after
+                   for hold, least, before, after in zip(holds, self.least_holds, self.least_before, self.least_after)]
+        return max([self.finish, *through])
+
+
+def _alone(graph: WorkflowGraph, means: dict[tuple[str, str], int], agents: tuple[str, ...],
+           holds: tuple[FixtureHold, ...], time_limit: float) -> _Alone:
+    horizon = _horizon(graph, means, 1)
+
+    def solved(objective: Callable[[_Product], Any]) -> tuple[cp_model.CpSolver, _Product, int]:
+        model = cp_model.CpModel()
+        product = _Product(model, graph, means, agents, holds, horizon, "")
+        _one_thing_at_a_time(model, agents, [product])
+        model.minimize(objective(product))
+        solver = _solver(time_limit)
+        return solver, product, solver.solve(model)
+
+    solver, product, status = solved(lambda p: p.finish)
+    if status not in (cp_model.OPTIMAL, cp_model.FEASIBLE):
+        raise YumiCellError(f"no schedule of one product found within the time limit of {time_limit:g}")
+
+    def least(objective: Callable[[_Product], Any]) -> int:
+        return int(solved(objective)[0].best_objective_bound)
+
+    return _Alone({(name, group): solver.value(start) for name, group, chosen, start, _ in product.options
+                   if solver.boolean_value(chosen)}, solver.value(product.finish),
+                  [(solver.value(taken), solver.value(freed)) for _, taken, freed in product.holds],
+                  [least(lambda p, k=k: p.holds[k][2] - p.holds[k][1]) for k in range(len(holds))],
+                  [least(lambda p, k=k: p.holds[k][1]) for k in range(len(holds))],
+                  [least(lambda p, k=k: p.finish - p.holds[k][2]) for k in range(len(holds))])
+
+
+def _one_thing_at_a_time(model: cp_model.CpModel, agents: tuple[str, ...], products: list[_Product]) -> None:
+    """Each sub-agent does one sub-action at a time, of whichever product."""
+    for agent in agents:
+        model.add_no_overlap([model.new_optional_interval_var(start, length, start + length, chosen, "")
+                              for product in products for start, length, chosen in product.intervals[agent]])
+
+
+def repeat_shift(intervals: dict[str, list[tuple[int, int]]], capacity: dict[str, int], products: int,
+                 longest: int) -> int:
+    """The least shift d such that `products` copies of one schedule, copy k shifted by k·d, use no
+    resource more than its capacity at once (`intervals`: each resource's (start, end) in the one
+    schedule; d = `longest`, the schedule's end, always does)."""
+
+    def fits(shift: int) -> bool:
+        for resource, spans in intervals.items():
+            events = sorted((start + k * shift, end + k * shift) for k in range(products) for start, end in spans)
+            ends: list[int] = []
+            for start, end in events:
+                ends = [e for e in ends if e > start] + [end]
+                if len(ends) > capacity.get(resource, 1):
+                    return False
+        return True
+
+    # The least shift that fits is one where some copy's interval just meets another's.
+    candidates = {longest} | {-(-(end - start) // m) for spans in intervals.values() for _, end in spans
+                              for start, _ in spans for m in range(1, products) if end > start}
+    return next(d for d in sorted(c for c in candidates if 0 < c <= longest) if fits(d))
+
+
+def _no_overlap(model: cp_model.CpModel, intervals: list[cp_model.IntervalVar], capacity: int) -> None:
+    if capacity == 1:
+        model.add_no_overlap(intervals)
+    else:
+        model.add_cumulative(intervals, [1] * len(intervals), capacity)
+
+
+def pipeline_schedule(graph: WorkflowGraph, means: dict[tuple[str, str], float], agents: tuple[str, ...],
+                      holds: tuple[FixtureHold, ...], products: int, fixture_copies: dict[str, int],
+                      time_limit: float = DEFAULT_TIME_LIMIT) -> PipelineSchedule:
+    """The shortest schedule of `products` products (makespan: the last one finished) that the
+    search finds within `time_limit`, with the bound it proved."""
+    scaled = _scaled_means(means)
+    alone = _alone(graph, scaled, agents, holds, time_limit)
+    model = cp_model.CpModel()
+    horizon = _horizon(graph, scaled, products)
+    built = [_Product(model, graph, scaled, agents, holds, horizon, f"p{k}_") for k in range(products)]
+    # The search starts from one product's optimum repeated, each copy as soon as it fits.
+    used: dict[str, list[tuple[int, int]]] = {agent: [] for agent in agents}
+    for (name, group), start in alone.starts.items():
+        for agent in group:
+            used[agent].append((start, start + max(scaled[(name, a)] for a in group)))
+    for hold, span in zip(holds, alone.spans):
+        used.setdefault(hold.fixture, []).append(span)
+    shift = repeat_shift(used, fixture_copies, products, alone.finish)
+    for k, product in enumerate(built):
+        model.add(product.finish >= alone.finish)
+        for name, group, chosen, start, _ in product.options:
+            model.add_hint(chosen, (name, group) in alone.starts)
+            if (name, group) in alone.starts:
+                model.add_hint(start, alone.starts[name, group] + k * shift)
+    _one_thing_at_a_time(model, agents, built)
+    for fixture in dict.fromkeys(h.fixture for h in holds):
+        _no_overlap(model, [_hold_interval(model, taken, freed, least, horizon) for product in built
+                            for (name, taken, freed), least in zip(product.holds, alone.least_holds)
+                            if name == fixture],
+                    fixture_copies.get(fixture, 1))
+    # Products are alike: numbered in the order they are finished (a symmetry the search need not explore).
+    for earlier, later in zip(built, built[1:]):
+        model.add(earlier.finish <= later.finish)
+    makespan = model.new_int_var(alone.bound(products, fixture_copies, holds), horizon, "makespan")
+    model.add_max_equality(makespan, [p.finish for p in built])
+    model.minimize(makespan)
+    solver = _solver(time_limit)
+    status = solver.solve(model)
+    if status not in (cp_model.OPTIMAL, cp_model.FEASIBLE):
+        raise YumiCellError(f"no schedule of {products} products found within the time limit of {time_limit:g} "
+                            f"(CP-SAT: {solver.status_name(status)}): give a longer --time-limit")
+    entries = [e for k, product in enumerate(built, start=1) for e in product.entries(solver, k)]
+    held = [HeldFixture(k, name, solver.value(taken) / SCALE, solver.value(freed) / SCALE)
+            for k, product in enumerate(built, start=1) for name, taken, freed in product.holds]
+    return PipelineSchedule(products, tuple(entries), tuple(held), solver.value(makespan) / SCALE,
+                            solver.best_objective_bound / SCALE, status == cp_model.OPTIMAL)

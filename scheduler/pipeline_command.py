@@ -1,0 +1,99 @@
+"""`yumi-cell plan --products N --dispatch pipeline`: N products through the cell at once, sharing the
+sub-agents and the fixtures the product's data says each product holds (`cell/resources.py`,
+`scheduler/pipeline.py`), beside one product at a time."""
+
+import argparse
+import math
+
+from cell.commands import load_product_of
+from cell.resources import fixture_holds
+from scheduler.pipeline import DEFAULT_TIME_LIMIT, PipelineSchedule, pipeline_schedule
+from scheduler.schedule import table
+from twin.durations import read_durations, reward_model
+from twin.errors import YumiCellError
+from twin.json_output import json_text
+
+# A search of more than an hour of CP-SAT's deterministic time is a study, not a plan.
+MAX_TIME_LIMIT = 3600.0
+
+
+def time_limit(text: str) -> float:
+    """argparse type of --time-limit: over 0 to MAX_TIME_LIMIT deterministic seconds."""
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be a number of seconds, got {text!r}") from None
+    if not (math.isfinite(value) and 0 < value <= MAX_TIME_LIMIT):
+        raise argparse.ArgumentTypeError(f"must be over 0 and at most {MAX_TIME_LIMIT:g} s, got {text}")
+    return value
+
+
+def add_pipeline_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--products", type=int, default=None, metavar="N",
+                        help="--dispatch pipeline: products through the cell at once, from 1 to as many as the "
+                             "product's warehouses hold a cell for and the box a slot (default 1)")
+    parser.add_argument("--time-limit", type=time_limit, default=DEFAULT_TIME_LIMIT, metavar="S",
+                        help=f"--dispatch pipeline: stop the search after S of CP-SAT's deterministic time (a unit "
+                             f"of its own, several seconds of wall time; the same result on any machine) and print "
+                             f"the best schedule with its bound (default {DEFAULT_TIME_LIMIT:g})")
+
+
+def _per_hour(products: int, makespan: float) -> float | None:
+    return 3600.0 * products / makespan if makespan > 0 else None
+
+
+def plan_pipeline(args: argparse.Namespace) -> int:
+    product = load_product_of(args)
+    products = 1 if args.products is None else args.products
+    most = product.layout.max_products
+    if not 1 <= products <= most:
+        raise YumiCellError(f"--products: the {product.files.name}'s warehouses and the box hold {most} products "
+                            f"(product k from cell k), got {products}")
+    mdp = product.mdp
+    rewards = reward_model(mdp, read_durations(args.durations), args.human_var)
+    means = {key: mean for key, (mean, _) in rewards.per_sub_action(mdp).items()}
+    holds = fixture_holds(product.skills, product.layout, mdp.graph)
+    fixtures = tuple(dict.fromkeys(h.fixture for h in holds))
+    copies = {name: 1 for name in fixtures}
+
+    def planned(count: int) -> PipelineSchedule:
+        return pipeline_schedule(mdp.graph, means, mdp.sub_agents, holds, count, copies, args.time_limit)
+
+    schedule = planned(products)
+    alone = schedule if products == 1 else planned(1)
+    utilisation = schedule.utilisation(mdp.sub_agents, fixtures)
+    alone_utilisation = alone.utilisation(mdp.sub_agents, fixtures)
+    if args.json:
+        print(json_text({
+            "dispatch": "pipeline", "products": products, "workflow": mdp.source, "durations": args.durations,
+            "makespan": schedule.makespan, "takt": schedule.takt(alone.makespan),
+            "throughput_per_hour": _per_hour(products, schedule.makespan), "bound": schedule.bound,
+            "optimal": schedule.optimal, "schedule": schedule.to_json(),
+            "fixture_holds": [{"product": h.product, "fixture": h.fixture, "start": h.start, "end": h.end}
+                              for h in schedule.holds],
+            "utilisation": utilisation,
+            "one_at_a_time": {"makespan": alone.makespan * products,
+                              "throughput_per_hour": _per_hour(1, alone.makespan), "utilisation": alone_utilisation},
+        }))
+        return 0
+    rows = [[agent, str(e.product), e.sub_action, f"{e.start:.3f}", f"{e.end:.3f}",
+             " + ".join(a for a in e.agents if a != agent)]
+            for agent in mdp.sub_agents for e in sorted(schedule.entries, key=lambda e: e.start) if agent in e.agents]
+    rows += [[h.fixture, str(h.product), "(held)", f"{h.start:.3f}", f"{h.end:.3f}", ""]
+             for fixture in fixtures for h in sorted(schedule.holds, key=lambda h: h.start) if h.fixture == fixture]
+    print(table(["Sub-agent", "Product", "Sub-action", "Start [s]", "End [s]", "Together with"], rows,
+                numbers=(3, 4)))
+    print()
+    proof = ("optimal" if schedule.optimal else
+             f"best found in {args.time_limit:g} s; bound {schedule.bound:.3f} s, gap "
+             f"{100 * (schedule.makespan - schedule.bound) / schedule.makespan:.1f} %")
+    print(f"makespan              {schedule.makespan:.3f} s for {products} product(s) ({proof}); one at a time "
+          f"{alone.makespan * products:.3f} s")
+    takt = "" if products == 1 else f"; takt {schedule.takt(alone.makespan):.3f} s (what each product after the first adds)"
+    print(f"per product           {schedule.makespan / products:.3f} s{takt}")
+    print(f"throughput            {_per_hour(products, schedule.makespan):.2f} products/h (one at a time "
+          f"{_per_hour(1, alone.makespan):.2f})")
+    print("utilisation           " + ", ".join(f"{name} {utilisation[name]:.2f} ({alone_utilisation[name]:.2f})"
+                                             for name in (*mdp.sub_agents, *fixtures))
+          + "  (one at a time in brackets)")
+    return 0
