@@ -4,7 +4,8 @@ kinematically), is watched while it runs and is checked from the simulated state
 failure names the sub-action, the product and the cause; it ends only its own sub-action, and what
 waits for it never starts. One step of the synchronous schedule is the case where all start at once."""
 
-from dataclasses import dataclass, field
+from collections.abc import Callable
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -140,6 +141,10 @@ class Job:
     agents: tuple[str, ...]
     after: tuple[int, ...] = ()
     human_seconds: float | None = None
+    # The product it works on, where the jobs are of several (None: the one `execute_jobs` is given),
+    # and the jobs that must have started before it does (a fixture freed as its piece is taken away).
+    product: int | None = None
+    after_start: tuple[int, ...] = ()
 
 
 @dataclass
@@ -175,10 +180,13 @@ def execute_step(cell: CellSim, book: SkillBook, assignment: dict[str, str], pro
 
 
 def execute_jobs(cell: CellSim, book: SkillBook, jobs: list[Job], product: int,
-                 timeout: float = SUB_ACTION_TIMEOUT) -> list[list[Execution]]:
-    """Run `jobs` on one product, each as soon as the jobs it waits for have ended well (and its
-    sub-agents are free: the jobs of one sub-agent must wait for each other); returns each job's
-    executions (none for a job that never started) once nothing runs any more."""
+                 timeout: float = SUB_ACTION_TIMEOUT,
+                 on_start: Callable[[int], None] = lambda index: None) -> list[list[Execution]]:
+    """Run `jobs` on one product (or each on its own), each as soon as the jobs it waits for have
+    ended well and those it waits to see started have started (and its sub-agents are free: the
+    jobs of one sub-agent must wait for each other); returns each job's executions (none for a job
+    that never started) once nothing runs any more."""
+    jobs = [job if job.product is not None else replace(job, product=product) for job in jobs]
     results: list[list[Execution]] = [[] for _ in jobs]
     finished: set[int] = set()  # ended well
     pending = set(range(len(jobs)))
@@ -190,24 +198,29 @@ def execute_jobs(cell: CellSim, book: SkillBook, jobs: list[Job], product: int,
         while True:  # a job starts in the tick its last predecessor ends
             for index in sorted(pending):
                 job = jobs[index]
-                if finished.issuperset(job.after) and not any(a in active for a in job.agents):
+                if _ready(job, finished, pending) and not any(a in active for a in job.agents):
                     pending.discard(index)
-                    run = _start(cell, book, job, product, index, active, watched)
+                    run = _start(cell, book, job, index, active, watched)
+                    on_start(index)
                     for other in running:
                         running[other].beside.add(index)
                         run.beside.add(other)
                     running[index] = run
                     results[index] = run.executions
-            ended = _tick(cell, active, ticked) and _finish_ended(cell, book, jobs, running, active, finished,
-                                                                  product)
-            if not ended or not any(finished.issuperset(jobs[i].after) for i in pending):
+            ended = _tick(cell, active, ticked) and _finish_ended(cell, book, jobs, running, active, finished)
+            if not ended or not any(_ready(jobs[i], finished, pending) for i in pending):
                 break
         if not active:
             break
         cell.step()
         if _watch(cell, active, watched, timeout) or _run_planned(cell, active, watched, timeout):
-            _finish_ended(cell, book, jobs, running, active, finished, product)
+            _finish_ended(cell, book, jobs, running, active, finished)
     return results
+
+
+def _ready(job: Job, finished: set[int], pending: set[int]) -> bool:
+    """Whether what the job waits for has ended well, and what it waits to see started has started."""
+    return finished.issuperset(job.after) and pending.isdisjoint(job.after_start)
 
 
 def _run_planned(cell: CellSim, active: dict, watched: dict, timeout: float) -> bool:
@@ -233,9 +246,8 @@ def _run_planned(cell: CellSim, active: dict, watched: dict, timeout: float) -> 
     return False
 
 
-def _start(cell: CellSim, book: SkillBook, job: Job, product: int, index: int,
-           active: dict, watched: dict) -> _Running:
-    sub_action = book.sub_action(job.sub_action)
+def _start(cell: CellSim, book: SkillBook, job: Job, index: int, active: dict, watched: dict) -> _Running:
+    sub_action, product = book.sub_action(job.sub_action), job.product
     start = cell.data.time
     executions = []
     for agent in job.agents:
@@ -284,7 +296,7 @@ def _tick(cell: CellSim, active: dict, ticked: set[tuple[str, int]]) -> bool:
 
 
 def _finish_ended(cell: CellSim, book: SkillBook, jobs: list[Job], running: dict[int, _Running],
-                  active: dict, finished: set[int], product: int) -> bool:
+                  active: dict, finished: set[int]) -> bool:
     """Check every job whose sub-agents have all ended; a bimanual one fails as one (the other arm
     stops where it is: it would wait forever for a hand-off that cannot come). True if any ended."""
     ended = False
@@ -305,9 +317,9 @@ def _finish_ended(cell: CellSim, book: SkillBook, jobs: list[Job], running: dict
             # Pieces handled by the jobs that ran beside it may move too.
             moved = set()
             for other in run.beside:
-                moved |= _moved_bodies(cell, book.sub_action(jobs[other].sub_action), product,
+                moved |= _moved_bodies(cell, book.sub_action(jobs[other].sub_action), jobs[other].product,
                                        jobs[other].agents[0])
-            problem = check_results(cell, book, book.sub_action(jobs[index].sub_action), product,
+            problem = check_results(cell, book, book.sub_action(jobs[index].sub_action), jobs[index].product,
                                     jobs[index].agents[0],
                                     {b: p for b, p in run.before.items() if b not in moved})
             if problem is None:

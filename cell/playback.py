@@ -41,6 +41,10 @@ class PlannedJob:
     planned_end: float
     label: str
     human_seconds: dict[int, float] = field(default_factory=dict)
+    # In a schedule of several products at once: the product it works on, and the jobs it waits to
+    # see started (one whose start frees the fixture it takes).
+    product: int | None = None
+    after_start: tuple[int, ...] = ()
 
 
 @dataclass(frozen=True)
@@ -154,6 +158,26 @@ def _annotate(recorder: PoseRecorder, execution: Execution, job: PlannedJob) -> 
                       execution.end if execution.end is not None else execution.start)
 
 
+def _record_product(recorder: PoseRecorder, product: PlayedProduct, jobs: list[PlannedJob],
+                    agents: list[str]) -> None:
+    """A product's timeline entries, its sub-actions' planned and executed durations, its cycle and
+    wait times (`jobs`: its planned jobs, as `product.jobs` holds their executions)."""
+    for job, executions in zip(jobs, product.jobs):
+        for execution in executions:
+            _annotate(recorder, execution, job)
+        if executions and executions[0].end is not None:
+            recorder.log_scalar("sub_actions/planned", job.planned_end - job.planned_start, executions[0].end)
+            recorder.log_scalar("sub_actions/executed", max(e.duration or 0.0 for e in executions),
+                                executions[0].end)
+    recorder.log_scalar("products/cycle_time", product.cycle_time, product.end)
+    recorder.log_scalar("products/planned_cycle_time",
+                        max(j.planned_end for j in jobs) - min(j.planned_start for j in jobs), product.end)
+    for agent, wait in product.wait_times(agents).items():
+        recorder.log_scalar(f"products/wait/{agent}", wait, product.end)
+    recorder.annotate("products", f"product {product.product}: {product.cycle_time:.2f} s, {product.verdict}",
+                      product.end)
+
+
 def play(cell: CellSim, book: SkillBook, jobs: list[PlannedJob], products: list[int],
          agents: list[str], stream: rr.RecordingStream | None = None,
          progress: bool = True) -> list[PlayedProduct]:
@@ -174,20 +198,38 @@ def play(cell: CellSim, book: SkillBook, jobs: list[PlannedJob], products: list[
             product.end = cell.data.time
             _product_check(cell, book, product)
             if recorder is not None:
-                for job, executions in zip(jobs, product.jobs):
-                    for execution in executions:
-                        _annotate(recorder, execution, job)
-                    if executions and executions[0].end is not None:
-                        recorder.log_scalar("sub_actions/planned", job.planned_end - job.planned_start,
-                                            executions[0].end)
-                        recorder.log_scalar("sub_actions/executed", max(e.duration or 0.0 for e in executions),
-                                            executions[0].end)
-                recorder.log_scalar("products/cycle_time", product.cycle_time, product.end)
-                recorder.log_scalar("products/planned_cycle_time", max(j.planned_end for j in jobs), product.end)
-                for agent, wait in product.wait_times(agents).items():
-                    recorder.log_scalar(f"products/wait/{agent}", wait, product.end)
-                recorder.annotate("products", f"product {product_number}: {product.cycle_time:.2f} s, "
-                                              f"{product.verdict}", product.end)
+                _record_product(recorder, product, jobs, agents)
+            played.append(product)
+    return played
+
+
+def play_together(cell: CellSim, book: SkillBook, jobs: list[PlannedJob], agents: list[str],
+                  stream: rr.RecordingStream | None = None, progress: bool = True) -> list[PlayedProduct]:
+    """Play a schedule of several products at once (each job of its own `product`), recorded into
+    `stream`: every job as soon as what it waits for, in its product and across them (a sub-agent's
+    previous job, a fixture's previous holder), has ended; each product checked once all have."""
+    started = time.perf_counter()
+
+    def shown(index: int) -> None:
+        if progress:
+            print(f"\rplay: {index + 1} of {len(jobs)} sub-actions started (product {jobs[index].product}; "
+                  f"simulated {cell.data.time:.1f} s, wall {time.perf_counter() - started:.0f} s)", end="",
+                  file=sys.stderr, flush=True)
+
+    with recording(cell, stream) as recorder, _progress_line(progress):
+        executions = execute_jobs(cell, book, [
+            Job(job.sub_action, job.agents, job.after, job.human_seconds.get(job.product), job.product,
+                job.after_start) for job in jobs], 0, on_start=shown)
+        played = []
+        for number in sorted({job.product for job in jobs}):
+            own = [k for k, job in enumerate(jobs) if job.product == number]
+            ran = [e for k in own for e in executions[k]]
+            product = PlayedProduct(number, min((e.start for e in ran), default=cell.data.time),
+                                    jobs=[executions[k] for k in own])
+            product.end = max((e.end for e in ran if e.end is not None), default=product.start)
+            _product_check(cell, book, product)
+            if recorder is not None:
+                _record_product(recorder, product, [jobs[k] for k in own], agents)
             played.append(product)
     return played
 

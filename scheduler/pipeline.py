@@ -37,6 +37,9 @@ class PipelineEntry:
     sub_action: str
     start: float
     end: float
+    # The workflow's panel it executes and the gstate that panel completes (what waits for it).
+    panel: str
+    gstate: int
 
 
 @dataclass(frozen=True)
@@ -95,8 +98,10 @@ class _Product:
         self.end = {g.id: model.new_int_var(0, horizon, f"{tag}end{g.id}") for g in work}
         model.add(reach[graph.root] == 1)
         consumers: dict[int, list[cp_model.IntVar]] = {g.id: [] for g in graph.gstates}
-        # (panel name, executor group, is-chosen literal, start var, length) of every option.
+        # (panel name, executor group, is-chosen literal, start var, length) of every option, and
+        # (panel id, gstate) of each.
         self.options: list[tuple[str, tuple[str, ...], cp_model.IntVar, cp_model.IntVar, int]] = []
+        self.panels: list[tuple[str, int]] = []
         self.intervals: dict[str, list[tuple[cp_model.IntVar, int, cp_model.IntVar]]] = {a: [] for a in agents}
         for g in work:
             panel_uses = []
@@ -121,6 +126,7 @@ class _Product:
                     for agent in group:
                         self.intervals[agent].append((start, length, chosen))
                     self.options.append((panel.name, group, chosen, start, length))
+                    self.panels.append((panel.id, g.id))
                 model.add(sum(choices) == use)
             model.add(sum(panel_uses) == reach[g.id])
         for g in graph.gstates:
@@ -145,8 +151,10 @@ class _Product:
             self.holds.append((hold.fixture, taken, freed))
 
     def entries(self, solver: cp_model.CpSolver, product: int) -> list[PipelineEntry]:
-        return [PipelineEntry(product, group, name, solver.value(start) / SCALE, (solver.value(start) + length) / SCALE)
-                for name, group, chosen, start, length in self.options if solver.boolean_value(chosen)]
+        return [PipelineEntry(product, group, name, solver.value(start) / SCALE, (solver.value(start) + length) / SCALE,
+                              panel, gstate)
+                for (name, group, chosen, start, length), (panel, gstate) in zip(self.options, self.panels)
+                if solver.boolean_value(chosen)]
 
 
 def _scaled_means(means: dict[tuple[str, str], float]) -> dict[tuple[str, str], int]:

@@ -4,14 +4,19 @@ sub-agents and the fixtures the product's data says each product holds (`cell/re
 
 import argparse
 import math
+from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 from cell.commands import load_product_of
-from cell.resources import fixture_holds
+from cell.resources import FixtureHold, fixture_holds
 from scheduler.pipeline import DEFAULT_TIME_LIMIT, PipelineSchedule, pipeline_schedule
 from scheduler.schedule import table
-from twin.durations import read_durations, reward_model
+from twin.durations import RewardModel, read_durations, reward_model
 from twin.errors import YumiCellError
 from twin.json_output import json_text
+
+if TYPE_CHECKING:
+    from cell.product import Product
 
 # A search of more than an hour of CP-SAT's deterministic time is a study, not a plan.
 MAX_TIME_LIMIT = 3600.0
@@ -42,25 +47,57 @@ def _per_hour(products: int, makespan: float) -> float | None:
     return 3600.0 * products / makespan if makespan > 0 else None
 
 
-def plan_pipeline(args: argparse.Namespace) -> int:
-    product = load_product_of(args)
-    products = 1 if args.products is None else args.products
+@dataclass(frozen=True)
+class PlannedPipeline:
+    """The schedule of the products asked for, one product's alone, and the fixtures they hold."""
+
+    schedule: PipelineSchedule
+    alone: PipelineSchedule
+    holds: tuple[FixtureHold, ...]
+
+    @property
+    def fixtures(self) -> tuple[str, ...]:
+        return tuple(dict.fromkeys(h.fixture for h in self.holds))
+
+
+def plan_products(product: "Product", rewards: RewardModel, products: int, time_limit: float) -> PlannedPipeline:
+    """`products` products at once (`scheduler/pipeline.py`), and one alone to compare with."""
     most = product.layout.max_products
     if not 1 <= products <= most:
         raise YumiCellError(f"--products: the {product.files.name}'s warehouses and the box hold {most} products "
                             f"(product k from cell k), got {products}")
     mdp = product.mdp
-    rewards = reward_model(mdp, read_durations(args.durations), args.human_var)
     means = {key: mean for key, (mean, _) in rewards.per_sub_action(mdp).items()}
     holds = fixture_holds(product.skills, product.layout, mdp.graph)
-    fixtures = tuple(dict.fromkeys(h.fixture for h in holds))
-    copies = {name: 1 for name in fixtures}
 
     def planned(count: int) -> PipelineSchedule:
-        return pipeline_schedule(mdp.graph, means, mdp.sub_agents, holds, count, copies, args.time_limit)
+        return pipeline_schedule(mdp.graph, means, mdp.sub_agents, holds, count, {}, time_limit)
 
     schedule = planned(products)
-    alone = schedule if products == 1 else planned(1)
+    return PlannedPipeline(schedule, schedule if products == 1 else planned(1), holds)
+
+
+def pipeline_table(planned: PlannedPipeline, agents: tuple[str, ...]) -> str:
+    """The schedule as a Gantt table: each sub-agent's sub-actions in turn with their product, then
+    each fixture's holds."""
+    schedule = planned.schedule
+    rows = [[agent, str(e.product), e.sub_action, f"{e.start:.3f}", f"{e.end:.3f}",
+             " + ".join(a for a in e.agents if a != agent)]
+            for agent in agents for e in sorted(schedule.entries, key=lambda e: e.start) if agent in e.agents]
+    rows += [[h.fixture, str(h.product), "(held)", f"{h.start:.3f}", f"{h.end:.3f}", ""]
+             for fixture in planned.fixtures for h in sorted(schedule.holds, key=lambda h: h.start)
+             if h.fixture == fixture]
+    return table(["Sub-agent", "Product", "Sub-action", "Start [s]", "End [s]", "Together with"], rows,
+                 numbers=(3, 4))
+
+
+def plan_pipeline(args: argparse.Namespace) -> int:
+    product = load_product_of(args)
+    products = 1 if args.products is None else args.products
+    mdp = product.mdp
+    planned = plan_products(product, reward_model(mdp, read_durations(args.durations), args.human_var), products,
+                            args.time_limit)
+    schedule, alone, fixtures = planned.schedule, planned.alone, planned.fixtures
     utilisation = schedule.utilisation(mdp.sub_agents, fixtures)
     alone_utilisation = alone.utilisation(mdp.sub_agents, fixtures)
     if args.json:
@@ -76,13 +113,7 @@ def plan_pipeline(args: argparse.Namespace) -> int:
                               "throughput_per_hour": _per_hour(1, alone.makespan), "utilisation": alone_utilisation},
         }))
         return 0
-    rows = [[agent, str(e.product), e.sub_action, f"{e.start:.3f}", f"{e.end:.3f}",
-             " + ".join(a for a in e.agents if a != agent)]
-            for agent in mdp.sub_agents for e in sorted(schedule.entries, key=lambda e: e.start) if agent in e.agents]
-    rows += [[h.fixture, str(h.product), "(held)", f"{h.start:.3f}", f"{h.end:.3f}", ""]
-             for fixture in fixtures for h in sorted(schedule.holds, key=lambda h: h.start) if h.fixture == fixture]
-    print(table(["Sub-agent", "Product", "Sub-action", "Start [s]", "End [s]", "Together with"], rows,
-                numbers=(3, 4)))
+    print(pipeline_table(planned, mdp.sub_agents))
     print()
     proof = ("optimal" if schedule.optimal else
              f"best found in {args.time_limit:g} s; bound {schedule.bound:.3f} s, gap "

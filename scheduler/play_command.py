@@ -18,6 +18,8 @@ import numpy as np
 
 from cell.commands import add_product_arguments, load_product_of, real_time
 from scheduler.commands import DISPATCHES, add_dispatch_arguments, add_model_arguments
+from scheduler.pipeline import DEFAULT_TIME_LIMIT
+from scheduler.pipeline_command import PlannedPipeline, pipeline_table, plan_products, time_limit
 from scheduler.policy_iteration import reference_optimum
 from scheduler.schedule import expected_cycle_time, format_event_schedule, format_schedule
 from twin.atomic import atomic_outputs, validate_outputs
@@ -40,12 +42,15 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     play = subparsers.add_parser(
         "play", help="play the optimal schedule in the physics cell, product after product, recorded with rerun",
         description="Plan the optimal schedule with policy iteration, or the event-driven one with --dispatch event "
-                    "(or read one that `plan --json` wrote), and execute it in the simulated cell: each sub-action "
+                    "(or read one that `plan --json` wrote), or several products at once with --dispatch pipeline "
+                    "(OR-Tools CP-SAT), and execute it in the simulated cell: each sub-action "
                     "as soon as what it waits for has ended (a synchronous step: the whole step before), the arms in physics, "
                     "the human kinematically with durations drawn from the table; every sub-action checked, "
                     "every product checked assembled and in the box; the whole run written to a rerun recording.")
     add_model_arguments(play)
-    add_dispatch_arguments(play)
+    add_dispatch_arguments(play, (*DISPATCHES, "pipeline"))
+    play.add_argument("--time-limit", type=time_limit, default=DEFAULT_TIME_LIMIT, metavar="S",
+                      help="--dispatch pipeline: the planning search's limit, as `plan`'s")
     play.add_argument("--schedule", type=Path, metavar="FILE", help="the JSON that `plan --json` wrote")
     play.add_argument("--products", type=int, default=1, metavar="N",
                       help="products to assemble, from 1 to as many as the product's warehouses hold a cell for "
@@ -200,6 +205,51 @@ def planned_steps(mdp: AssemblyMDP, rewards: RewardModel, path: list[int], produ
     return [replace(job, human_seconds=seconds) for job, seconds in zip(jobs, draws)]
 
 
+def planned_pipeline(mdp: AssemblyMDP, rewards: RewardModel, planned: "PlannedPipeline",
+                     seed: int) -> list["PlannedJob"]:
+    """A schedule of several products at once as the cell plays it: each sub-action waiting for
+    those of its product that complete its inputs, for its sub-agents' previous ones (of whichever
+    product), and, where it takes a fixture, for the previous product's sub-action that frees it
+    (to have started, or ended where the fixture is freed at the end); the human's durations drawn
+    per product as `human_draws` draws them."""
+    from cell.playback import PlannedJob
+
+    entries = sorted(planned.schedule.entries, key=lambda e: (e.start, e.product))
+    graph = mdp.graph
+    index_of = {(e.product, e.gstate): k for k, e in enumerate(entries)}
+    draws: dict[int, float] = {}
+    for number in sorted({e.product for e in entries}):
+        own = [k for k, e in enumerate(entries) if e.product == number]
+        for k, seconds in zip(own, human_draws(mdp, rewards, [(entries[k].sub_action, entries[k].agents) for k in own],
+                                               number, seed)):
+            if number in seconds:
+                draws[k] = seconds[number]
+    after: list[set[int]] = [set() for _ in entries]
+    after_start: list[set[int]] = [set() for _ in entries]
+    last_of: dict[str, int] = {}
+    for k, entry in enumerate(entries):
+        node = graph.gstates[entry.gstate]
+        after[k] |= {index_of[entry.product, n] for n in node.panel_inputs[entry.panel]
+                     if not graph.gstates[n].is_object}
+        after[k] |= {last_of[a] for a in entry.agents if a in last_of}
+        last_of.update({a: k for a in entry.agents})
+    for hold in planned.holds:
+        takers = sorted((k for k, e in enumerate(entries) if e.sub_action == hold.taken_by), key=lambda k: entries[k].start)
+        for previous, taker in zip(takers, takers[1:]):
+            freer = next((k for k, e in enumerate(entries)
+                          if e.product == entries[previous].product and e.sub_action == hold.freed_by), None)
+            if freer is None:  # held to the previous product's end: its last sub-action
+                freer = max((k for k, e in enumerate(entries) if e.product == entries[previous].product),
+                            key=lambda k: entries[k].end)
+                after[taker].add(freer)
+            else:
+                (after if hold.freed_at_end else after_start)[taker].add(freer)
+    return [PlannedJob(e.sub_action, e.agents, tuple(sorted(after[k])), e.start, e.end,
+                       f"sub-action {k + 1}", {e.product: draws[k]} if k in draws else {}, e.product,
+                       tuple(sorted(after_start[k])))
+            for k, e in enumerate(entries)]
+
+
 def planned_events(mdp: AssemblyMDP, rewards: RewardModel, schedule: EventSchedule, products: int,
                    seed: int) -> list["PlannedJob"]:
     """An event-driven schedule as the cell plays it: each sub-action waiting for those that complete
@@ -223,7 +273,14 @@ def _play(args: argparse.Namespace) -> int:
     mdp = product.mdp
     rewards = reward_model(mdp, read_durations(args.durations), args.human_var)
     inputs = [*product.inputs, Path(args.durations), *([args.schedule] if args.schedule is not None else [])]
-    if args.dispatch == "event":
+    if args.dispatch == "pipeline":
+        if args.schedule is not None:
+            raise YumiCellError("--schedule: a pipelined schedule is planned by `play --dispatch pipeline` itself "
+                                "(reading one that `plan` wrote is not supported yet)")
+        planned = plan_products(product, rewards, args.products, args.time_limit)
+        jobs = planned_pipeline(mdp, rewards, planned, args.seed)
+        planned_cycle, table = planned.schedule.makespan, pipeline_table(planned, mdp.sub_agents)
+    elif args.dispatch == "event":
         twin = EventTwin(mdp, rewards)
         schedule = (read_event_schedule(args.schedule, twin) if args.schedule is not None
                     else twin.optimal_schedule(args.max_search_states))
@@ -239,38 +296,54 @@ def _play(args: argparse.Namespace) -> int:
         print(f"\nplanned cycle time {planned_cycle:.2f} s ({args.dispatch} dispatch); "
               f"playing {args.products} product(s) in the cell")
 
-    from cell.playback import play
+    from cell.playback import play, play_together
     from cell.simulation import CellSim
     from twin.rrd import write_recording
 
     book = product.skills
     cell = CellSim(product.layout, product.agents)
+    agents = list(mdp.sub_agents)
     started = time.perf_counter()
     with atomic_outputs([args.rrd], inputs) as (output,):
-        played = write_recording(output, PLAYBACK_APPLICATION_ID, lambda recording: play(
-            cell, book, jobs, list(range(1, args.products + 1)), list(mdp.sub_agents), recording))
+        played = write_recording(output, PLAYBACK_APPLICATION_ID, lambda recording: (
+            play_together(cell, book, jobs, agents, recording) if args.dispatch == "pipeline"
+            else play(cell, book, jobs, list(range(1, args.products + 1)), agents, recording)))
     wall_time = time.perf_counter() - started
+
+    def planned_of(number: int) -> list["PlannedJob"]:
+        """A product's planned jobs, as its played jobs hold their executions."""
+        return [job for job in jobs if job.product == number] if args.dispatch == "pipeline" else jobs
+
+    def planned_cycle_of(number: int) -> float:
+        own = planned_of(number)
+        return max(job.planned_end for job in own) - min(job.planned_start for job in own)
+
     records = [{"product": p.product, "label": job.label, "agent": e.agent, "sub_action": e.sub_action,
                 "start": e.start, "end": e.end, "planned_start": job.planned_start, "planned_end": job.planned_end,
                 "ok": e.ok, "cause": e.cause, "detail": e.detail}
-               for p in played for job, executions in zip(jobs, p.jobs) for e in executions]
+               for p in played for job, executions in zip(planned_of(p.product), p.jobs) for e in executions]
     never = [{"product": p.product, "label": job.label, "sub_action": job.sub_action, "agents": list(job.agents)}
-             for p in played for job, executions in zip(jobs, p.jobs) if not executions]
+             for p in played for job, executions in zip(planned_of(p.product), p.jobs) if not executions]
+    makespan = max(p.end for p in played) - min(p.start for p in played)
+    planned_makespan = (planned_cycle if args.dispatch == "pipeline" else planned_cycle * args.products)
     if args.json:
         print(json_text({
             "dispatch": args.dispatch, "products": args.products, "completed": sum(p.complete for p in played),
             "in_box": sum(p.in_box for p in played), "cycle_times": [p.cycle_time for p in played],
-            "planned_cycle_time": planned_cycle, "sim_time": float(cell.data.time), "wall_time": wall_time,
+            "planned_cycle_time": planned_cycle, "makespan": makespan, "planned_makespan": planned_makespan,
+            "sim_time": float(cell.data.time), "wall_time": wall_time,
             "steps": records, "never_started": never,
             "problems": [{"product": p.product, "problems": p.problems} for p in played if p.problems],
         }))
     else:
-        print(f"\n{'product':<9}{'cycle s':>9}{'planned s':>11}  " + "".join(f"{a + ' wait s':>15}" for a in mdp.sub_agents)
+        print(f"\n{'product':<9}{'cycle s':>9}{'planned s':>11}  " + "".join(f"{a + ' wait s':>15}" for a in agents)
               + "  result")
         for p in played:
-            waits = p.wait_times(list(mdp.sub_agents))
-            print(f"{p.product:<9}{p.cycle_time:>9.2f}{planned_cycle:>11.2f}  "
-                  + "".join(f"{waits[a]:>15.2f}" for a in mdp.sub_agents) + f"  {p.verdict}")
+            waits = p.wait_times(agents)
+            print(f"{p.product:<9}{p.cycle_time:>9.2f}{planned_cycle_of(p.product):>11.2f}  "
+                  + "".join(f"{waits[a]:>15.2f}" for a in agents) + f"  {p.verdict}")
+        print(f"all {args.products} product(s): {makespan:.2f} s from the first start to the last end, planned "
+              f"{planned_makespan:.2f} s")
         for record in records:
             if not record["ok"]:
                 print(f"    product {record['product']} {record['label']} {record['agent']} "

@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 import rerun as rr
 
-from cell.playback import PlannedStep, jobs_of_steps, play
+from cell.playback import PlannedJob, PlannedStep, jobs_of_steps, play, play_together
 from cell.product import load_product
 from cell.simulation import CellSim
 from cell.subactions import load_skills
@@ -102,6 +102,30 @@ def test_a_two_step_schedule_plays_and_completes_in_the_box(cell: CellSim, book)
     assert boxing.start == pytest.approx(first_step_end)
     assert product.cycle_time == pytest.approx(boxing.end - product.start)
     assert product.wait_times(AGENTS)["YuMiL"] == pytest.approx(first_step_end - product.start)
+
+
+def test_two_products_are_built_at_once_each_job_on_its_own_pieces(cell: CellSim, book) -> None:
+    """A schedule of several products (`play --dispatch pipeline`): the right arm places product 6's
+    small cap while the human sets product 5's foot and glass on the press, started once it sees the
+    arm's job started; then the left arm boxes product 6's cap (slot 6) once both have ended."""
+    cell.reset()
+    jobs = [PlannedJob("Place_C1", ("YuMiR",), (), 0.0, 3.2, "sub-action 1", product=6),
+            PlannedJob("Place_Glass", ("Human",), (), 0.0, 4.0, "sub-action 2", {5: 4.0}, product=5,
+                       after_start=(0,)),
+            PlannedJob("Box_Cap", ("YuMiL",), (0, 1), 4.0, 10.0, "sub-action 3", product=6)]
+    fifth, sixth = play_together(cell, book, jobs, AGENTS, progress=False)
+    assert (fifth.product, sixth.product) == (5, 6)
+    [[glass_5]], [[place_6], [boxing_6]] = fifth.jobs, sixth.jobs
+    assert place_6.ok and glass_5.ok and boxing_6.ok
+    assert glass_5.start == place_6.start  # it waited to see the arm's job started, no more
+    assert boxing_6.start == pytest.approx(max(place_6.end, glass_5.end))
+    assert sixth.in_box and sixth.ok and not fifth.in_box
+    cap = cell.piece_body("small_cap", 6, "YuMiL")
+    slot, _ = cell.frame("box.slot", 6)
+    assert np.linalg.norm(cell.data.xpos[cap][:2] - slot[:2]) < 0.004
+    foot = cell.piece_body("foot", 5, "Human")
+    bed, _ = cell.frame("hand_press.bed", 5)
+    assert np.linalg.norm(cell.data.xpos[foot][:2] - bed[:2]) < 0.004
 
 
 def test_a_product_left_out_of_the_box_is_not_in_the_box(cell: CellSim, book) -> None:

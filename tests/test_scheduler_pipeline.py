@@ -11,6 +11,8 @@ from cell.product import load_product
 from cell.resources import FixtureHold, fixture_holds
 from scheduler.cli import main
 from scheduler.pipeline import PipelineSchedule, pipeline_schedule, repeat_shift
+from scheduler.pipeline_command import PlannedPipeline
+from scheduler.play_command import planned_pipeline
 from twin.durations import read_durations, reward_model
 from twin.events import EventTwin
 
@@ -68,8 +70,13 @@ def test_one_product_alone_is_the_event_driven_optimum(shaker) -> None:
     assert schedule.makespan == pytest.approx(twin.optimal_schedule().cycle_time, abs=0.002 * 11)
 
 
-def test_two_shakers_share_the_caps_support_and_the_press_one_after_the_other(shaker) -> None:
-    schedule = _plan(shaker, ISSUE_DURATIONS, 2)
+@pytest.fixture(scope="module")
+def two_shakers(shaker) -> PipelineSchedule:
+    return _plan(shaker, ISSUE_DURATIONS, 2)
+
+
+def test_two_shakers_share_the_caps_support_and_the_press_one_after_the_other(shaker, two_shakers) -> None:
+    schedule = two_shakers
     # The issue's independent model, with the same fixture holds, proved 66.06 s.
     assert schedule.optimal and schedule.makespan == pytest.approx(ISSUE_MAKESPANS[2], abs=0.01)
     assert schedule.makespan < 2 * ISSUE_MAKESPANS[1] - 5.0  # the products do overlap
@@ -85,8 +92,30 @@ def test_two_shakers_share_the_caps_support_and_the_press_one_after_the_other(sh
         assert order[-2:] == ["Screw_C2", "Place_inBox"] and order.index("Place_C1") < order.index("Screw_C1")
 
 
-def test_a_second_caps_support_lets_two_products_hold_one_at_once(shaker) -> None:
-    one = _plan(shaker, ISSUE_DURATIONS, 2)
+def test_the_cell_plays_a_pipeline_waiting_on_the_fixtures_as_planned(shaker, two_shakers) -> None:
+    holds = fixture_holds(shaker.skills, shaker.layout, shaker.mdp.graph)
+    rewards = reward_model(shaker.mdp, read_durations(ISSUE_DURATIONS))
+    jobs = planned_pipeline(shaker.mdp, rewards, PlannedPipeline(two_shakers, two_shakers, holds), seed=0)
+
+    def index(product: int, name: str) -> int:
+        return next(k for k, job in enumerate(jobs) if job.product == product and job.sub_action == name)
+
+    # Product 2's upper part starts on the caps support once product 1's is being taken away, its
+    # glass goes on the press once product 1's Press_Glass has ended.
+    assert index(1, "Screw_C2") in jobs[index(2, "Place_C1")].after_start
+    assert index(1, "Press_Glass") in jobs[index(2, "Place_Glass")].after
+    # Within a product: what completes its inputs; across them: each sub-agent's previous job.
+    assert index(2, "Place_C2") in jobs[index(2, "Press_Leash")].after
+    for k, job in enumerate(jobs):
+        earlier = [j for j in range(k) if set(jobs[j].agents) & set(job.agents)]
+        if earlier:
+            assert earlier[-1] in job.after, job
+    # The human's durations drawn per product, each product's own.
+    assert all(set(job.human_seconds) == ({job.product} if "Human" in job.agents else set()) for job in jobs)
+
+
+def test_a_second_caps_support_lets_two_products_hold_one_at_once(shaker, two_shakers) -> None:
+    one = two_shakers
     two = _plan(shaker, ISSUE_DURATIONS, 2, {"caps_support": 2})
     holds = [(h.start, h.end) for h in two.holds if h.fixture == "caps_support"]
     assert _overlap(*holds)
