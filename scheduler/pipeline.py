@@ -184,12 +184,12 @@ def _hold_interval(model: cp_model.CpModel, taken: cp_model.IntVar, freed: cp_mo
 
 @dataclass(frozen=True)
 class _Alone:
-    """One product with the cell to itself (model units): its optimal schedule (option (name,
-    group) -> start), its makespan, each hold's span in it, and each hold's shortest length over
+    """One product with the cell to itself (model units): its optimal schedule ((panel, group) ->
+    (sub-action, start) of each option it uses), its makespan, each hold's span in it, and each hold's shortest length over
     every schedule: what every product needs whatever the others do, which lets the search of
     several products prove far better bounds than the precedences alone."""
 
-    starts: dict[tuple[str, tuple[str, ...]], int]
+    starts: dict[tuple[str, tuple[str, ...]], tuple[str, int]]
     finish: int
     spans: list[tuple[int, int]]
     least_holds: list[int]
@@ -224,7 +224,8 @@ def _alone(graph: WorkflowGraph, means: dict[tuple[str, str], int], agents: tupl
     def least(objective: Callable[[_Product], Any]) -> int:
         return int(solved(objective)[0].best_objective_bound)
 
-    return _Alone({(name, group): solver.value(start) for name, group, chosen, start, _ in product.options
+    return _Alone({(panel, group): (name, solver.value(start))
+                   for (name, group, chosen, start, _), (panel, _) in zip(product.options, product.panels)
                    if solver.boolean_value(chosen)}, solver.value(product.finish),
                   [(solver.value(taken), solver.value(freed)) for _, taken, freed in product.holds],
                   [least(lambda p, k=k: p.holds[k][2] - p.holds[k][1]) for k in range(len(holds))],
@@ -280,7 +281,7 @@ def pipeline_schedule(graph: WorkflowGraph, means: dict[tuple[str, str], float],
     built = [_Product(model, graph, scaled, agents, holds, horizon, f"p{k}_") for k in range(products)]
     # The search starts from one product's optimum repeated, each copy as soon as it fits.
     used: dict[str, list[tuple[int, int]]] = {agent: [] for agent in agents}
-    for (name, group), start in alone.starts.items():
+    for (_, group), (name, start) in alone.starts.items():
         for agent in group:
             used[agent].append((start, start + max(scaled[(name, a)] for a in group)))
     for hold, span in zip(holds, alone.spans):
@@ -288,10 +289,10 @@ def pipeline_schedule(graph: WorkflowGraph, means: dict[tuple[str, str], float],
     shift = repeat_shift(used, fixture_copies, products, alone.finish)
     for k, product in enumerate(built):
         model.add(product.finish >= alone.finish)
-        for name, group, chosen, start, _ in product.options:
-            model.add_hint(chosen, (name, group) in alone.starts)
-            if (name, group) in alone.starts:
-                model.add_hint(start, alone.starts[name, group] + k * shift)
+        for (_, group, chosen, start, _), (panel, _) in zip(product.options, product.panels):
+            model.add_hint(chosen, (panel, group) in alone.starts)
+            if (panel, group) in alone.starts:
+                model.add_hint(start, alone.starts[panel, group][1] + k * shift)
     _one_thing_at_a_time(model, agents, built)
     for fixture in dict.fromkeys(h.fixture for h in holds):
         _no_overlap(model, [_hold_interval(model, taken, freed, least, horizon) for product in built
