@@ -179,13 +179,14 @@ def execute_step(cell: CellSim, book: SkillBook, assignment: dict[str, str], pro
     return sorted((e for job in executions for e in job), key=lambda e: order[e.agent])
 
 
-def execute_jobs(cell: CellSim, book: SkillBook, jobs: list[Job], product: int,
+def execute_jobs(cell: CellSim, book: SkillBook, jobs: list[Job], product: int | None,
                  timeout: float = SUB_ACTION_TIMEOUT,
                  on_start: Callable[[int], None] = lambda index: None) -> list[list[Execution]]:
-    """Run `jobs` on one product (or each on its own), each as soon as the jobs it waits for have
-    ended well and those it waits to see started have started (and its sub-agents are free: the
-    jobs of one sub-agent must wait for each other); returns each job's executions (none for a job
-    that never started) once nothing runs any more."""
+    """Run `jobs` on `product` (each job that names no product of its own: all of them name one where
+    several products are built at once), each as soon as the jobs it waits for have ended well and
+    those it waits to see started have started (and its sub-agents are free: the jobs of one
+    sub-agent must wait for each other); returns each job's executions (none for a job that never
+    started) once nothing runs any more."""
     jobs = [job if job.product is not None else replace(job, product=product) for job in jobs]
     results: list[list[Execution]] = [[] for _ in jobs]
     finished: set[int] = set()  # ended well

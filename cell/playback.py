@@ -219,7 +219,7 @@ def play_together(cell: CellSim, book: SkillBook, jobs: list[PlannedJob], agents
     with recording(cell, stream) as recorder, _progress_line(progress):
         executions = execute_jobs(cell, book, [
             Job(job.sub_action, job.agents, job.after, job.human_seconds.get(job.product), job.product,
-                job.after_start) for job in jobs], 0, on_start=shown)
+                job.after_start) for job in jobs], None, on_start=shown)
         played = []
         for number in sorted({job.product for job in jobs}):
             own = [k for k, job in enumerate(jobs) if job.product == number]

@@ -52,32 +52,35 @@ def routes(graph: WorkflowGraph) -> list[list[Panel]]:
     return ways(graph.root)
 
 
-def _base(result: PieceResult, layout: Layout) -> str | None:
-    """What the result sets its piece on: `fixture:<name>`, `piece:<name>` or None (elsewhere: a
-    warehouse's cell, the box)."""
+# What a piece is set on: ("fixture", name) or ("piece", name); None elsewhere (a warehouse's cell, the box).
+Base = tuple[str, str] | None
+
+
+def _base(result: PieceResult, layout: Layout) -> Base:
+    """What the result sets its piece on."""
     frame = result.at if result.at is not None else result.screwed_on
     if frame is None:
-        return None if result.attached_to is None else f"piece:{result.attached_to}"
+        return None if result.attached_to is None else ("piece", result.attached_to)
     owner = frame.split(".", 1)[0]
     if frame == BOX_SLOT or owner not in layout.fixtures and owner not in layout.pieces:
         return None
-    return f"{'fixture' if owner in layout.fixtures else 'piece'}:{owner}"
+    return ("fixture" if owner in layout.fixtures else "piece", owner)
 
 
-def _fixture_under(piece: str, bases: dict[str, str | None]) -> str | None:
+def _fixture_under(piece: str, bases: dict[str, Base]) -> str | None:
     """The fixture a piece stands on, through the pieces it is set on."""
     seen = set()
     base = bases.get(piece)
-    while base is not None and base.startswith("piece:") and piece not in seen:
+    while base is not None and base[0] == "piece" and piece not in seen:
         seen.add(piece)
-        piece = base.removeprefix("piece:")
+        piece = base[1]
         base = bases.get(piece)
-    return base.removeprefix("fixture:") if base is not None and base.startswith("fixture:") else None
+    return base[1] if base is not None and base[0] == "fixture" else None
 
 
 def _route_holds(route: list[Panel], book: SkillBook, layout: Layout) -> list[FixtureHold]:
     """The holds of one way through the workflow, its sub-actions' results applied in turn."""
-    bases: dict[str, str | None] = {}
+    bases: dict[str, Base] = {}
     taken: dict[str, str] = {}
     holds = []
     for panel in route:

@@ -85,13 +85,12 @@ class PipelineSchedule:
         return {name: seconds / self.makespan if self.makespan > 0 else 0.0 for name, seconds in busy.items()}
 
 
-class _Product:
+class ProductModel:
     """One product's variables in a CP-SAT model: the route it takes, when each sub-action runs and
     each fixture hold, per the rules of the module's docstring."""
 
     def __init__(self, model: cp_model.CpModel, graph: WorkflowGraph, means: dict[tuple[str, str], int],
                  agents: tuple[str, ...], holds: tuple[FixtureHold, ...], horizon: int, tag: str) -> None:
-        self.model, self.graph = model, graph
         arms = robot_arms(agents)
         work = [g for g in graph.gstates if not g.is_object]
         reach = {g.id: model.new_bool_var(f"{tag}reach{g.id}") for g in work}
@@ -161,7 +160,7 @@ def _scaled_means(means: dict[tuple[str, str], float]) -> dict[tuple[str, str], 
     return {key: round(mean * SCALE) for key, mean in means.items()}
 
 
-def _horizon(graph: WorkflowGraph, means: dict[tuple[str, str], int], products: int) -> int:
+def horizon_of(graph: WorkflowGraph, means: dict[tuple[str, str], int], products: int) -> int:
     """Every panel executed by its slowest sub-agent, one after the other: no schedule is longer."""
     one = sum(max(m for (name, _), m in means.items() if name == p.name) for g in graph.gstates for p in g.panels)
     return max(one * products, 1)
@@ -184,18 +183,19 @@ def _hold_interval(model: cp_model.CpModel, taken: cp_model.IntVar, freed: cp_mo
 
 @dataclass(frozen=True)
 class _Alone:
-    """One product with the cell to itself (model units): its optimal schedule ((panel, group) ->
-    (sub-action, start) of each option it uses), its makespan, each hold's span in it, and each hold's shortest length over
-    every schedule: what every product needs whatever the others do, which lets the search of
-    several products prove far better bounds than the precedences alone."""
+    """One product with the cell to itself: its optimal schedule, and (model units) each hold's
+    shortest length over every schedule and the least time from the product's start to it and
+    from its end to the product's finish. What every product needs whatever the others do lets the
+    search of several products prove far better bounds than the precedences alone."""
 
-    starts: dict[tuple[str, tuple[str, ...]], tuple[str, int]]
-    finish: int
-    spans: list[tuple[int, int]]
+    schedule: PipelineSchedule
     least_holds: list[int]
-    # Per hold, the least time from the product's start to it and from its end to the product's finish.
     least_before: list[int]
     least_after: list[int]
+
+    @property
+    def finish(self) -> int:
+        return round(self.schedule.makespan * SCALE)
 
     def bound(self, products: int, copies: dict[str, int], holds: tuple[FixtureHold, ...]) -> int:
         """A lower bound on the makespan of `products`: one product's makespan, and through each
@@ -205,14 +205,23 @@ class _Alone:
         return max([self.finish, *through])
 
 
+def _schedule(solver: cp_model.CpSolver, status: int, built: list["ProductModel"], makespan: Any) -> PipelineSchedule:
+    """The schedule a solved model of `built` products holds."""
+    entries = [e for k, product in enumerate(built, start=1) for e in product.entries(solver, k)]
+    held = [HeldFixture(k, name, solver.value(taken) / SCALE, solver.value(freed) / SCALE)
+            for k, product in enumerate(built, start=1) for name, taken, freed in product.holds]
+    return PipelineSchedule(len(built), tuple(entries), tuple(held), solver.value(makespan) / SCALE,
+                            solver.best_objective_bound / SCALE, status == cp_model.OPTIMAL)
+
+
 def _alone(graph: WorkflowGraph, means: dict[tuple[str, str], int], agents: tuple[str, ...],
            holds: tuple[FixtureHold, ...], time_limit: float) -> _Alone:
-    horizon = _horizon(graph, means, 1)
+    horizon = horizon_of(graph, means, 1)
 
-    def solved(objective: Callable[[_Product], Any]) -> tuple[cp_model.CpSolver, _Product, int]:
+    def solved(objective: Callable[[ProductModel], Any]) -> tuple[cp_model.CpSolver, ProductModel, int]:
         model = cp_model.CpModel()
-        product = _Product(model, graph, means, agents, holds, horizon, "")
-        _one_thing_at_a_time(model, agents, [product])
+        product = ProductModel(model, graph, means, agents, holds, horizon, "")
+        one_thing_at_a_time(model, agents, [product])
         model.minimize(objective(product))
         solver = _solver(time_limit)
         return solver, product, solver.solve(model)
@@ -221,19 +230,16 @@ def _alone(graph: WorkflowGraph, means: dict[tuple[str, str], int], agents: tupl
     if status not in (cp_model.OPTIMAL, cp_model.FEASIBLE):
         raise YumiCellError(f"no schedule of one product found within the time limit of {time_limit:g}")
 
-    def least(objective: Callable[[_Product], Any]) -> int:
+    def least(objective: Callable[[ProductModel], Any]) -> int:
         return int(solved(objective)[0].best_objective_bound)
 
-    return _Alone({(panel, group): (name, solver.value(start))
-                   for (name, group, chosen, start, _), (panel, _) in zip(product.options, product.panels)
-                   if solver.boolean_value(chosen)}, solver.value(product.finish),
-                  [(solver.value(taken), solver.value(freed)) for _, taken, freed in product.holds],
+    return _Alone(_schedule(solver, status, [product], product.finish),
                   [least(lambda p, k=k: p.holds[k][2] - p.holds[k][1]) for k in range(len(holds))],
                   [least(lambda p, k=k: p.holds[k][1]) for k in range(len(holds))],
                   [least(lambda p, k=k: p.finish - p.holds[k][2]) for k in range(len(holds))])
 
 
-def _one_thing_at_a_time(model: cp_model.CpModel, agents: tuple[str, ...], products: list[_Product]) -> None:
+def one_thing_at_a_time(model: cp_model.CpModel, agents: tuple[str, ...], products: list[ProductModel]) -> None:
     """Each sub-agent does one sub-action at a time, of whichever product."""
     for agent in agents:
         model.add_no_overlap([model.new_optional_interval_var(start, length, start + length, chosen, "")
@@ -271,29 +277,31 @@ def _no_overlap(model: cp_model.CpModel, intervals: list[cp_model.IntervalVar], 
 
 def pipeline_schedule(graph: WorkflowGraph, means: dict[tuple[str, str], float], agents: tuple[str, ...],
                       holds: tuple[FixtureHold, ...], products: int, fixture_copies: dict[str, int],
-                      time_limit: float = DEFAULT_TIME_LIMIT) -> PipelineSchedule:
+                      time_limit: float = DEFAULT_TIME_LIMIT) -> tuple[PipelineSchedule, PipelineSchedule]:
     """The shortest schedule of `products` products (makespan: the last one finished) that the
-    search finds within `time_limit`, with the bound it proved."""
+    search finds within `time_limit`, with the bound it proved; and one product's alone (the
+    search's start and bounds: what the products at once are compared with)."""
     scaled = _scaled_means(means)
     alone = _alone(graph, scaled, agents, holds, time_limit)
     model = cp_model.CpModel()
-    horizon = _horizon(graph, scaled, products)
-    built = [_Product(model, graph, scaled, agents, holds, horizon, f"p{k}_") for k in range(products)]
+    horizon = horizon_of(graph, scaled, products)
+    built = [ProductModel(model, graph, scaled, agents, holds, horizon, f"p{k}_") for k in range(products)]
     # The search starts from one product's optimum repeated, each copy as soon as it fits.
     used: dict[str, list[tuple[int, int]]] = {agent: [] for agent in agents}
-    for (_, group), (name, start) in alone.starts.items():
-        for agent in group:
-            used[agent].append((start, start + max(scaled[(name, a)] for a in group)))
-    for hold, span in zip(holds, alone.spans):
-        used.setdefault(hold.fixture, []).append(span)
+    for entry in alone.schedule.entries:
+        for agent in entry.agents:
+            used[agent].append((round(entry.start * SCALE), round(entry.end * SCALE)))
+    for hold in alone.schedule.holds:
+        used.setdefault(hold.fixture, []).append((round(hold.start * SCALE), round(hold.end * SCALE)))
     shift = repeat_shift(used, fixture_copies, products, alone.finish)
+    starts = {(e.panel, e.agents): round(e.start * SCALE) for e in alone.schedule.entries}
     for k, product in enumerate(built):
         model.add(product.finish >= alone.finish)
         for (_, group, chosen, start, _), (panel, _) in zip(product.options, product.panels):
-            model.add_hint(chosen, (panel, group) in alone.starts)
-            if (panel, group) in alone.starts:
-                model.add_hint(start, alone.starts[panel, group][1] + k * shift)
-    _one_thing_at_a_time(model, agents, built)
+            model.add_hint(chosen, (panel, group) in starts)
+            if (panel, group) in starts:
+                model.add_hint(start, starts[panel, group] + k * shift)
+    one_thing_at_a_time(model, agents, built)
     for fixture in dict.fromkeys(h.fixture for h in holds):
         _no_overlap(model, [_hold_interval(model, taken, freed, least, horizon) for product in built
                             for (name, taken, freed), least in zip(product.holds, alone.least_holds)
@@ -310,8 +318,4 @@ def pipeline_schedule(graph: WorkflowGraph, means: dict[tuple[str, str], float],
     if status not in (cp_model.OPTIMAL, cp_model.FEASIBLE):
         raise YumiCellError(f"no schedule of {products} products found within the time limit of {time_limit:g} "
                             f"(CP-SAT: {solver.status_name(status)}): give a longer --time-limit")
-    entries = [e for k, product in enumerate(built, start=1) for e in product.entries(solver, k)]
-    held = [HeldFixture(k, name, solver.value(taken) / SCALE, solver.value(freed) / SCALE)
-            for k, product in enumerate(built, start=1) for name, taken, freed in product.holds]
-    return PipelineSchedule(products, tuple(entries), tuple(held), solver.value(makespan) / SCALE,
-                            solver.best_objective_bound / SCALE, status == cp_model.OPTIMAL)
+    return _schedule(solver, status, built, makespan), alone.schedule

@@ -70,11 +70,8 @@ def plan_products(product: "Product", rewards: RewardModel, products: int, time_
     means = {key: mean for key, (mean, _) in rewards.per_sub_action(mdp).items()}
     holds = fixture_holds(product.skills, product.layout, mdp.graph)
 
-    def planned(count: int) -> PipelineSchedule:
-        return pipeline_schedule(mdp.graph, means, mdp.sub_agents, holds, count, {}, time_limit)
-
-    schedule = planned(products)
-    return PlannedPipeline(schedule, schedule if products == 1 else planned(1), holds)
+    schedule, alone = pipeline_schedule(mdp.graph, means, mdp.sub_agents, holds, products, {}, time_limit)
+    return PlannedPipeline(schedule, alone, holds)
 
 
 def pipeline_table(planned: PlannedPipeline, agents: tuple[str, ...]) -> str:
@@ -120,7 +117,8 @@ def plan_pipeline(args: argparse.Namespace) -> int:
              f"{100 * (schedule.makespan - schedule.bound) / schedule.makespan:.1f} %")
     print(f"makespan              {schedule.makespan:.3f} s for {products} product(s) ({proof}); one at a time "
           f"{alone.makespan * products:.3f} s")
-    takt = "" if products == 1 else f"; takt {schedule.takt(alone.makespan):.3f} s (what each product after the first adds)"
+    takt = ("" if products == 1 else
+            f"; takt {schedule.takt(alone.makespan):.3f} s (what each product after the first adds)")
     print(f"per product           {schedule.makespan / products:.3f} s{takt}")
     print(f"throughput            {_per_hour(products, schedule.makespan):.2f} products/h (one at a time "
           f"{_per_hour(1, alone.makespan):.2f})")

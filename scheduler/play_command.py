@@ -205,7 +205,7 @@ def planned_steps(mdp: AssemblyMDP, rewards: RewardModel, path: list[int], produ
     return [replace(job, human_seconds=seconds) for job, seconds in zip(jobs, draws)]
 
 
-def planned_pipeline(mdp: AssemblyMDP, rewards: RewardModel, planned: "PlannedPipeline",
+def planned_pipeline(mdp: AssemblyMDP, rewards: RewardModel, planned: PlannedPipeline,
                      seed: int) -> list["PlannedJob"]:
     """A schedule of several products at once as the cell plays it: each sub-action waiting for
     those of its product that complete its inputs, for its sub-agents' previous ones (of whichever
@@ -217,9 +217,11 @@ def planned_pipeline(mdp: AssemblyMDP, rewards: RewardModel, planned: "PlannedPi
     entries = sorted(planned.schedule.entries, key=lambda e: (e.start, e.product))
     graph = mdp.graph
     index_of = {(e.product, e.gstate): k for k, e in enumerate(entries)}
+    of_product: dict[int, list[int]] = {}
+    for k, entry in enumerate(entries):
+        of_product.setdefault(entry.product, []).append(k)
     draws: dict[int, float] = {}
-    for number in sorted({e.product for e in entries}):
-        own = [k for k, e in enumerate(entries) if e.product == number]
+    for number, own in of_product.items():
         for k, seconds in zip(own, human_draws(mdp, rewards, [(entries[k].sub_action, entries[k].agents) for k in own],
                                                number, seed)):
             if number in seconds:
@@ -234,15 +236,14 @@ def planned_pipeline(mdp: AssemblyMDP, rewards: RewardModel, planned: "PlannedPi
         after[k] |= {last_of[a] for a in entry.agents if a in last_of}
         last_of.update({a: k for a in entry.agents})
     for hold in planned.holds:
-        takers = sorted((k for k, e in enumerate(entries) if e.sub_action == hold.taken_by), key=lambda k: entries[k].start)
+        # The products in the order they take the fixture (entries are sorted by start).
+        takers = [k for k, e in enumerate(entries) if e.sub_action == hold.taken_by]
         for previous, taker in zip(takers, takers[1:]):
-            freer = next((k for k, e in enumerate(entries)
-                          if e.product == entries[previous].product and e.sub_action == hold.freed_by), None)
-            if freer is None:  # held to the previous product's end: its last sub-action
-                freer = max((k for k, e in enumerate(entries) if e.product == entries[previous].product),
-                            key=lambda k: entries[k].end)
-                after[taker].add(freer)
+            own = of_product[entries[previous].product]
+            if hold.freed_by is None:  # held to the previous product's end: its last sub-action
+                after[taker].add(max(own, key=lambda k: entries[k].end))
             else:
+                freer = next(k for k in own if entries[k].sub_action == hold.freed_by)
                 (after if hold.freed_at_end else after_start)[taker].add(freer)
     return [PlannedJob(e.sub_action, e.agents, tuple(sorted(after[k])), e.start, e.end,
                        f"sub-action {k + 1}", {e.product: draws[k]} if k in draws else {}, e.product,

@@ -34,7 +34,7 @@ def _means(product, durations: Path) -> dict[tuple[str, str], float]:
 def _plan(product, durations: Path, products: int, copies: dict[str, int] | None = None) -> PipelineSchedule:
     holds = fixture_holds(product.skills, product.layout, product.mdp.graph)
     return pipeline_schedule(product.mdp.graph, _means(product, durations), product.mdp.sub_agents, holds,
-                             products, copies or {})
+                             products, copies or {})[0]
 
 
 def _overlap(a: tuple[float, float], b: tuple[float, float]) -> bool:

@@ -1,6 +1,7 @@
-"""The event-driven twin (twin/events.py): its exact optimum against an independent CP-SAT model of
-the same workflow (tests/cpsat_schedule.py), on the shaker and on generated workflows; never longer
-than the synchronous optimum; its schedules feasible; schedule files checked entry by entry."""
+"""The event-driven twin (twin/events.py): its exact optimum against the CP-SAT model of the same
+workflow (tests/cpsat_schedule.py: one product of scheduler/pipeline.py's model), on the shaker and
+on generated workflows; never longer than the synchronous optimum; its schedules feasible;
+schedule files checked entry by entry."""
 
 import json
 from functools import cache
