@@ -28,7 +28,8 @@ class Ahead:
     """The commands of the next `ticks` control ticks (row k at the k-th tick from now, k = 0 now):
     the arm's reference `q_ref[k]`, `ctrl[k]` on the actuators `actuators`, the mocap body's pose
     `mocap_pose[k]` (position, quaternion); each where given. With `until`, the plan ends at the
-    first tick after the first where `until()` holds."""
+    first tick after the first where `until()` holds; `along()` is called at every tick once its row
+    is written (a human's hand moving the loose pieces it carries along with what it holds)."""
 
     ticks: int
     arm: Arm | None = None
@@ -38,6 +39,7 @@ class Ahead:
     mocap: int | None = None
     mocap_pose: np.ndarray | None = None  # (ticks, 7)
     until: Callable[[], bool] | None = None
+    along: Callable[[], None] | None = None
 
     def write(self, data: mujoco.MjData, tick: int) -> None:
         if self.arm is not None:
@@ -47,6 +49,8 @@ class Ahead:
         if self.mocap is not None:
             data.mocap_pos[self.mocap] = self.mocap_pose[tick, :3]
             data.mocap_quat[self.mocap] = self.mocap_pose[tick, 3:]
+        if self.along is not None:
+            self.along()
 
 
 Skill = Generator[Ahead | None, None, None]

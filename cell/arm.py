@@ -5,13 +5,16 @@ The arm's position actuators follow a reference `q_ref` with velocity feed-forwa
 the arm only by changing that reference, and the executor steps the physics.
 """
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import mujoco
 import numpy as np
 
 from cell.motion import arm_actuators, servo_lead
 from cell.reach import SIDE, arm_joint_names, subtree_bodies, vacuum_stroke_joint
+
+# The time step (s) of the motion an arm says it follows (`Arm.reserve`): its collision checks'.
+RESERVED_PERIOD = 0.02
 
 @dataclass
 class Arm:
@@ -35,6 +38,14 @@ class Arm:
     vacuum_site: int
     bodies: frozenset[int]
     q_ref: np.ndarray
+    # The motion the arm follows now, for the other arm's planner: its joint positions every
+    # `RESERVED_PERIOD` s from the simulated time `reserved_since` (none: where it is is all there is).
+    reserved_since: float = 0.0
+    reserved: np.ndarray = field(default_factory=lambda: np.zeros((0, 7)))
+    # Since when (simulated s) the arm waits for the other one to move on; None while it does not.
+    waiting_since: float | None = None
+    # Whether it may give way to the other arm now: in a step that it can start again (not on its way home).
+    may_give_way: bool = False
 
     @classmethod
     def of(cls, model: mujoco.MjModel, side: str) -> "Arm":
@@ -67,6 +78,24 @@ class Arm:
         """Track `q_ref` (with velocity `qd_ref` as feed-forward)."""
         self.q_ref = np.array(q_ref, dtype=float)
         data.ctrl[self.actuators] = self.q_ref + (0.0 if qd_ref is None else self.feed_forward * qd_ref)
+
+    def reserve(self, since: float, positions: np.ndarray) -> None:
+        """Say that the arm follows `positions` (every RESERVED_PERIOD s) from simulated time `since`."""
+        self.reserved_since, self.reserved = since, positions
+
+    def at_rest(self) -> None:
+        """Follows no motion and waits for nothing (a reset cell, a restored state: no skill runs)."""
+        self.reserved_since, self.reserved = 0.0, self.reserved[:0]
+        self.waiting_since, self.may_give_way = None, False
+
+    def moving(self, time: float) -> bool:
+        """Whether the motion the arm follows goes on at simulated `time`."""
+        return round((time - self.reserved_since) / RESERVED_PERIOD) < len(self.reserved)
+
+    def reserved_at(self, time: float) -> np.ndarray:
+        """Where the motion the arm follows puts it at simulated `time` (where it ends, past its end)."""
+        index = round((time - self.reserved_since) / RESERVED_PERIOD)
+        return self.reserved[min(max(index, 0), len(self.reserved) - 1)]
 
     def hold(self, data: mujoco.MjData) -> None:
         """Hold the last reference, at rest."""

@@ -96,13 +96,11 @@ def check_results(cell: CellSim, book: SkillBook, sub_action: SubAction, product
         if problem is not None:
             return problem
     # A loose piece in or on a handled one (the manual in a glass) goes where that one goes.
-    resting_on_handled = set()
-    for _, other in cell.contacts_with(frozenset(handled)):
-        resting_on_handled |= cell.assembly.group(other)
+    handled |= cell.riders(handled)
     own = set(cell.product_bodies(product))
     for body, position in before.items():
         moved = float(np.linalg.norm(cell.data.xpos[body] - position)) * 1e3
-        if body not in handled | resting_on_handled and moved > book.position_tolerance_mm:
+        if body not in handled and moved > book.position_tolerance_mm:
             if body not in own:  # a shaker boxed before, a piece waiting in another cell
                 return "collision", f"{cell.model.body(body).name}, of another product, moved {moved:.1f} mm"
             return "dropped", f"{cell.model.body(body).name} moved {moved:.1f} mm without being handled"
@@ -115,6 +113,15 @@ def _moved_bodies(cell: CellSim, sub_action: SubAction, product: int, agent: str
     for piece in sub_action.pieces:
         moved |= cell.assembly.group(cell.piece_body(piece, product, agent))
     return moved
+
+
+def _moved_beside(cell: CellSim, book: SkillBook, jobs: list["Job"], beside: set[int]) -> set[int]:
+    """The bodies the jobs `beside` one moved: theirs, and the loose pieces resting in or on them."""
+    moved = set()
+    for other in beside:
+        moved |= _moved_bodies(cell, book.sub_action(jobs[other].sub_action), jobs[other].product,
+                               jobs[other].agents[0])
+    return moved | cell.riders(moved)
 
 
 def _allowed_bodies(cell: CellSim, sub_action: SubAction, product: int, agent: str) -> set[int]:
@@ -316,10 +323,7 @@ def _finish_ended(cell: CellSim, book: SkillBook, jobs: list[Job], running: dict
         ended = True
         if failed is None:
             # Pieces handled by the jobs that ran beside it may move too.
-            moved = set()
-            for other in run.beside:
-                moved |= _moved_bodies(cell, book.sub_action(jobs[other].sub_action), jobs[other].product,
-                                       jobs[other].agents[0])
+            moved = _moved_beside(cell, book, jobs, run.beside)
             problem = check_results(cell, book, book.sub_action(jobs[index].sub_action), jobs[index].product,
                                     jobs[index].agents[0],
                                     {b: p for b, p in run.before.items() if b not in moved})

@@ -10,6 +10,7 @@ from cell.assembly import weld_now
 from cell.motion import control_period, tick_times
 from cell.poses import slerp, upright_on
 from cell.scene import human_hand
+from cell.simulation import place_relative, relative_pose
 from cell.subactions import SubAction
 
 # The hand lifts a piece this high over everything on the way, and sets it down this far above its place.
@@ -30,6 +31,21 @@ def _smooth(s: float) -> float:
     return s * s * s * (10 - 15 * s + 6 * s * s)
 
 
+class _Along:
+    """Loose pieces moved with a carried body, kinematically: each kept where it lay relative to the
+    body (its free joint set, at rest), called once per control tick."""
+
+    def __init__(self, model: mujoco.MjModel, data: mujoco.MjData, body: int, riders: list[int]) -> None:
+        self.data, self.body, self.riders = data, body, riders
+        self._joints = [(model.jnt_qposadr[model.body_jntadr[r]], model.jnt_dofadr[model.body_jntadr[r]],
+                         *relative_pose(data, body, r)) for r in riders]
+
+    def __call__(self) -> None:
+        for qpos, dof, position, quaternion in self._joints:
+            place_relative(self.data, self.body, position, quaternion, self.data.qpos[qpos:qpos + 7])
+            self.data.qvel[dof:dof + 6] = 0.0
+
+
 class HumanHand:
     """The mocap hand of one human sub-agent (`agent`) in one cell simulation."""
 
@@ -43,7 +59,8 @@ class HumanHand:
                set_down: bool = True) -> Skill:
         """Grip `body` where it is, carry its origin to `goal` turning it to `goal_rotation` over
         `seconds`, let go. The hand passes through things (there is no human model): the carried
-        pieces do not collide until they are set down."""
+        pieces do not collide until they are set down. The loose pieces resting in or on them (the
+        manual in a glass) go along as they lie."""
         model, data = self.model, self.data
         start = data.xpos[body].copy()
         start_quat, goal_quat = data.xquat[body].copy(), np.zeros(4)
@@ -53,7 +70,8 @@ class HumanHand:
         weld_now(model, data, self.weld, body)
         # What the hand carries: the piece and what is rigidly attached to it (a tethered piece dangles).
         group = self.cell.assembly.group(body, tethered=False)
-        carried = [g for g in range(model.ngeom) if model.geom_bodyid[g] in group]
+        along = self._along(body, self.cell.riders(group))
+        carried = [g for g in range(model.ngeom) if model.geom_bodyid[g] in group | set(along.riders)]
         collision_bits = model.geom_contype[carried].copy(), model.geom_conaffinity[carried].copy()
         model.geom_contype[carried] = model.geom_conaffinity[carried] = 0
         high = max(start[2], goal[2]) + CARRY_HEIGHT
@@ -73,10 +91,12 @@ class HumanHand:
                     poses.append(np.concatenate([waypoints[phase] + (waypoints[phase + 1] - waypoints[phase]) * blend,
                                                  slerp(start_quat, goal_quat, turned)]))
                     now = next(times)
-            yield Ahead(len(poses), mocap=self.mocap, mocap_pose=np.array(poses))
+            yield Ahead(len(poses), mocap=self.mocap, mocap_pose=np.array(poses),
+                        along=along if along.riders else None)
             # The weld is a soft constraint: the piece trails a moving hand; let it arrive before letting go.
             while (np.linalg.norm(data.xpos[body] - goal) > ARRIVAL_TOLERANCE
                    and data.time - t0 < seconds + MAX_ARRIVAL_WAIT):
+                along()
                 yield
         finally:
             # On every path, a job dropped mid-carry (a timeout, an instability) included: the carried
@@ -85,6 +105,9 @@ class HumanHand:
         if set_down:
             data.eq_active[self.weld] = 0
         yield from self._idle(t0, seconds)
+
+    def _along(self, body: int, riders: set[int]) -> "_Along":
+        return _Along(self.model, self.data, body, sorted(riders))
 
     def _idle(self, start: float, seconds: float) -> Skill:
         """Nothing to do until `seconds` have passed since `start` (planned ahead)."""

@@ -185,6 +185,21 @@ class Fixture:
     # product: at its start (a seat, emptied as the piece is taken) or at its end (a press, worked
     # on its piece until then): `cell/resources.py`.
     freed_at: str = "start"
+    # The centres of more copies of it (products built at once take whichever copy is free).
+    copies: tuple[np.ndarray, ...] = ()
+
+    @property
+    def centers(self) -> tuple[np.ndarray, ...]:
+        return (self.center, *self.copies)
+
+    def body_of(self, copy: int) -> str:
+        """Copy `copy`'s (1, 2, ...) body in the scene."""
+        return self.body if copy == 1 else f"{fixture_copy_name(self.name, copy)}{self.body[len(self.name):]}"
+
+
+def fixture_copy_name(name: str, copy: int) -> str:
+    """The scene's name of copy `copy` (1, 2, ...) of a fixture: the fixture's own for the first."""
+    return name if copy == 1 else f"{name}_copy{copy}"
 
 
 @dataclass(frozen=True)
@@ -354,6 +369,11 @@ class Layout:
     tethers: tuple[Tether, ...] = ()
 
     @property
+    def fixture_copies(self) -> dict[str, int]:
+        """How many copies of each fixture stand in the cell (one each unless it says)."""
+        return {name: len(fixture.centers) for name, fixture in self.fixtures.items()}
+
+    @property
     def max_products(self) -> int:
         """How many products a run can make: product k takes cell k of every warehouse and slot k
         of the box."""
@@ -367,8 +387,10 @@ class Layout:
                       ROBOT_FOOTPRINT_SIZE, self.cell_path),
             *(Footprint(f"warehouses.{w.name}", f"warehouses.{w.name}.center", w.center, w.size, self.path)
               for w in self.warehouses.values()),
-            *(Footprint(f"fixtures.{f.name}", f"fixtures.{f.name}.center", f.center, f.footprint, self.path)
-              for f in self.fixtures.values()),
+            *(Footprint(f"fixtures.{f.name}" + (f" (copy {c})" if c > 1 else ""),
+                        f"fixtures.{f.name}." + ("center" if c == 1 else f"copies[{c - 2}]"), center, f.footprint,
+                        self.path)
+              for f in self.fixtures.values() for c, center in enumerate(f.centers, start=1)),
             Footprint("box", "box.center", self.box.center, self.box.size[:2], self.cell_path),
         ]
 
@@ -544,6 +566,14 @@ class _Section:
             raise self.fail(key, f"expected a list of {length} finite numbers, each {bound}, got {value!r}")
         return np.array(value, dtype=float)
 
+    def vectors(self, key: str, length: int, bound: Bound) -> tuple[np.ndarray, ...]:
+        """A non-empty list of lists of `length` finite numbers, each in `bound`."""
+        value = self._get(key)
+        if (not isinstance(value, list) or not value
+                or not all(isinstance(v, list) and len(v) == length and all(map(bound.holds, v)) for v in value)):
+            raise self.fail(key, f"expected a list of lists of {length} finite numbers, each {bound}, got {value!r}")
+        return tuple(np.array(v, dtype=float) for v in value)
+
     def text(self, key: str, choices: tuple[str, ...] | None = None) -> str:
         value = self._get(key)
         if not isinstance(value, str) or not value or (choices is not None and value not in choices):
@@ -678,11 +708,13 @@ FREED_AT = ("start", "end")
 def _fixture(section: _Section, name: str, folder: Path) -> Fixture:
     center = section.vector("center", 2, CELL_POSITION)
     freed_at = section.text("freed_at", FREED_AT) if section.has("freed_at") else FREED_AT[0]
+    copies = section.vectors("copies", 2, CELL_POSITION) if section.has("copies") else ()
     if section.has("mjcf"):
         mjcf = folder / section.text("mjcf")
         top, site_names = _read_mjcf(section, mjcf)
         return Fixture(name, f"{name}_{top}", center, section.vector("footprint", 2, CELL_LENGTH),
-                       section.targets(site_names), mjcf=mjcf, site_names=site_names, freed_at=freed_at)
+                       section.targets(site_names), mjcf=mjcf, site_names=site_names, freed_at=freed_at,
+                       copies=copies)
     geoms = []
     for index, geom in enumerate(section.tables("geoms")):
         kind = geom.text("type", GEOM_TYPES)
@@ -704,7 +736,7 @@ def _fixture(section: _Section, name: str, folder: Path) -> Fixture:
     # What stands on the table: the extent of its primitives unless given.
     footprint = section.vector("footprint", 2, CELL_LENGTH) if section.has("footprint") else (high - low)[:2]
     return Fixture(name, name, center, footprint, section.targets(tuple(sites)), tuple(geoms), sites,
-                   site_names=tuple(sites), freed_at=freed_at)
+                   site_names=tuple(sites), freed_at=freed_at, copies=copies)
 
 
 def top_bodies(spec: "object") -> list:

@@ -13,11 +13,11 @@ from functools import cache
 
 import numpy as np
 
-from cell.arm import Arm
-from cell.failures import SkillFailure
+from cell.arm import RESERVED_PERIOD, Arm
+from cell.failures import ArmInTheWay, SkillFailure
 from cell.motion import JointLimits, JointTrajectory, MotionError, plan_joint_move, plan_tcp_line
 from cell.poses import tool_down, yaw_of
-from cell.simulation import PLANNING_CLEARANCE, CellSim
+from cell.simulation import PLANNING_CLEARANCE, CellSim, Hit
 
 # A move that would hit something goes by way of the pose this much above its goal.
 VIA_HEIGHT = 0.15
@@ -32,10 +32,26 @@ DOWN_SAVING_S = 0.3
 SEED_TURNS = np.radians([10.0, -10.0, 20.0, -20.0])
 
 
-def samples(trajectory: JointTrajectory, period: float = 0.02) -> list[np.ndarray]:
-    """Joint positions along a trajectory every `period` s (and its end), for a collision check."""
-    times = np.append(np.arange(0.0, trajectory.duration, period), trajectory.duration)
-    return [trajectory.sample(t)[0] for t in times]
+def sample_times(trajectory: JointTrajectory) -> np.ndarray:
+    """Times along a trajectory every RESERVED_PERIOD s, and its end: where a move is checked."""
+    return np.append(np.arange(0.0, trajectory.duration, RESERVED_PERIOD), trajectory.duration)
+
+
+def followed(trajectories: list[JointTrajectory]) -> np.ndarray:
+    """The joint positions of (at least one) trajectories followed in turn, every RESERVED_PERIOD s
+    and at the end (`Arm.reserve`)."""
+    times = np.arange(0.0, sum(t.duration for t in trajectories), RESERVED_PERIOD)
+    ends = np.cumsum([t.duration for t in trajectories])
+    rows = []
+    for time in times:
+        k = min(int(np.searchsorted(ends, time, side="right")), len(trajectories) - 1)
+        rows.append(trajectories[k].sample(time - (ends[k - 1] if k else 0.0))[0])
+    return np.array([*rows, trajectories[-1].sample(trajectories[-1].duration)[0]])
+
+
+def samples(trajectory: JointTrajectory) -> list[np.ndarray]:
+    """Joint positions along a trajectory at its `sample_times`, for a collision check."""
+    return [trajectory.sample(t)[0] for t in sample_times(trajectory)]
 
 
 def _about(axis: np.ndarray, angle: float) -> np.ndarray:
@@ -114,7 +130,7 @@ class ArmPlanner:
                 over = self.line(high, site, rotation)
             except SkillFailure:
                 raise failure from None
-            if self.hit(samples(over)) is not None:
+            if self.hit(samples(over), times=sample_times(over)) is not None:
                 raise failure from None
             return Move([over], position if high[2] - position[2] > 1e-3 else None)
 
@@ -164,32 +180,55 @@ class ArmPlanner:
                 if via is not None:
                     yield [via, goal]
             yield [self.cell.home_q(self.arm.side), goal]
+            # Straight up by a line (a joint move there may swing the elbow or the hand about).
+            try:
+                up = self.line(here_p + [0.0, 0.0, VIA_HEIGHT])
+            except SkillFailure:
+                return
+            yield [up.sample(up.duration)[0], goal]
 
         return self.first_clear(routes())
 
     def first_clear(self, routes: Iterable[list[np.ndarray]]) -> list[JointTrajectory]:
         """The moves of the first route (joint positions to pass through, rest to rest, from the
-        arm's reference) that are all clear of the cell and the other arm."""
-        limits, hit = self.limits, None
+        arm's reference) that are all clear of the cell and the other arm; where none is and one hit
+        what moves on (`_moves_on`), `ArmInTheWay`."""
+        limits, hit, moving_on = self.limits, None, False
         for route in routes:
             try:
                 plan = [plan_joint_move(a, b, limits) for a, b in zip([self.arm.q_ref, *route[:-1]], route)]
             except MotionError as error:
                 raise SkillFailure("ik", str(error)) from None
-            hit = next(filter(None, (self.hit(samples(t)) for t in plan)), None)
+            starts = np.cumsum([0.0] + [t.duration for t in plan[:-1]])
+            hit = next(filter(None, (self.hit(samples(t), times=start + sample_times(t))
+                                     for t, start in zip(plan, starts))), None)
             if hit is None:
                 return plan
-        raise SkillFailure("collision", f"no clear move to the goal ({hit})")
+            moving_on |= self._moves_on(hit)
+        detail = f"no clear move to the goal ({hit})"
+        raise ArmInTheWay(detail) if moving_on else SkillFailure("collision", detail)
+
+    def _moves_on(self, hit: Hit) -> bool:
+        """Whether a hit is with what moves on: the other arm, a piece in a human's hands."""
+        return any(body in self._other_arm.bodies for body in hit.bodies) or bool(
+            set(hit.bodies) & self.cell.in_human_hands())
 
     def line(self, position: np.ndarray, site: int | None = None,
              rotation: np.ndarray | None = None) -> JointTrajectory:
         """A straight line of a tool site (the TCP by default) to `position` from the arm's
-        reference, orientation kept or turned on the way to `rotation`."""
+        reference, orientation kept or turned on the way to `rotation`; `ArmInTheWay` where it would
+        touch the other arm (a line goes onto pieces: only the arms are checked, for contact)."""
         try:
-            return plan_tcp_line(self.cell.ik, self._reference_qpos(), self.arm.side, position, rotation,
+            line = plan_tcp_line(self.cell.ik, self._reference_qpos(), self.arm.side, position, rotation,
                                  site=self._site_name(site), limits=self.limits)
         except MotionError as error:
             raise SkillFailure("ik", str(error)) from None
+        times = sample_times(line)
+        hit = self.cell.path_collision(self.arm.side, samples(line), clearance=0.0,
+                                       other_q=self._other_arm_at(times), obstacles=self._other_arm.bodies)
+        if hit is not None:
+            raise ArmInTheWay(f"no clear line to the goal ({hit})")
+        return line
 
     # ---- poses -----------------------------------------------------------------------------------
 
@@ -336,12 +375,25 @@ class ArmPlanner:
     # ---- collisions ------------------------------------------------------------------------------
 
     def hit(self, configurations: list[np.ndarray], clearance: float = PLANNING_CLEARANCE,
-            empty_handed: bool = False) -> str | None:
+            empty_handed: bool = False, times: np.ndarray | None = None) -> Hit | None:
         """The first contact of the arm, and of what is in its hand (unless it will have let go),
-        along joint positions; None when clear."""
+        along joint positions; None when clear. With `times` (s from now, one per position), the
+        other arm is where the motion it follows puts it then (`Arm.reserve`), otherwise where it is now."""
         held = (frozenset() if self.in_hand is None or empty_handed
                 else self.cell.assembly.group(self.in_hand, tethered=False))
-        return self.cell.path_collision(self.arm.side, configurations, self._carried(), clearance, held)
+        return self.cell.path_collision(self.arm.side, configurations, self._carried(), clearance, held,
+                                        self._other_arm_at(times))
+
+    def _other_arm_at(self, times: np.ndarray | None) -> list[np.ndarray] | None:
+        """The other arm's joints `times` s from now where it follows a motion; None: where it is."""
+        other = self._other_arm
+        if times is None or not other.moving(self.data.time):
+            return None
+        return [other.reserved_at(self.data.time + t) for t in times]
+
+    @property
+    def _other_arm(self) -> Arm:
+        return next(arm for arm in self.cell.arms.values() if arm is not self.arm)
 
     def _carried(self) -> set[int]:
         """What the arm may touch on the way: the piece in the hand and the ones the sub-action

@@ -12,7 +12,7 @@ import mink
 import mujoco
 import numpy as np
 
-from cell.layout import ARMS, Layout, Target
+from cell.layout import ARMS, Layout, Target, fixture_copy_name
 from cell.scene import compile_scene
 
 # Pass criteria of issue 4.
@@ -111,10 +111,12 @@ def reach_targets(layout: Layout, model: mujoco.MjModel, data: mujoco.MjData) ->
                     add(target, f"{warehouse.name}[{placement.cell}]", placement.grasp_point, placement.body,
                         f"warehouse_{warehouse.name}")
     for fixture in layout.fixtures.values():
-        for target in fixture.targets:
-            site = model.site(f"{fixture.name}_{target.site}").id
-            add(target, f"{fixture.name}.{target.site}", data.site_xpos[site].copy(),
-                model.body(model.site_bodyid[site]).name)
+        for copy in range(1, len(fixture.centers) + 1):
+            name = fixture_copy_name(fixture.name, copy)
+            for target in fixture.targets:
+                site = model.site(f"{name}_{target.site}").id
+                add(target, f"{fixture.name}.{target.site}" + (f" (copy {copy})" if copy > 1 else ""),
+                    data.site_xpos[site].copy(), model.body(model.site_bodyid[site]).name)
     for target in layout.box.targets:
         for k in range(1, layout.box.slots + 1):
             add(target, f"box.slot[{k}]", data.site(f"box_slot_{k}").xpos.copy(), "box")

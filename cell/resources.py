@@ -6,14 +6,19 @@ A piece that a sub-action's result sets at a fixture's frame (`<fixture>.<site>`
 from the start of that sub-action, and so does every piece set, attached or screwed on it. The
 fixture is free again when a later sub-action's result takes the last of them elsewhere: at that
 sub-action's start (the piece is taken first), or at its end where the fixture says `freed_at =
-"end"` (a press, worked on the piece until then). Every way through the workflow's alternatives is
-followed; each must hold a fixture over the same sub-actions.
+"end"` (a press, worked on the piece until then). A piece a result sets back into a warehouse
+(`cell.<warehouse>`: the glass on its foot, to be built on where it stands) holds that warehouse the
+same way: the arms reach every cell of it between its pieces at the pitch the warehouse was laid out
+for, not past another product's work standing there, taller than those pieces. So no other product
+may work at it meanwhile either: a sub-action whose result sets a piece on one stocked in that
+warehouse (the manual into a glass, which may still stand in its cell) works at it. Every way
+through the workflow's alternatives is followed; each must hold a fixture over the same sub-actions.
 """
 
 import itertools
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
-from cell.layout import BOX_SLOT, Layout
+from cell.layout import BOX_SLOT, CELL_FRAME, Layout
 from cell.subactions import PieceResult, SkillBook
 from twin.errors import InputFileError
 from twin.graph import WorkflowGraph
@@ -32,6 +37,9 @@ class FixtureHold:
     taken_by: str
     freed_by: str | None
     freed_at_end: bool
+    # The product's other sub-actions that work at the fixture (a warehouse): no other product's
+    # hold of it may overlap them.
+    worked_by: tuple[str, ...] = ()
 
 
 def routes(graph: WorkflowGraph) -> list[list[Panel]]:
@@ -52,7 +60,8 @@ def routes(graph: WorkflowGraph) -> list[list[Panel]]:
     return ways(graph.root)
 
 
-# What a piece is set on: ("fixture", name) or ("piece", name); None elsewhere (a warehouse's cell, the box).
+# What a piece is set on: ("fixture", name: a fixture or `cell.<warehouse>`) or ("piece", name); None
+# elsewhere (the box).
 Base = tuple[str, str] | None
 
 
@@ -62,6 +71,8 @@ def _base(result: PieceResult, layout: Layout) -> Base:
     if frame is None:
         return None if result.attached_to is None else ("piece", result.attached_to)
     owner = frame.split(".", 1)[0]
+    if owner == CELL_FRAME:
+        return ("fixture", frame)
     if frame == BOX_SLOT or owner not in layout.fixtures and owner not in layout.pieces:
         return None
     return ("fixture" if owner in layout.fixtures else "piece", owner)
@@ -97,7 +108,7 @@ def _route_holds(route: list[Panel], book: SkillBook, layout: Layout) -> list[Fi
             taken[fixture] = panel.name
         for fixture in sorted(before - after):
             holds.append(FixtureHold(fixture, taken.pop(fixture), panel.name,
-                                     layout.fixtures[fixture].freed_at == "end"))
+                                     fixture in layout.fixtures and layout.fixtures[fixture].freed_at == "end"))
     holds += [FixtureHold(fixture, taker, None, False) for fixture, taker in taken.items()]
     return sorted(holds, key=lambda h: h.fixture)
 
@@ -113,4 +124,66 @@ def fixture_holds(book: SkillBook, layout: Layout, graph: WorkflowGraph) -> tupl
                                  "another way through the workflow: one hold per fixture and product, the same "
                                  "on every way, is modelled", f"[{differ.taken_by}]")
         holds = these
-    return tuple(holds or ())
+    return tuple(_with_work(hold, book, layout, graph) for hold in holds or ())
+
+
+def _with_work(hold: FixtureHold, book: SkillBook, layout: Layout, graph: WorkflowGraph) -> FixtureHold:
+    """A warehouse's hold with the product's other sub-actions that set a piece on a piece stocked there."""
+    owner, _, warehouse = hold.fixture.partition(".")
+    if owner != CELL_FRAME:
+        return hold
+    stocked = layout.warehouses[warehouse].piece
+    names = dict.fromkeys(panel.name for gstate in graph.gstates for panel in gstate.panels)
+    work = tuple(name for name in names if name not in (hold.taken_by, hold.freed_by)
+                 and any((r.at or r.screwed_on or "").split(".", 1)[0] == stocked for r in book.sub_action(name).results))
+    return replace(hold, worked_by=work)
+
+
+def _arms_of(targets: tuple) -> set[str]:
+    return {target.arm for target in targets}
+
+
+def shared_elements(layout: Layout) -> tuple[str, ...]:
+    """The warehouses and fixtures that both arms reach (their targets name both): between the arms."""
+    elements = {**layout.warehouses, **layout.fixtures}
+    return tuple(name for name, element in elements.items() if _arms_of(element.targets) >= {"left", "right"})
+
+
+def _element_of(frame: str, bases: dict[str, Base], layout: Layout) -> str | None:
+    """The warehouse or fixture a frame is at, its piece where it stands at this point of a route
+    (where none of the sub-actions before moved it: its warehouse)."""
+    owner, _, site = frame.partition(".")
+    if owner == CELL_FRAME:
+        return site
+    if owner in layout.fixtures:
+        return owner
+    if owner not in layout.pieces:
+        return None  # the box
+    if owner not in bases:
+        return next((name for name, w in layout.warehouses.items() if w.piece == owner), None)
+    under = _fixture_under(owner, bases)
+    return None if under is None else under.partition(".")[2] or under
+
+
+def shared_zone_work(book: SkillBook, layout: Layout, graph: WorkflowGraph) -> frozenset[tuple[str, str]]:
+    """(sub-action, arm) of every arm's part of a sub-action whose steps work at an element both arms
+    reach (`shared_elements`), on any way through the workflow: two of them by different arms,
+    working side by side there, reach into each other's way (the arms' elbows and grippers over the
+    same few centimetres), so at most one runs at a time unless they are one bimanual sub-action."""
+    shared = set(shared_elements(layout))
+    work = set()
+    for route in routes(graph):
+        bases: dict[str, Base] = {}
+        for panel in route:
+            sub_action = book.sub_action(panel.name)
+            before = dict(bases)
+            for result in sub_action.results:
+                if result.at is not None or result.screwed_on is not None or result.attached_to is not None:
+                    bases[result.piece] = _base(result, layout)
+            for agent, steps in sub_action.arms.items():
+                frames = [value for step in steps for key, value in step.args.items()
+                          if key in ("from", "at", "piece") and isinstance(value, str)]
+                # A piece named is worked on where it was and where the sub-action leaves it.
+                if any(_element_of(frame, at, layout) in shared for frame in frames for at in (before, bases)):
+                    work.add((panel.name, agent))
+    return frozenset(work)

@@ -11,6 +11,7 @@ import numpy as np
 
 from cell.layout import (
     CELL_HALF_EXTENT,
+    fixture_copy_name,
     POCKET_WALL_HEIGHT,
     POCKET_WALL_THICKNESS,
     WAREHOUSE_PLATE_THICKNESS,
@@ -141,21 +142,29 @@ def _add_warehouse(spec: mujoco.MjSpec, layout: Layout, warehouse: Warehouse) ->
 
 
 def _add_fixture(spec: mujoco.MjSpec, layout: Layout, fixture: Fixture, movable: bool) -> None:
-    """A fixture on the table at its centre: its primitives and sites on a body of its name, or its
-    MJCF file's top body attached with every name prefixed `<fixture>_`. Without `movable` its joints
-    and their couplings are left out (welded where they stand, as the inverse kinematics needs)."""
-    position = [*fixture.center, layout.table.top_height]
+    """A fixture on the table at each of its centres (`_add_fixture_copy`)."""
+    for copy, center in enumerate(fixture.centers, start=1):
+        _add_fixture_copy(spec, layout, fixture, fixture_copy_name(fixture.name, copy), center, movable)
+
+
+def _add_fixture_copy(spec: mujoco.MjSpec, layout: Layout, fixture: Fixture, name: str, center: np.ndarray,
+                      movable: bool) -> None:
+    """One copy of a fixture, named `name`, on the table at `center`: its primitives and sites on a
+    body of that name, or its MJCF file's top body attached with every name prefixed `<name>_`.
+    Without `movable` its joints and their couplings are left out (welded where they stand, as the
+    inverse kinematics needs)."""
+    position = [*center, layout.table.top_height]
     if fixture.mjcf is None:
-        body = spec.worldbody.add_body(name=fixture.name, pos=position)
+        body = spec.worldbody.add_body(name=name, pos=position)
         for geom in fixture.geoms:
-            added = _static_geom(body, f"{fixture.name}_{geom.name}", geom.type, geom.pos, geom.size, geom.rgba)
+            added = _static_geom(body, f"{name}_{geom.name}", geom.type, geom.pos, geom.size, geom.rgba)
             if geom.friction is not None:
                 added.friction = geom.friction
         for site, pos in fixture.sites.items():
-            body.add_site(name=f"{fixture.name}_{site}", pos=pos.tolist())
+            body.add_site(name=f"{name}_{site}", pos=pos.tolist())
         return
     child = mujoco.MjSpec.from_file(str(fixture.mjcf))
-    attached = spec.worldbody.add_frame(pos=position).attach_body(top_bodies(child)[0], f"{fixture.name}_", "")
+    attached = spec.worldbody.add_frame(pos=position).attach_body(top_bodies(child)[0], f"{name}_", "")
     if movable:
         return
     joints = {joint.name for joint in attached.find_all(mujoco.mjtObj.mjOBJ_JOINT)}

@@ -12,16 +12,18 @@ import numpy as np
 from cell.agents import CellAgents
 from cell.arm import Arm
 from cell.assembly import Assembly, AssemblyState, add_attachment_sensors, history_index, switch_shown
-from cell.layout import CELL_FRAME, Layout, PiecePlacement
+from cell.layout import CELL_FRAME, Layout, PiecePlacement, fixture_copy_name
 from cell.motion import CONTROL_SUBSTEPS_NUMERIC, ArmIK, arm_limits
 from cell.reach import COLLISION_CLEARANCE_M, COLLISION_DETECTION_M, SIDE, arm_joint_names, subtree_bodies
 from cell.recorder import PoseRecorder
-from cell.scene import COLLISION_BITS, build_scene_spec, compile_scene_spec, scene_attachments, thread_carrier
+from cell.scene import COLLISION_BITS, build_scene_spec, compile_scene_spec, human_hand, scene_attachments, thread_carrier
 
 # Room a planned arm move keeps to everything it must not touch (m), and the most any check asks:
 # the clearance and detection distance the reach check of issue 4 holds its IK solutions to.
 PLANNING_CLEARANCE = COLLISION_CLEARANCE_M
 MAX_CHECKED_CLEARANCE = COLLISION_DETECTION_M
+# A piece this near another (m) rests on it.
+RESTING_GAP = 0.001
 # Bodies an arm may touch during one sub-action that its watch sensors can tell apart: its pieces,
 # what they are attached to, the frames it works on. In the bundled products a sub-action of an
 # unassembled product touches at most 4 (measured on the shaker), an assembled product's attached
@@ -55,7 +57,18 @@ def _add_watch_sensors(spec: mujoco.MjSpec, substeps: int) -> None:
                             objtype=mujoco.mjtObj.mjOBJ_JOINT, objname=joint, nsample=substeps)
 
 
-def _relative_pose(data: mujoco.MjData, frame: int, body: int) -> tuple[np.ndarray, np.ndarray]:
+class Hit(str):
+    """A contact found along a path, as `geom - geom`, with the two bodies it is between."""
+
+    bodies: tuple[int, int]
+
+    def __new__(cls, text: str, bodies: tuple[int, int]) -> "Hit":
+        hit = super().__new__(cls, text)
+        hit.bodies = bodies
+        return hit
+
+
+def relative_pose(data: mujoco.MjData, frame: int, body: int) -> tuple[np.ndarray, np.ndarray]:
     """Pose of `body` in the frame of body `frame` (position, quaternion)."""
     inverse_p, inverse_q = np.zeros(3), np.zeros(4)
     mujoco.mju_negPose(inverse_p, inverse_q, data.xpos[frame], data.xquat[frame])
@@ -64,7 +77,7 @@ def _relative_pose(data: mujoco.MjData, frame: int, body: int) -> tuple[np.ndarr
     return position, quaternion
 
 
-def _carry(data: mujoco.MjData, frame: int, position: np.ndarray, quaternion: np.ndarray,
+def place_relative(data: mujoco.MjData, frame: int, position: np.ndarray, quaternion: np.ndarray,
            free_qpos: np.ndarray) -> None:
     """Write into a free joint's qpos the pose that is (position, quaternion) in body `frame`."""
     mujoco.mju_mulPose(free_qpos[:3], free_qpos[3:7], data.xpos[frame], data.xquat[frame], position, quaternion)
@@ -138,7 +151,8 @@ class CellSim:
         # Obstacles of a planned arm motion: everything fixed to the world (the cell, the robot's
         # body), the fixtures' moving parts (a press's lever), and the robot's arms.
         self._obstacle = (self.model.body_weldid == 0)
-        fixture_bodies = set().union(*(subtree_bodies(self.model, f.body) for f in layout.fixtures.values()))
+        fixture_bodies = set().union(*(subtree_bodies(self.model, f.body_of(copy)) for f in layout.fixtures.values()
+                                       for copy in range(1, len(f.centers) + 1)))
         for body in self.robot_bodies | fixture_bodies:
             self._obstacle[body] = True
         # Planned moves are checked on a copy of the model whose robot geoms reach MAX_CHECKED_CLEARANCE
@@ -155,6 +169,9 @@ class CellSim:
         # and the piece it holds out for the other to take.
         self.busy: dict[str, bool] = {}
         self.presented: dict[str, int | None] = {}
+        # Which copy (1, 2, ...) of a fixture each product uses, by (product, fixture): the playback
+        # of several products at once assigns them; the first otherwise.
+        self.fixture_copy: dict[tuple[int, str], int] = {}
         # Wall time spent in MuJoCo's step (the physics alone), for benchmarks.
         self.physics_seconds = 0.0
         # Which state of the simulation (counted by steps and forwards) the contacts were read in.
@@ -175,6 +192,7 @@ class CellSim:
         self.forward()
         for arm in self.arms.values():
             arm.q_ref = arm.q(self.data)
+            arm.at_rest()
 
     def save(self) -> CellState:
         """The state now; `restore` goes back to it, and the simulation then goes on exactly as it
@@ -194,6 +212,7 @@ class CellSim:
             mine.update(saved)
         for side, arm in self.arms.items():
             arm.q_ref = state.arm_references[side].copy()
+            arm.at_rest()
         self._state += 1  # the contacts read before are not this state's
 
     def forward(self) -> None:
@@ -203,15 +222,21 @@ class CellSim:
 
     def path_collision(self, side: str, configurations: list[np.ndarray],
                        carried: set[int] = frozenset(), clearance: float = PLANNING_CLEARANCE,
-                       held: set[int] = frozenset()) -> str | None:
-        """The first contact (as `geom - geom`) of the arm, at any of the given joint positions, with
+                       held: set[int] = frozenset(), other_q: list[np.ndarray] | None = None,
+                       obstacles: frozenset[int] | None = None) -> Hit | None:
+        """The first contact (a `Hit`) of the arm, at any of the given joint positions, with
         the fixed cell, the robot (the other arm where it is now) or a piece other than the
         `carried` ones, within `clearance` (at most MAX_CHECKED_CLEARANCE); None when every one is
         clear. The `held` pieces (among the carried) go with the hand as they sit in it now and count
-        as the arm's, except against what they touch already (where they are set down, the other hand)."""
+        as the arm's, except against what they touch already (where they are set down, the other hand).
+        With `other_q` (one per configuration), the other arm's joints are there (where it will be);
+        with `obstacles`, only those bodies are obstacles."""
         arm, model, scratch = self.arms[side], self._check_model, self._scratch
-        obstacle = self._obstacle.copy()
-        obstacle[list(self._pieces - set(carried))] = True
+        if obstacles is None:
+            obstacle = self._obstacle.copy()
+            obstacle[list(self._pieces - set(carried))] = True
+        else:
+            obstacle = self.body_mask(obstacles)
         mine_mask = self.body_mask(arm.bodies | set(held))
         scratch.qpos[:] = self.data.qpos
         scratch.mocap_pos[:], scratch.mocap_quat[:] = self.data.mocap_pos, self.data.mocap_quat
@@ -219,18 +244,21 @@ class CellSim:
         # Each free piece held is placed as it sits in the hand; what hangs on it (a thread's carrier) follows.
         free = [b for b in held
                 if model.body_jntnum[b] and model.jnt_type[model.body_jntadr[b]] == mujoco.mjtJoint.mjJNT_FREE]
-        in_hand = [(model.jnt_qposadr[model.body_jntadr[b]], *_relative_pose(self.data, hand, b)) for b in free]
+        in_hand = [(model.jnt_qposadr[model.body_jntadr[b]], *relative_pose(self.data, hand, b)) for b in free]
         held_geoms = np.isin(model.geom_bodyid, list(held))
         model.geom_margin[held_geoms] = MAX_CHECKED_CLEARANCE
         try:
-            touching = self._near_held(held, clearance) if held else None
+            touching = self.body_mask({other for _, other in self._near(held, clearance)}) if held else None
             self._collide_only(mine_mask[model.geom_bodyid])
-            for q in configurations:
+            other = next(a for a in self.arms.values() if a is not arm)
+            for k, q in enumerate(configurations):
                 scratch.qpos[arm.qpos_adr] = q
+                if other_q is not None:
+                    scratch.qpos[other.qpos_adr] = other_q[k]
                 mujoco.mj_kinematics(model, scratch)
                 if in_hand:
                     for address, position, quaternion in in_hand:
-                        _carry(scratch, hand, position, quaternion, scratch.qpos[address:address + 7])
+                        place_relative(scratch, hand, position, quaternion, scratch.qpos[address:address + 7])
                     mujoco.mj_kinematics(model, scratch)
                 mujoco.mj_collision(model, scratch)
                 geoms = scratch.contact.geom[:scratch.ncon][scratch.contact.dist[:scratch.ncon] < clearance]
@@ -247,8 +275,9 @@ class CellSim:
                 hits = np.flatnonzero((mine[:, 0] & fixed[:, 1]) | (mine[:, 1] & fixed[:, 0]))
                 if len(hits):
                     g1, g2 = geoms[hits[0]]
-                    return f"{model.geom(g1).name or model.body(model.geom_bodyid[g1]).name} - " \
-                           f"{model.geom(g2).name or model.body(model.geom_bodyid[g2]).name}"
+                    b1, b2 = int(model.geom_bodyid[g1]), int(model.geom_bodyid[g2])
+                    return Hit(f"{model.geom(g1).name or model.body(b1).name} - {model.geom(g2).name or model.body(b2).name}",
+                               (b1, b2))
             return None
         finally:
             model.geom_margin[held_geoms] = self.model.geom_margin[held_geoms]
@@ -267,17 +296,50 @@ class CellSim:
         model.geom_contype[:] = np.where(mine, contype | (conaffinity << COLLISION_BITS), 0)
         model.geom_conaffinity[:] = np.where(mine, 0, conaffinity | (contype << COLLISION_BITS))
 
-    def _near_held(self, held: set[int], clearance: float) -> np.ndarray:
-        """Mask of the bodies within `clearance` of the held pieces where they are now."""
+    def _near(self, bodies: set[int], clearance: float) -> set[tuple[int, int]]:
+        """(body in `bodies`, other body) of every pair within `clearance` where they are now, found
+        on the check model (where no piece sleeps: two resting pieces touch there too). The caller
+        restores the collision bits."""
         model, scratch = self._check_model, self._scratch
         scratch.qpos[:] = self.data.qpos
         mujoco.mj_kinematics(model, scratch)
-        self._collide_only(np.isin(model.geom_bodyid, list(held)))
+        self._collide_only(np.isin(model.geom_bodyid, list(bodies)))
         mujoco.mj_collision(model, scratch)
         near = scratch.contact.dist[:scratch.ncon] < clearance
         pairs = model.geom_bodyid[scratch.contact.geom[:scratch.ncon][near]]
-        from_held = np.isin(pairs, list(held))
-        return self.body_mask(set(pairs[:, 1][from_held[:, 0]]) | set(pairs[:, 0][from_held[:, 1]]))
+        mine = np.isin(pairs, list(bodies))
+        return ({(int(a), int(b)) for a, b in pairs[mine[:, 0] & ~mine[:, 1]]}
+                | {(int(b), int(a)) for a, b in pairs[mine[:, 1] & ~mine[:, 0]]})
+
+    def in_human_hands(self) -> set[int]:
+        """The pieces a human's hand carries now, with what goes with them: they move on."""
+        carried: set[int] = set()
+        for eq in self._human_grips:
+            if self.data.eq_active[eq]:
+                body = int(self.model.eq_obj2id[eq])
+                carried |= self.assembly.group(body)
+                carried |= self.riders(carried)
+        return carried
+
+    @cached_property
+    def _human_grips(self) -> list[int]:
+        return [eq for eq in range(self.model.neq)
+                if (self.model.equality(eq).name or "").startswith(human_hand(1)[1][:-1])]
+
+    def riders(self, bodies: set[int]) -> set[int]:
+        """The loose pieces resting in or on `bodies` (touching one of them, their origin above its
+        origin: the manual in a glass, not the foot a glass stands on), with what is attached to them
+        and not tethered to `bodies`: what goes where those bodies go."""
+        pieces, riders = set(self.piece_bodies()), set()
+        # A tethered piece is not a rider: it dangles.
+        tethered = set().union(*(self.assembly.group(body) for body in bodies))
+        try:
+            for body, other in self._near(bodies, RESTING_GAP):
+                if other in pieces and self.data.xpos[other][2] > self.data.xpos[body][2]:
+                    riders |= self.assembly.group(other)
+        finally:
+            self._check_model.geom_contype[:], self._check_model.geom_conaffinity[:] = self._collision_bits
+        return riders - bodies - tethered
 
     def lowest_link(self, side: str, q: np.ndarray) -> float:
         """Height (m) of the arm's lowest link origin, the hand's excepted, at joint positions q."""
@@ -374,12 +436,15 @@ class CellSim:
 
     def _frame_site(self, name: str, product: int, agent: str | None) -> int:
         """The site of a named frame: `element.site` (product k's own `element_site_k` where the
-        element has one per product, as the box's slots), `piece.site` or `cell.<warehouse>`."""
+        element has one per product, as the box's slots; of the copy of a fixture that `fixture_copy`
+        gives product k, the first by default), `piece.site` or `cell.<warehouse>`."""
         owner, site = name.split(".", 1)
         if owner == CELL_FRAME:
             return self.model.site(f"warehouse_{site}_cell_{product}").id
         if owner in self.layout.pieces:
             return self.model.site(f"{self.model.body(self.piece_body(owner, product, agent)).name}_{site}").id
+        if owner in self.layout.fixtures:
+            owner = fixture_copy_name(owner, self.fixture_copy.get((product, owner), 1))
         per_product = mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_SITE, f"{owner}_{site}_{product}")
         return per_product if per_product >= 0 else self.model.site(f"{owner}_{site}").id
 

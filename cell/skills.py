@@ -12,7 +12,7 @@ moves, the fingers and the suction cup, and the contact work of pressing and scr
 differential-kinematics loop on the tool's twist with the press force from MuJoCo's contact forces).
 """
 
-from collections.abc import Generator
+from collections.abc import Callable, Generator
 from dataclasses import dataclass
 from typing import TypeVar
 from weakref import WeakKeyDictionary
@@ -24,9 +24,9 @@ from cell.assembly import THREAD_HOME
 from cell.controllers import (FINGER_HOME, FINGER_OPEN, STROKE_TOLERANCE, VACUUM_SETTLE, Screwing, Skill, alongside,
                               close_on, fingers_to, flange_sense, follow, hold_for, hold_until, hold_until_still, open_hand,
                               press_down, stroke, wound)
-from cell.failures import CAUSES, SkillFailure
+from cell.failures import CAUSES, ArmInTheWay, GiveWay, SkillFailure
 from cell.motion import MIN_LINE_LENGTH_M, JointTrajectory
-from cell.planner import ArmPlanner
+from cell.planner import ArmPlanner, followed
 from cell.reach import VACUUM_EXTENDED
 from cell.poses import tool_down, tool_facing, upright_on, yaw_of
 from cell.simulation import CellSim
@@ -89,6 +89,13 @@ PRESS_OVER_M = 0.005
 # A press's guarded move starts this far above where what it presses resists (m): a piece the
 # robots set down lies within millimetres of its frame in height.
 PRESS_GUARD = 0.005
+# A move blocked by the other arm is planned again this often (s), for at most this long (s) before
+# it fails: the arms' interlock, one waiting for the other to move on, as a robot controller's world
+# zones make one wait (the products of a pipeline work side by side). Where each waits for the other,
+# the one that waited last gives way, at most GIVE_WAY_TIMES times in a step.
+INTERLOCK_RETRY = 0.1
+INTERLOCK_TIMEOUT = 5.0
+GIVE_WAY_TIMES = 3
 
 
 @dataclass
@@ -178,24 +185,50 @@ class ArmSkills:
         self.planner.acceleration_fraction, self.planner.loaded_only = fraction, loaded
         yield
 
+    def _planned(self, plan: Callable[[], T]) -> Generator[None, None, T]:
+        """`plan()`, made again every INTERLOCK_RETRY s while the arm holds still where the other
+        arm stands in every way (`ArmInTheWay`), up to INTERLOCK_TIMEOUT."""
+        waited = 0.0
+        other = next(arm for arm in self.cell.arms.values() if arm is not self.arm)
+        try:
+            while True:
+                try:
+                    return plan()
+                except ArmInTheWay as blocked:
+                    if waited >= INTERLOCK_TIMEOUT - 1e-9:
+                        raise
+                    if self.arm.waiting_since is None:
+                        self.arm.waiting_since = self.data.time
+                    if other.waiting_since is not None and self.arm.may_give_way and (
+                            not other.may_give_way
+                            or (other.waiting_since, other.side) < (self.arm.waiting_since, self.arm.side)):
+                        raise GiveWay(blocked.detail) from None
+                yield from self._doing(WAITING, hold_for(self.arm, self.data, INTERLOCK_RETRY))
+                waited += INTERLOCK_RETRY
+        finally:
+            self.arm.waiting_since = None
+
     def move_to(self, position: np.ndarray, rotation: np.ndarray, site: int | None = None,
                 away: np.ndarray | None = None, avoiding: int | None = None) -> Skill:
         """Move the tool (the TCP, or `site`) to a pose by a route clear of the cell (`ArmPlanner.move`)."""
-        move = self.planner.move(position, rotation, site, away, avoiding)
+        move = yield from self._planned(lambda: self.planner.move(position, rotation, site, away, avoiding))
         yield from self._follow(move.trajectories)
         if move.down_to is not None:
             yield from self.line_to(move.down_to, site=site)
 
     def move_joints(self, goal: np.ndarray) -> Skill:
         """Point-to-point joint move by a route clear of the cell (`ArmPlanner.move_joints`)."""
-        yield from self._follow(self.planner.move_joints(goal))
+        yield from self._follow((yield from self._planned(lambda: self.planner.move_joints(goal))))
 
     def line_to(self, position: np.ndarray, site: int | None = None, rotation: np.ndarray | None = None) -> Skill:
         """Straight line of a tool site to `position`, orientation kept (approach and retreat) or
         turned on the way to `rotation`."""
-        yield from follow(self.arm, self.data, self.planner.line(position, site, rotation))
+        yield from self._follow([(yield from self._planned(lambda: self.planner.line(position, site, rotation)))])
 
     def _follow(self, trajectories: list[JointTrajectory]) -> Skill:
+        """Follow trajectories in turn, having said so for the other arm's planner (`Arm.reserve`)."""
+        if trajectories:
+            self.arm.reserve(self.data.time, followed(trajectories))
         for trajectory in trajectories:
             yield from follow(self.arm, self.data, trajectory)
 
@@ -516,7 +549,7 @@ class ArmSkills:
         """The wrist alone turns back over the released piece (the TCP is on its axis: the open
         fingers turn about the piece without pushing it) and takes it again, `depth` along the axis
         from its origin where it has slipped that far from the fingertips."""
-        yield from self._follow(self.planner.first_clear([[screwing.turned_back()]]))
+        yield from self._follow((yield from self._planned(lambda: self.planner.first_clear([[screwing.turned_back()]]))))
         # Over the piece's axis again (the thread has centred it on its own), then take it.
         tcp = self.data.site_xpos[self.arm.tcp_site].copy()
         offset = tcp - self.data.xpos[body]
@@ -586,13 +619,30 @@ class ArmSkills:
         yield from self._on_the_way(self.move_joints(self.cell.home_q(self.arm.side)),
                                     fingers_to(self.arm, self.data, FINGER_HOME))
 
+    def _giving_way(self, step: Step) -> Skill:
+        """Run one step; where it must give way to the other arm (`GiveWay`) before it has taken or let
+        go of anything, home and the step again."""
+        for attempt in range(GIVE_WAY_TIMES + 1):
+            held = self.held
+            self.arm.may_give_way = attempt < GIVE_WAY_TIMES
+            try:
+                yield from getattr(self, step.primitive)(**step.args)
+                return
+            except GiveWay:
+                if self.held is not held:
+                    raise
+            finally:
+                self.arm.may_give_way = False
+            yield from self.move_joints(self.cell.home_q(self.arm.side))
+
     def run(self, steps: tuple[Step, ...]) -> Skill:
         """Interpret a sub-action's steps, then return home (every sub-action ends at home)."""
         self.cell.busy[self.agent] = True
         self.split = _SPLITS.setdefault(self.cell, {})[self.agent] = dict.fromkeys(ACTIVITIES, 0.0)
         try:
             for step in steps:
-                yield from self._counted(getattr(self, step.primitive)(**step.args))
+                yield from self._counted(self._giving_way(step))
             yield from self._counted(self.home())
         finally:
             self.cell.busy[self.agent] = False
+            self.arm.at_rest()  # stopped where it is, on every path

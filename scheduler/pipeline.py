@@ -6,11 +6,12 @@ It is an OR-Tools CP-SAT model over the workflow's graph of gstates (the rules o
 a panel needs the gstates it is reached from, a robot's selected arms execute a sub-action together,
 a sub-agent does one thing at a time), with each fixture a product holds (`cell/resources.py`) an
 interval that no other product's hold of it may overlap (or, with several copies of a fixture, no
-more than that many at once). Durations are the expected ones, in whole milliseconds (CP-SAT is
+more than that many at once), nor any sub-action of another product that works at it. Durations are the expected ones, in whole milliseconds (CP-SAT is
 an integer solver). The search runs on one worker with a deterministic time limit, so the same
 inputs give the same schedule on any machine.
 """
 
+import itertools
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
@@ -26,6 +27,10 @@ SCALE = 1000  # model time units per second
 # The deterministic time (CP-SAT's unit; here one of it took 4-5 s of wall time) a search may take
 # by default: three shakers are proven optimal within it, six are not.
 DEFAULT_TIME_LIMIT = 10.0
+# A periodic schedule's product spans at most this many times one product's optimum.
+SPAN_FACTOR = 2
+# The resource of `repeat_shift` that is the space between the arms.
+ZONE = "between the arms"
 
 
 @dataclass(frozen=True)
@@ -55,13 +60,13 @@ class HeldFixture:
 @dataclass(frozen=True)
 class PipelineSchedule:
     """The schedule found: its entries and holds, its makespan and the proven lower bound on it
-    (equal when the search proved it optimal)."""
+    (equal when the search proved it optimal; None for a schedule read from a file)."""
 
     products: int
     entries: tuple[PipelineEntry, ...]
     holds: tuple[HeldFixture, ...]
     makespan: float
-    bound: float
+    bound: float | None
     optimal: bool
 
     def takt(self, alone: float) -> float | None:
@@ -85,12 +90,74 @@ class PipelineSchedule:
         return {name: seconds / self.makespan if self.makespan > 0 else 0.0 for name, seconds in busy.items()}
 
 
+def held_fixtures(entries: list[PipelineEntry], holds: tuple[FixtureHold, ...]) -> tuple[HeldFixture, ...]:
+    """Each product's holds of the fixtures, from the entries that take and free them."""
+    held = []
+    for product in sorted({e.product for e in entries}):
+        own = {e.sub_action: e for e in entries if e.product == product}
+        finish = max(e.end for e in own.values())
+        for hold in holds:
+            freer = own.get(hold.freed_by)
+            freed = finish if freer is None else (freer.end if hold.freed_at_end else freer.start)
+            held.append(HeldFixture(product, hold.fixture, own[hold.taken_by].start, freed))
+    return tuple(held)
+
+
+def assign_copies(holds: tuple[HeldFixture, ...], copies: dict[str, int]) -> dict[tuple[int, str], int]:
+    """Which copy (1, 2, ...) of each fixture each product's hold takes: in the order of the holds'
+    starts, the lowest-numbered copy free by then (a schedule that keeps to the copies has one)."""
+    assigned: dict[tuple[int, str], int] = {}
+    free_at: dict[str, list[float]] = {}
+    for hold in sorted(holds, key=lambda h: (h.start, h.product)):
+        ends = free_at.setdefault(hold.fixture, [float("-inf")] * copies.get(hold.fixture, 1))
+        copy = next((c for c, end in enumerate(ends) if end <= hold.start + 1e-6),
+                    min(range(len(ends)), key=ends.__getitem__))
+        ends[copy] = hold.end
+        assigned[hold.product, hold.fixture] = copy + 1
+    return assigned
+
+
+def conflict(schedule: PipelineSchedule, holds: tuple[FixtureHold, ...], zone: frozenset[tuple[str, str]],
+             copies: dict[str, int]) -> str | None:
+    """What a schedule of several products does that the cell cannot (a sub-agent at two things at
+    once, a fixture held by more products than it has copies, two sub-actions between the arms at
+    once, work at a warehouse another product holds), or None."""
+    uses: dict[str, list[tuple[float, float, str]]] = {}
+
+    def use(resource: str, start: float, end: float, what: str) -> None:
+        uses.setdefault(resource, []).append((start, end, what))
+
+    for e in schedule.entries:
+        what = f"product {e.product} {' + '.join(e.agents)} {e.sub_action} at {e.start:g} s"
+        for agent in e.agents:
+            use(agent, e.start, e.end, what)
+        if any((e.sub_action, agent) in zone for agent in e.agents):
+            use("the space between the arms", e.start, e.end, what)
+    for h in schedule.holds:
+        use(h.fixture, h.start, h.end, f"product {h.product}'s hold of {h.fixture} from {h.start:g} s")
+        for hold in holds:
+            if hold.fixture == h.fixture:
+                for e in schedule.entries:
+                    if e.product != h.product and e.sub_action in hold.worked_by and e.start < h.end - 1e-6 \
+                            and h.start < e.end - 1e-6:
+                        return (f"product {e.product} {e.sub_action} at {e.start:g} s works at {h.fixture} while "
+                                f"product {h.product} holds it")
+    for resource, spans in uses.items():
+        ends: list[tuple[float, str]] = []
+        for start, end, what in sorted(spans):
+            ends = [(e, w) for e, w in ends if e > start + 1e-6] + [(end, what)]
+            if len(ends) > copies.get(resource, 1):
+                return f"{what} overlaps {ends[0][1]} on {resource}"
+    return None
+
+
 class ProductModel:
     """One product's variables in a CP-SAT model: the route it takes, when each sub-action runs and
     each fixture hold, per the rules of the module's docstring."""
 
     def __init__(self, model: cp_model.CpModel, graph: WorkflowGraph, means: dict[tuple[str, str], int],
-                 agents: tuple[str, ...], holds: tuple[FixtureHold, ...], horizon: int, tag: str) -> None:
+                 agents: tuple[str, ...], holds: tuple[FixtureHold, ...], horizon: int, tag: str,
+                 zone: frozenset[tuple[str, str]] = frozenset()) -> None:
         arms = robot_arms(agents)
         work = [g for g in graph.gstates if not g.is_object]
         reach = {g.id: model.new_bool_var(f"{tag}reach{g.id}") for g in work}
@@ -134,9 +201,16 @@ class ProductModel:
             elif g.id != graph.root:
                 model.add(sum(consumers[g.id]) == reach[g.id])
         self.finish = self.end[graph.root]
+        # The options whose arms work between the arms (`cell.resources.shared_zone_work`).
+        self.in_zone = [(start, length, chosen) for name, group, chosen, start, length in self.options
+                        if any((name, agent) in zone for agent in group)]
         # Each fixture hold: from the start of the sub-action that takes it to the start (or end) of
         # the one that frees it, or to the product's finish.
         self.holds: list[tuple[str, cp_model.IntVar, cp_model.IntVar]] = []
+        # Each hold's work at its fixture outside it: (start, length, is-chosen) of those options.
+        self.work: list[list[tuple[cp_model.IntVar, int, cp_model.IntVar]]] = [
+            [(start, length, chosen) for name, _, chosen, start, length in self.options if name in hold.worked_by]
+            for hold in holds]
         for hold in holds:
             taken, freed = model.new_int_var(0, horizon, ""), model.new_int_var(0, horizon, "")
             for name, _, chosen, start, length in self.options:
@@ -175,10 +249,10 @@ def _solver(time_limit: float) -> cp_model.CpSolver:
 
 
 def _hold_interval(model: cp_model.CpModel, taken: cp_model.IntVar, freed: cp_model.IntVar,
-                   least: int, horizon: int) -> cp_model.IntervalVar:
+                   least: int, horizon: int, shift: Any = 0) -> cp_model.IntervalVar:
     length = model.new_int_var(least, horizon, "")
     model.add(length == freed - taken)
-    return model.new_interval_var(taken, length, freed, "")
+    return model.new_interval_var(_shifted(model, taken, shift), length, _shifted(model, freed, shift), "")
 
 
 @dataclass(frozen=True)
@@ -215,12 +289,12 @@ def _schedule(solver: cp_model.CpSolver, status: int, built: list["ProductModel"
 
 
 def _alone(graph: WorkflowGraph, means: dict[tuple[str, str], int], agents: tuple[str, ...],
-           holds: tuple[FixtureHold, ...], time_limit: float) -> _Alone:
+           holds: tuple[FixtureHold, ...], zone: frozenset[tuple[str, str]], time_limit: float) -> _Alone:
     horizon = horizon_of(graph, means, 1)
 
     def solved(objective: Callable[[ProductModel], Any]) -> tuple[cp_model.CpSolver, ProductModel, int]:
         model = cp_model.CpModel()
-        product = ProductModel(model, graph, means, agents, holds, horizon, "")
+        product = ProductModel(model, graph, means, agents, holds, horizon, "", zone)
         one_thing_at_a_time(model, agents, [product])
         model.minimize(objective(product))
         solver = _solver(time_limit)
@@ -239,11 +313,50 @@ def _alone(graph: WorkflowGraph, means: dict[tuple[str, str], int], agents: tupl
                   [least(lambda p, k=k: p.finish - p.holds[k][2]) for k in range(len(holds))])
 
 
+# A product in a model and how far its times are shifted there: products of their own (0), or one
+# product's copies each a takt later (a periodic schedule).
+Unit = tuple[ProductModel, Any]
+
+
+def _shifted(model: cp_model.CpModel, start: Any, shift: Any) -> Any:
+    """`start + shift` as an interval's start may be (one variable, affine)."""
+    if isinstance(shift, int):
+        return start + shift
+    shifted = model.new_int_var(0, cp_model.INT32_MAX, "")
+    model.add(shifted == start + shift)
+    return shifted
+
+
+def _optional(model: cp_model.CpModel, options: list[tuple[cp_model.IntVar, int, cp_model.IntVar]],
+              shift: Any = 0) -> list[cp_model.IntervalVar]:
+    return [model.new_optional_interval_var(begin, length, begin + length, chosen, "")
+            for start, length, chosen in options for begin in [_shifted(model, start, shift)]]
+
+
 def one_thing_at_a_time(model: cp_model.CpModel, agents: tuple[str, ...], products: list[ProductModel]) -> None:
-    """Each sub-agent does one sub-action at a time, of whichever product."""
+    """Each sub-agent does one sub-action at a time, of whichever product; and one arm's (or one
+    bimanual) sub-action at a time works between the arms."""
+    _one_thing_at_a_time(model, agents, [(product, 0) for product in products])
+
+
+def _one_thing_at_a_time(model: cp_model.CpModel, agents: tuple[str, ...], units: list[Unit]) -> None:
     for agent in agents:
-        model.add_no_overlap([model.new_optional_interval_var(start, length, start + length, chosen, "")
-                              for product in products for start, length, chosen in product.intervals[agent]])
+        model.add_no_overlap([i for product, shift in units for i in _optional(model, product.intervals[agent], shift)])
+    model.add_no_overlap([i for product, shift in units for i in _optional(model, product.in_zone, shift)])
+
+
+def _share_fixtures(model: cp_model.CpModel, holds: tuple[FixtureHold, ...], fixture_copies: dict[str, int],
+                    units: list[Unit], least_holds: list[int], horizon: int) -> None:
+    """Each fixture held by no more products at once than it has copies, and none working at one
+    (a warehouse) that another holds."""
+    intervals = [[_hold_interval(model, taken, freed, least, horizon, shift)
+                  for (_, taken, freed), least in zip(product.holds, least_holds)] for product, shift in units]
+    for h, hold in enumerate(holds):
+        copies = fixture_copies.get(hold.fixture, 1)
+        _no_overlap(model, [own[h] for own in intervals], copies)
+        for (k, _), (_, (other, shift)) in itertools.permutations(enumerate(units), 2):
+            for work in _optional(model, other.work[h] if copies == 1 else [], shift):
+                model.add_no_overlap([intervals[k][h], work])
 
 
 def repeat_shift(intervals: dict[str, list[tuple[int, int]]], capacity: dict[str, int], products: int,
@@ -275,38 +388,51 @@ def _no_overlap(model: cp_model.CpModel, intervals: list[cp_model.IntervalVar], 
         model.add_cumulative(intervals, [1] * len(intervals), capacity)
 
 
+def _used(alone: PipelineSchedule, agents: tuple[str, ...], zone: frozenset[tuple[str, str]]
+          ) -> dict[str, list[tuple[int, int]]]:
+    """When one product's schedule uses each sub-agent, fixture and the space between the arms
+    (model units), for `repeat_shift`."""
+    used: dict[str, list[tuple[int, int]]] = {agent: [] for agent in agents}
+    for entry in alone.entries:
+        span = (round(entry.start * SCALE), round(entry.end * SCALE))
+        for agent in entry.agents:
+            used[agent].append(span)
+        if any((entry.sub_action, agent) in zone for agent in entry.agents):
+            used.setdefault(ZONE, []).append(span)
+    for hold in alone.holds:
+        used.setdefault(hold.fixture, []).append((round(hold.start * SCALE), round(hold.end * SCALE)))
+    return used
+
+
+def _hint(model: cp_model.CpModel, product: ProductModel, alone: PipelineSchedule, shift: int) -> None:
+    """Start the search from one product's schedule, `shift` later."""
+    starts = {(e.panel, e.agents): round(e.start * SCALE) for e in alone.entries}
+    for (_, group, chosen, start, _), (panel, _) in zip(product.options, product.panels):
+        model.add_hint(chosen, (panel, group) in starts)
+        if (panel, group) in starts:
+            model.add_hint(start, starts[panel, group] + shift)
+
+
 def pipeline_schedule(graph: WorkflowGraph, means: dict[tuple[str, str], float], agents: tuple[str, ...],
                       holds: tuple[FixtureHold, ...], products: int, fixture_copies: dict[str, int],
-                      time_limit: float = DEFAULT_TIME_LIMIT) -> tuple[PipelineSchedule, PipelineSchedule]:
+                      time_limit: float = DEFAULT_TIME_LIMIT, zone: frozenset[tuple[str, str]] = frozenset()
+                      ) -> tuple[PipelineSchedule, PipelineSchedule]:
     """The shortest schedule of `products` products (makespan: the last one finished) that the
     search finds within `time_limit`, with the bound it proved; and one product's alone (the
-    search's start and bounds: what the products at once are compared with)."""
+    search's start and bounds: what the products at once are compared with). `zone`: the (sub-action,
+    arm) that work between the arms, one at a time."""
     scaled = _scaled_means(means)
-    alone = _alone(graph, scaled, agents, holds, time_limit)
+    alone = _alone(graph, scaled, agents, holds, zone, time_limit)
     model = cp_model.CpModel()
     horizon = horizon_of(graph, scaled, products)
-    built = [ProductModel(model, graph, scaled, agents, holds, horizon, f"p{k}_") for k in range(products)]
+    built = [ProductModel(model, graph, scaled, agents, holds, horizon, f"p{k}_", zone) for k in range(products)]
     # The search starts from one product's optimum repeated, each copy as soon as it fits.
-    used: dict[str, list[tuple[int, int]]] = {agent: [] for agent in agents}
-    for entry in alone.schedule.entries:
-        for agent in entry.agents:
-            used[agent].append((round(entry.start * SCALE), round(entry.end * SCALE)))
-    for hold in alone.schedule.holds:
-        used.setdefault(hold.fixture, []).append((round(hold.start * SCALE), round(hold.end * SCALE)))
-    shift = repeat_shift(used, fixture_copies, products, alone.finish)
-    starts = {(e.panel, e.agents): round(e.start * SCALE) for e in alone.schedule.entries}
+    shift = repeat_shift(_used(alone.schedule, agents, zone), fixture_copies, products, alone.finish)
     for k, product in enumerate(built):
         model.add(product.finish >= alone.finish)
-        for (_, group, chosen, start, _), (panel, _) in zip(product.options, product.panels):
-            model.add_hint(chosen, (panel, group) in starts)
-            if (panel, group) in starts:
-                model.add_hint(start, starts[panel, group] + k * shift)
+        _hint(model, product, alone.schedule, k * shift)
     one_thing_at_a_time(model, agents, built)
-    for fixture in dict.fromkeys(h.fixture for h in holds):
-        _no_overlap(model, [_hold_interval(model, taken, freed, least, horizon) for product in built
-                            for (name, taken, freed), least in zip(product.holds, alone.least_holds)
-                            if name == fixture],
-                    fixture_copies.get(fixture, 1))
+    _share_fixtures(model, holds, fixture_copies, [(product, 0) for product in built], alone.least_holds, horizon)
     # Products are alike: numbered in the order they are finished (a symmetry the search need not explore).
     for earlier, later in zip(built, built[1:]):
         model.add(earlier.finish <= later.finish)
@@ -319,3 +445,75 @@ def pipeline_schedule(graph: WorkflowGraph, means: dict[tuple[str, str], float],
         raise YumiCellError(f"no schedule of {products} products found within the time limit of {time_limit:g} "
                             f"(CP-SAT: {solver.status_name(status)}): give a longer --time-limit")
     return _schedule(solver, status, built, makespan), alone.schedule
+
+
+@dataclass(frozen=True)
+class PeriodicSchedule:
+    """The steady state of a long run: one product's schedule that the next product repeats `takt`
+    s later, and the next after it as much again (its sub-actions overlap those of the products
+    before and after it), with the proven lower bound on the takt."""
+
+    takt: float
+    bound: float
+    optimal: bool
+    entries: tuple[PipelineEntry, ...]
+    span: float  # from the product's first start to its finish
+
+    @property
+    def throughput_per_hour(self) -> float:
+        return 3600.0 / self.takt
+
+
+def periodic_schedule(graph: WorkflowGraph, means: dict[tuple[str, str], float], agents: tuple[str, ...],
+                      holds: tuple[FixtureHold, ...], fixture_copies: dict[str, int],
+                      zone: frozenset[tuple[str, str]], alone: PipelineSchedule,
+                      time_limit: float = DEFAULT_TIME_LIMIT) -> PeriodicSchedule:
+    """The shortest takt of products started one takt apart, each as every other (a periodic, or
+    cyclic, schedule: what a long run settles into), found within `time_limit`. The copies that can
+    overlap one product's span are modelled side by side, each a takt after the one before, sharing
+    the sub-agents, the fixtures and the space between the arms as several products do.
+    `alone`: one product's optimum, whose makespan bounds the takt and the span from above."""
+    scaled = _scaled_means(means)
+    finish = round(alone.makespan * SCALE)
+    horizon = horizon_of(graph, scaled, 1)
+    # The busiest sub-agent of one product alone bounds the takt from below: a sub-agent does one
+    # sub-action of one product at a time, whatever the others do.
+    model = cp_model.CpModel()
+    product = ProductModel(model, graph, scaled, agents, holds, horizon, "", zone)
+    least_takt = max(1, _least_load(graph, scaled, agents, holds, zone, time_limit))
+    takt = model.new_int_var(least_takt, finish, "takt")
+    # A product's span is looked at up to SPAN_FACTOR times one product's optimum: the copies whose
+    # spans can overlap it are those started within that.
+    model.add(product.finish <= SPAN_FACTOR * finish)
+    copies = -(-SPAN_FACTOR * finish // least_takt) + 1
+    units = [(product, k * takt if k else 0) for k in range(copies)]
+    _one_thing_at_a_time(model, agents, units)
+    _share_fixtures(model, holds, fixture_copies, units, [0] * len(holds), horizon)
+    model.minimize(takt)
+    # From one product's optimum repeated as soon as it fits.
+    _hint(model, product, alone, 0)
+    model.add_hint(takt, repeat_shift(_used(alone, agents, zone), fixture_copies, copies, finish))
+    solver = _solver(time_limit)
+    status = solver.solve(model)
+    if status not in (cp_model.OPTIMAL, cp_model.FEASIBLE):
+        raise YumiCellError(f"no periodic schedule found within the time limit of {time_limit:g} "
+                            f"(CP-SAT: {solver.status_name(status)}): give a longer --time-limit")
+    return PeriodicSchedule(solver.value(takt) / SCALE, solver.best_objective_bound / SCALE,
+                            status == cp_model.OPTIMAL, tuple(product.entries(solver, 1)),
+                            solver.value(product.finish) / SCALE)
+
+
+def _least_load(graph: WorkflowGraph, means: dict[tuple[str, str], int], agents: tuple[str, ...],
+                holds: tuple[FixtureHold, ...], zone: frozenset[tuple[str, str]], time_limit: float) -> int:
+    """The least, over one product's ways through the workflow, of its busiest sub-agent's time
+    (model units): no takt is shorter."""
+    model = cp_model.CpModel()
+    product = ProductModel(model, graph, means, agents, holds, horizon_of(graph, means, 1), "", zone)
+    busiest = model.new_int_var(0, horizon_of(graph, means, 1), "busiest")
+    for agent in agents:
+        model.add(busiest >= sum(length * chosen for _, length, chosen in product.intervals[agent]))
+    model.add(busiest >= sum(length * chosen for _, length, chosen in product.in_zone))
+    model.minimize(busiest)
+    solver = _solver(time_limit)
+    solver.solve(model)
+    return int(solver.best_objective_bound)

@@ -8,8 +8,8 @@ from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
 from cell.commands import load_product_of
-from cell.resources import FixtureHold, fixture_holds
-from scheduler.pipeline import DEFAULT_TIME_LIMIT, PipelineSchedule, pipeline_schedule
+from cell.resources import FixtureHold, fixture_holds, shared_zone_work
+from scheduler.pipeline import DEFAULT_TIME_LIMIT, PipelineSchedule, assign_copies, pipeline_schedule
 from scheduler.schedule import table
 from twin.durations import RewardModel, read_durations, reward_model
 from twin.errors import YumiCellError
@@ -49,11 +49,22 @@ def _per_hour(products: int, makespan: float) -> float | None:
 
 @dataclass(frozen=True)
 class PlannedPipeline:
-    """The schedule of the products asked for, one product's alone, and the fixtures they hold."""
+    """The schedule of the products asked for, the fixtures they hold, what works between the arms,
+    and one product's schedule alone."""
 
     schedule: PipelineSchedule
-    alone: PipelineSchedule
     holds: tuple[FixtureHold, ...]
+    # The (sub-action, arm) that work between the arms, one at a time.
+    zone: frozenset[tuple[str, str]]
+    # How many copies of each fixture the cell has.
+    copies: dict[str, int]
+    # One product with the cell to itself, where it was planned (not for a schedule read from a file).
+    alone: PipelineSchedule | None = None
+
+    @property
+    def copy_of(self) -> dict[tuple[int, str], int]:
+        """The copy of each fixture each product holds (`assign_copies`)."""
+        return assign_copies(self.schedule.holds, self.copies)
 
     @property
     def fixtures(self) -> tuple[str, ...]:
@@ -69,9 +80,10 @@ def plan_products(product: "Product", rewards: RewardModel, products: int, time_
     mdp = product.mdp
     means = {key: mean for key, (mean, _) in rewards.per_sub_action(mdp).items()}
     holds = fixture_holds(product.skills, product.layout, mdp.graph)
-
-    schedule, alone = pipeline_schedule(mdp.graph, means, mdp.sub_agents, holds, products, {}, time_limit)
-    return PlannedPipeline(schedule, alone, holds)
+    zone = shared_zone_work(product.skills, product.layout, mdp.graph)
+    schedule, alone = pipeline_schedule(mdp.graph, means, mdp.sub_agents, holds, products,
+                                        product.layout.fixture_copies, time_limit, zone)
+    return PlannedPipeline(schedule, holds, zone, product.layout.fixture_copies, alone)
 
 
 def pipeline_table(planned: PlannedPipeline, agents: tuple[str, ...]) -> str:

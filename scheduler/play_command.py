@@ -17,8 +17,9 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from cell.commands import add_product_arguments, load_product_of, real_time
+from cell.resources import FixtureHold, fixture_holds, shared_zone_work
 from scheduler.commands import DISPATCHES, add_dispatch_arguments, add_model_arguments
-from scheduler.pipeline import DEFAULT_TIME_LIMIT
+from scheduler.pipeline import DEFAULT_TIME_LIMIT, SCALE, PipelineEntry, PipelineSchedule, conflict, held_fixtures
 from scheduler.pipeline_command import PlannedPipeline, pipeline_table, plan_products, time_limit
 from scheduler.policy_iteration import reference_optimum
 from scheduler.schedule import expected_cycle_time, format_event_schedule, format_schedule
@@ -52,9 +53,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     play.add_argument("--time-limit", type=time_limit, default=DEFAULT_TIME_LIMIT, metavar="S",
                       help="--dispatch pipeline: the planning search's limit, as `plan`'s")
     play.add_argument("--schedule", type=Path, metavar="FILE", help="the JSON that `plan --json` wrote")
-    play.add_argument("--products", type=int, default=1, metavar="N",
+    play.add_argument("--products", type=int, default=None, metavar="N",
                       help="products to assemble, from 1 to as many as the product's warehouses hold a cell for "
-                           "and the box a slot (product k from warehouse cells k; default 1)")
+                           "and the box a slot (product k from warehouse cells k; default 1, or the pipelined "
+                           "--schedule's count)")
     add_seed_argument(play, "the human's drawn durations")
     add_product_arguments(play, skills=True, product=False)
     play.add_argument("--rrd", required=True, metavar="FILE", help="write the recording here")
@@ -169,6 +171,62 @@ def read_event_schedule(path: Path, twin: EventTwin) -> EventSchedule:
                         for (name, start), agents in together.items()], str(path))
 
 
+def read_pipeline_schedule(path: Path, twin: EventTwin, product: "Product") -> PlannedPipeline:
+    """A schedule of several products at once (`plan --dispatch pipeline --json`): each product's
+    entries checked against the workflow as an event-driven schedule is, and all of them against
+    what the products share (the sub-agents, the fixtures, the space between the arms)."""
+    raw = _read_json(path)
+    entries = _schedule_list(raw, path, "pipeline")
+    bound = len(entries) * MAX_MEAN_S
+    most = product.layout.max_products
+    together: dict[tuple[int, str, float], list[str]] = {}
+    first: dict[tuple[int, str, float], int] = {}
+    ends: dict[tuple[int, str, float], float] = {}
+    for number, entry in enumerate(entries, start=1):
+        element = f"entry {number}"
+        if not isinstance(entry, dict) or set(entry) != {"product", *SCHEDULE_KEYS}:
+            raise InputFileError(path, 'expected {"product", "agent", "sub_action", "start", "end"}, as `plan '
+                                       '--dispatch pipeline --json` writes', element)
+        number_of = entry["product"]
+        if isinstance(number_of, bool) or not isinstance(number_of, int) or not 1 <= number_of <= most:
+            raise InputFileError(path, f"'product' must be a product's number from 1 to {most} (the "
+                                       f"{product.files.name}'s warehouse cells), got {_shown(number_of)}", element)
+        for key in ("agent", "sub_action"):
+            if not isinstance(entry[key], str):
+                raise InputFileError(path, f"'{key}' must be a name, got {_shown(entry[key])}", element)
+        start, end = (_seconds(entry, key, bound, path, element) for key in ("start", "end"))
+        if end < start:
+            raise InputFileError(path, f"'end' {end:g} s is before its start {start:g} s", element)
+        key = (number_of, entry["sub_action"], start)
+        if entry["agent"] in together.get(key, []):
+            raise InputFileError(path, f"repeats entry {first[key]}", element)
+        first.setdefault(key, number)
+        together.setdefault(key, []).append(entry["agent"])
+        ends[key] = max(ends.get(key, end), end)
+    products = sorted({k[0] for k in together})
+    if products != list(range(1, len(products) + 1)):
+        raise YumiCellError(f"{path}: the products must be numbered 1 to N, got {', '.join(map(str, products))}")
+    if isinstance(raw, dict) and raw.get("products", len(products)) != len(products):
+        raise YumiCellError(f"{path}: says {_shown(raw['products'])} products but has entries of {len(products)}")
+    scheduled = []
+    for number_of in products:
+        own = [(name, tuple(agents), start, f"entry {first[k, name, start]} (product {k})")
+               for (k, name, start), agents in together.items() if k == number_of]
+        # The search's durations are whole milliseconds: each start may be half of one per entry early.
+        options = twin.replayed_options(own, str(path), len(own) * 0.5 / SCALE)
+        for option, (name, agents, start, _) in zip(options, sorted(own, key=lambda e: e[2])):
+            scheduled.append(PipelineEntry(number_of, option.group, name, start, ends[number_of, name, start],
+                                           option.panel.id, option.position))
+    holds = fixture_holds(product.skills, product.layout, twin.graph)
+    zone = shared_zone_work(product.skills, product.layout, twin.graph)
+    schedule = PipelineSchedule(len(products), tuple(scheduled), held_fixtures(scheduled, holds),
+                                max(e.end for e in scheduled), None, False)
+    problem = conflict(schedule, holds, zone, product.layout.fixture_copies)
+    if problem is not None:
+        raise YumiCellError(f"{path}: {problem}")
+    return PlannedPipeline(schedule, holds, zone, product.layout.fixture_copies)
+
+
 def human_draws(mdp: AssemblyMDP, rewards: RewardModel, sub_actions: list[tuple[str, tuple[str, ...]]],
                 products: int, seed: int) -> list[dict[int, float]]:
     """For each listed (sub-action, sub-agents) that a human executes, the human's duration in each
@@ -235,16 +293,39 @@ def planned_pipeline(mdp: AssemblyMDP, rewards: RewardModel, planned: PlannedPip
                      if not graph.gstates[n].is_object}
         after[k] |= {last_of[a] for a in entry.agents if a in last_of}
         last_of.update({a: k for a in entry.agents})
+    def wait_for_free(hold: FixtureHold, holder: int, waiting: int) -> None:
+        """Job `waiting` waits for product `holder` to free the fixture."""
+        own = of_product[holder]
+        if hold.freed_by is None:  # held to the product's end: its last sub-action
+            after[waiting].add(max(own, key=lambda k: entries[k].end))
+        else:
+            freer = next(k for k in own if entries[k].sub_action == hold.freed_by)
+            (after if hold.freed_at_end else after_start)[waiting].add(freer)
+
+    copy_of = planned.copy_of
     for hold in planned.holds:
-        # The products in the order they take the fixture (entries are sorted by start).
+        # The products in the order they take the fixture (entries are sorted by start): each waits
+        # for the one before it on the same copy.
         takers = [k for k, e in enumerate(entries) if e.sub_action == hold.taken_by]
-        for previous, taker in zip(takers, takers[1:]):
-            own = of_product[entries[previous].product]
-            if hold.freed_by is None:  # held to the previous product's end: its last sub-action
-                after[taker].add(max(own, key=lambda k: entries[k].end))
-            else:
-                freer = next(k for k in own if entries[k].sub_action == hold.freed_by)
-                (after if hold.freed_at_end else after_start)[taker].add(freer)
+        for copy in set(copy_of[entries[k].product, hold.fixture] for k in takers):
+            on_copy = [k for k in takers if copy_of[entries[k].product, hold.fixture] == copy]
+            for previous, taker in zip(on_copy, on_copy[1:]):
+                wait_for_free(hold, entries[previous].product, taker)
+        # Work at the fixture outside its own hold: before another product's hold, or after it.
+        held = {(h.product, h.fixture): h for h in planned.schedule.holds}
+        for work in (k for k, e in enumerate(entries) if e.sub_action in hold.worked_by):
+            for taker in takers:
+                holder = entries[taker].product
+                if holder == entries[work].product:
+                    continue
+                if entries[work].end <= held[holder, hold.fixture].start + 1e-9:
+                    after[taker].add(work)
+                else:
+                    wait_for_free(hold, holder, work)
+    # Between the arms, one at a time in the planned order.
+    in_zone = [k for k, e in enumerate(entries) if any((e.sub_action, a) in planned.zone for a in e.agents)]
+    for previous, k in zip(in_zone, in_zone[1:]):
+        after[k].add(previous)
     return [PlannedJob(e.sub_action, e.agents, tuple(sorted(after[k])), e.start, e.end,
                        f"sub-action {k + 1}", {e.product: draws[k]} if k in draws else {}, e.product,
                        tuple(sorted(after_start[k])))
@@ -267,35 +348,40 @@ def _play(args: argparse.Namespace) -> int:
     # Every file of the product read and checked before planning, and planning before any physics.
     product = load_product_of(args)
     most = product.layout.max_products
-    if not 1 <= args.products <= most:
+    products = 1 if args.products is None else args.products
+    if not 1 <= products <= most:
         raise YumiCellError(f"--products: the {product.files.name}'s warehouses and the box hold {most} products "
                             f"(product k from cell k; refilling is not a sub-action of the workflow), got "
-                            f"{args.products}")
+                            f"{products}")
     mdp = product.mdp
     rewards = reward_model(mdp, read_durations(args.durations), args.human_var)
     inputs = [*product.inputs, Path(args.durations), *([args.schedule] if args.schedule is not None else [])]
     if args.dispatch == "pipeline":
         if args.schedule is not None:
-            raise YumiCellError("--schedule: a pipelined schedule is planned by `play --dispatch pipeline` itself "
-                                "(reading one that `plan` wrote is not supported yet)")
-        planned = plan_products(product, rewards, args.products, args.time_limit)
+            planned = read_pipeline_schedule(args.schedule, EventTwin(mdp, rewards), product)
+            if args.products not in (None, planned.schedule.products):
+                raise YumiCellError(f"--products {args.products}: the schedule {args.schedule} is of "
+                                    f"{planned.schedule.products} products")
+        else:
+            planned = plan_products(product, rewards, products, args.time_limit)
+        products = planned.schedule.products
         jobs = planned_pipeline(mdp, rewards, planned, args.seed)
         planned_cycle, table = planned.schedule.makespan, pipeline_table(planned, mdp.sub_agents)
     elif args.dispatch == "event":
         twin = EventTwin(mdp, rewards)
         schedule = (read_event_schedule(args.schedule, twin) if args.schedule is not None
                     else twin.optimal_schedule(args.max_search_states))
-        jobs = planned_events(mdp, rewards, schedule, args.products, args.seed)
+        jobs = planned_events(mdp, rewards, schedule, products, args.seed)
         planned_cycle, table = schedule.cycle_time, format_event_schedule(mdp.sub_agents, schedule)
     else:
         path = read_schedule(args.schedule, mdp) if args.schedule is not None else reference_optimum(mdp, rewards).path
-        jobs = planned_steps(mdp, rewards, path, args.products, args.seed)
+        jobs = planned_steps(mdp, rewards, path, products, args.seed)
         planned_cycle, table = expected_cycle_time(path, rewards), format_schedule(mdp, path, rewards)
     validate_outputs({"--rrd": args.rrd}, inputs)
     if not args.json:
         print(table)
         print(f"\nplanned cycle time {planned_cycle:.2f} s ({args.dispatch} dispatch); "
-              f"playing {args.products} product(s) in the cell")
+              f"playing {products} product(s) in the cell")
 
     from cell.playback import play, play_together
     from cell.simulation import CellSim
@@ -303,12 +389,14 @@ def _play(args: argparse.Namespace) -> int:
 
     book = product.skills
     cell = CellSim(product.layout, product.agents)
+    if args.dispatch == "pipeline":
+        cell.fixture_copy = planned.copy_of
     agents = list(mdp.sub_agents)
     started = time.perf_counter()
     with atomic_outputs([args.rrd], inputs) as (output,):
         played = write_recording(output, PLAYBACK_APPLICATION_ID, lambda recording: (
             play_together(cell, book, jobs, agents, recording) if args.dispatch == "pipeline"
-            else play(cell, book, jobs, list(range(1, args.products + 1)), agents, recording)))
+            else play(cell, book, jobs, list(range(1, products + 1)), agents, recording)))
     wall_time = time.perf_counter() - started
 
     def planned_of(number: int) -> list["PlannedJob"]:
@@ -326,10 +414,10 @@ def _play(args: argparse.Namespace) -> int:
     never = [{"product": p.product, "label": job.label, "sub_action": job.sub_action, "agents": list(job.agents)}
              for p in played for job, executions in zip(planned_of(p.product), p.jobs) if not executions]
     makespan = max(p.end for p in played) - min(p.start for p in played)
-    planned_makespan = (planned_cycle if args.dispatch == "pipeline" else planned_cycle * args.products)
+    planned_makespan = (planned_cycle if args.dispatch == "pipeline" else planned_cycle * products)
     if args.json:
         print(json_text({
-            "dispatch": args.dispatch, "products": args.products, "completed": sum(p.complete for p in played),
+            "dispatch": args.dispatch, "products": products, "completed": sum(p.complete for p in played),
             "in_box": sum(p.in_box for p in played), "cycle_times": [p.cycle_time for p in played],
             "planned_cycle_time": planned_cycle, "makespan": makespan, "planned_makespan": planned_makespan,
             "sim_time": float(cell.data.time), "wall_time": wall_time,
@@ -343,7 +431,7 @@ def _play(args: argparse.Namespace) -> int:
             waits = p.wait_times(agents)
             print(f"{p.product:<9}{p.cycle_time:>9.2f}{planned_cycle_of(p.product):>11.2f}  "
                   + "".join(f"{waits[a]:>15.2f}" for a in agents) + f"  {p.verdict}")
-        print(f"all {args.products} product(s): {makespan:.2f} s from the first start to the last end, planned "
+        print(f"all {products} product(s): {makespan:.2f} s from the first start to the last end, planned "
               f"{planned_makespan:.2f} s")
         for record in records:
             if not record["ok"]:

@@ -16,6 +16,7 @@ import rerun as rr
 from cell.playback import PlannedJob, PlannedStep, jobs_of_steps, play, play_together
 from cell.product import load_product
 from cell.simulation import CellSim
+from cell.skills import INTERLOCK_TIMEOUT
 from cell.subactions import load_skills
 from scheduler.cli import main
 from scheduler.play_command import planned_events, planned_steps
@@ -136,18 +137,23 @@ def test_a_product_left_out_of_the_box_is_not_in_the_box(cell: CellSim, book) ->
     assert product.problems == ["no sub-action put it at box.slot"]
 
 
-def test_arms_that_meet_fail_their_step_as_an_arm_contact(cell: CellSim, book) -> None:
+def test_an_arm_waits_for_the_other_in_its_way_and_never_meets_it(cell: CellSim, book) -> None:
+    # Both arms press the same point: the one that comes second waits for the other to move on (the
+    # interlock), which stays there past the wait; it fails its step naming the other arm, untouched.
     cell.reset()
     steps = [PlannedStep({"YuMiR": "Press_Right", "YuMiL": "Press_Left"}, 3.0), PlannedStep({"YuMiL": "Box_Cap"}, 6.0)]
     [product] = play(cell, book, jobs_of_steps(steps), [1], AGENTS, progress=False)
     [right], [left], boxing = product.jobs
     assert boxing == []  # the failed step ends the product's cycle
-    executions = [right, left]
-    causes = {e.agent: e.cause for e in executions}
-    assert "arm contact" in causes.values(), causes
-    contact = next(e for e in executions if e.cause == "arm contact")
-    touched = cell.model.body(contact.detail.split("touched ")[1].split(" ")[0]).id
-    assert touched in cell.arms["left" if contact.agent == "YuMiR" else "right"].bodies
+    assert "arm contact" not in (right.cause, left.cause)
+    blocked = next(e for e in (right, left) if e.cause == "collision")
+    assert blocked.end - blocked.start == pytest.approx(INTERLOCK_TIMEOUT, abs=0.2)
+    hit = blocked.detail.split("(")[1].rstrip(")").split(" - ")
+    other = cell.arms["left" if blocked.agent == "YuMiR" else "right"]
+    # Hits are named by geom, or by body where the geom has no name.
+    names = {cell.model.body(b).name for b in other.bodies} | {
+        cell.model.geom(g).name for g in range(cell.model.ngeom) if cell.model.geom_bodyid[g] in other.bodies}
+    assert set(hit) & names, blocked.detail
     assert not product.ok
 
 

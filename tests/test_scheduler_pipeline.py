@@ -8,7 +8,7 @@ import pytest
 
 from conftest import CALIBRATED
 from cell.product import load_product
-from cell.resources import FixtureHold, fixture_holds
+from cell.resources import FixtureHold, fixture_holds, shared_elements, shared_zone_work
 from scheduler.cli import main
 from scheduler.pipeline import PipelineSchedule, pipeline_schedule, repeat_shift
 from scheduler.pipeline_command import PlannedPipeline
@@ -16,9 +16,11 @@ from scheduler.play_command import planned_pipeline
 from twin.durations import read_durations, reward_model
 from twin.events import EventTwin
 
-# The durations issue 23's own CP-SAT model was solved with, and what it proved (s).
+# The durations issue 23's own CP-SAT model was solved with, and what it proved (s). Its fixtures:
+# the caps support and the hand press only.
 ISSUE_DURATIONS = Path(__file__).parent / "data" / "shaker_durations_issue_23.toml"
-ISSUE_MAKESPANS = {1: 38.87, 2: 66.06}
+ISSUE_MAKESPANS = {1: 38.87, 2: 66.06, 3: 92.71}
+ISSUE_FIXTURES = ("caps_support", "hand_press")
 
 
 @pytest.fixture(scope="module")
@@ -31,10 +33,15 @@ def _means(product, durations: Path) -> dict[tuple[str, str], float]:
     return {key: mean for key, (mean, _) in rewards.per_sub_action(product.mdp).items()}
 
 
-def _plan(product, durations: Path, products: int, copies: dict[str, int] | None = None) -> PipelineSchedule:
+def _plan(product, durations: Path, products: int, copies: dict[str, int] | None = None,
+          issue_model: bool = False) -> PipelineSchedule:
+    """The pipeline of the product's data; with `issue_model`, of the issue's fixture model instead."""
     holds = fixture_holds(product.skills, product.layout, product.mdp.graph)
+    zone = shared_zone_work(product.skills, product.layout, product.mdp.graph)
+    if issue_model:
+        holds, zone = tuple(h for h in holds if h.fixture in ISSUE_FIXTURES), frozenset()
     return pipeline_schedule(product.mdp.graph, _means(product, durations), product.mdp.sub_agents, holds,
-                             products, copies or {})[0]
+                             products, copies or {}, zone=zone)[0]
 
 
 def _overlap(a: tuple[float, float], b: tuple[float, float]) -> bool:
@@ -43,9 +50,12 @@ def _overlap(a: tuple[float, float], b: tuple[float, float]) -> bool:
 
 def test_the_fixtures_a_product_holds_follow_from_its_files(shaker) -> None:
     # The upper part stands on the caps support from Place_C1 until the human takes it to screw it
-    # on the glass; the hand press is worked on the glass until Press_Glass ends (its freed_at).
+    # on the glass; the hand press is worked on the glass until Press_Glass ends (its freed_at); the
+    # glass set back into its warehouse cell holds the warehouse until the shaker is boxed, and the
+    # manual put into a glass, the upper part screwed on one, is work there.
     assert fixture_holds(shaker.skills, shaker.layout, shaker.mdp.graph) == (
         FixtureHold("caps_support", "Place_C1", "Screw_C2", False),
+        FixtureHold("cell.glasses", "Press_Glass", "Place_inBox", False, ("Place_Manual", "Screw_C2")),
         FixtureHold("hand_press", "Place_Glass", "Press_Glass", True))
     bracket = load_product("bracket")
     assert fixture_holds(bracket.skills, bracket.layout, bracket.mdp.graph) == (
@@ -59,7 +69,8 @@ def test_a_fixture_freed_as_its_piece_is_taken_by_default(shaker_copy: Path) -> 
     product_file.write_text(text.replace('freed_at = "end"\n', ""), encoding="utf-8")
     product = load_product(shaker_copy)
     holds = fixture_holds(product.skills, product.layout, product.mdp.graph)
-    assert [(h.fixture, h.freed_at_end) for h in holds] == [("caps_support", False), ("hand_press", False)]
+    assert [(h.fixture, h.freed_at_end) for h in holds] == [
+        ("caps_support", False), ("cell.glasses", False), ("hand_press", False)]
 
 
 def test_one_product_alone_is_the_event_driven_optimum(shaker) -> None:
@@ -75,27 +86,54 @@ def two_shakers(shaker) -> PipelineSchedule:
     return _plan(shaker, ISSUE_DURATIONS, 2)
 
 
-def test_two_shakers_share_the_caps_support_and_the_press_one_after_the_other(shaker, two_shakers) -> None:
-    schedule = two_shakers
-    # The issue's independent model, with the same fixture holds, proved 66.06 s.
+def test_the_issue_fixture_model_gives_the_issue_optimum(shaker) -> None:
+    # The same search with the issue's fixtures alone (no warehouse hold, no work between the arms)
+    # proves what its independent model proved.
+    schedule = _plan(shaker, ISSUE_DURATIONS, 2, issue_model=True)
     assert schedule.optimal and schedule.makespan == pytest.approx(ISSUE_MAKESPANS[2], abs=0.01)
-    assert schedule.makespan < 2 * ISSUE_MAKESPANS[1] - 5.0  # the products do overlap
-    for fixture in ("caps_support", "hand_press"):
-        first, second = ((h.start, h.end) for h in schedule.holds if h.fixture == fixture)
-        assert not _overlap(first, second), fixture
+
+
+def test_two_shakers_share_the_fixtures_and_the_space_between_the_arms(shaker, two_shakers) -> None:
+    schedule = two_shakers
+    zone = shared_zone_work(shaker.skills, shaker.layout, shaker.mdp.graph)
+    holds = fixture_holds(shaker.skills, shaker.layout, shaker.mdp.graph)
+    # More constraints than the issue's model: no shorter than its optimum, proven optimal, and the
+    # products still overlap.
+    assert schedule.optimal and schedule.makespan == pytest.approx(69.926, abs=0.001)
+    assert ISSUE_MAKESPANS[2] <= schedule.makespan < 2 * ISSUE_MAKESPANS[1] - 5.0
+    for hold in holds:
+        first, second = ((h.start, h.end) for h in schedule.holds if h.fixture == hold.fixture)
+        assert not _overlap(first, second), hold.fixture
+        # No product works at a warehouse the other holds.
+        for entry in (e for e in schedule.entries if e.sub_action in hold.worked_by):
+            other = next(h for h in schedule.holds if h.fixture == hold.fixture and h.product != entry.product)
+            assert not _overlap((entry.start, entry.end), (other.start, other.end)), entry
     for agent in shaker.mdp.sub_agents:
         spans = sorted((e.start, e.end) for e in schedule.entries if agent in e.agents)
         assert all(not _overlap(a, b) for a, b in zip(spans, spans[1:])), agent
+    between = sorted((e.start, e.end) for e in schedule.entries if any((e.sub_action, a) in zone for a in e.agents))
+    assert len(between) >= 8 and all(not _overlap(a, b) for a, b in zip(between, between[1:]))
     # Each product's sub-actions in the order its workflow allows: its upper part screwed on last but boxing.
     for k in (1, 2):
         order = [e.sub_action for e in sorted(schedule.entries, key=lambda e: e.start) if e.product == k]
         assert order[-2:] == ["Screw_C2", "Place_inBox"] and order.index("Place_C1") < order.index("Screw_C1")
 
 
+def test_the_arms_work_one_at_a_time_where_both_reach(shaker) -> None:
+    # The caps support and the manuals' warehouse are the shaker's elements that both arms reach.
+    assert set(shared_elements(shaker.layout)) == {"caps_support", "manuals"}
+    zone = shared_zone_work(shaker.skills, shaker.layout, shaker.mdp.graph)
+    assert {("Place_C2", "YuMiR"), ("Manual_ready", "YuMiR"), ("Place_Manual", "YuMiL"), ("Press_Filter", "YuMiL"),
+            ("Press_VortexFilter", "YuMiR")} <= zone
+    # The glasses' warehouse and the hand press are the left arm's alone, the box too.
+    assert not {("Press_Glass", "YuMiL"), ("Place_inBox", "YuMiL")} & zone
+
+
 def test_the_cell_plays_a_pipeline_waiting_on_the_fixtures_as_planned(shaker, two_shakers) -> None:
     holds = fixture_holds(shaker.skills, shaker.layout, shaker.mdp.graph)
+    zone = shared_zone_work(shaker.skills, shaker.layout, shaker.mdp.graph)
     rewards = reward_model(shaker.mdp, read_durations(ISSUE_DURATIONS))
-    jobs = planned_pipeline(shaker.mdp, rewards, PlannedPipeline(two_shakers, two_shakers, holds), seed=0)
+    jobs = planned_pipeline(shaker.mdp, rewards, PlannedPipeline(two_shakers, holds, zone, shaker.layout.fixture_copies), seed=0)
 
     def index(product: int, name: str) -> int:
         return next(k for k, job in enumerate(jobs) if job.product == product and job.sub_action == name)
@@ -104,6 +142,11 @@ def test_the_cell_plays_a_pipeline_waiting_on_the_fixtures_as_planned(shaker, tw
     # glass goes on the press once product 1's Press_Glass has ended.
     assert index(1, "Screw_C2") in jobs[index(2, "Place_C1")].after_start
     assert index(1, "Press_Glass") in jobs[index(2, "Place_Glass")].after
+    # Product 2's glass goes back into its warehouse cell once product 1's shaker is being boxed.
+    assert index(1, "Place_inBox") in jobs[index(2, "Press_Glass")].after_start
+    # Between the arms, each job waits for the one planned before it there.
+    between = [k for k, job in enumerate(jobs) if any((job.sub_action, a) in zone for a in job.agents)]
+    assert all(previous in jobs[k].after for previous, k in zip(between, between[1:]))
     # Within a product: what completes its inputs; across them: each sub-agent's previous job.
     assert index(2, "Place_C2") in jobs[index(2, "Press_Leash")].after
     for k, job in enumerate(jobs):
@@ -114,9 +157,10 @@ def test_the_cell_plays_a_pipeline_waiting_on_the_fixtures_as_planned(shaker, tw
     assert all(set(job.human_seconds) == ({job.product} if "Human" in job.agents else set()) for job in jobs)
 
 
-def test_a_second_caps_support_lets_two_products_hold_one_at_once(shaker, two_shakers) -> None:
-    one = two_shakers
-    two = _plan(shaker, ISSUE_DURATIONS, 2, {"caps_support": 2})
+def test_a_second_caps_support_lets_two_products_hold_one_at_once(shaker) -> None:
+    # Where the caps support sets the pace (the issue's model), a second one buys seconds.
+    one = _plan(shaker, ISSUE_DURATIONS, 2, issue_model=True)
+    two = _plan(shaker, ISSUE_DURATIONS, 2, {"caps_support": 2}, issue_model=True)
     holds = [(h.start, h.end) for h in two.holds if h.fixture == "caps_support"]
     assert _overlap(*holds)
     assert two.makespan < one.makespan - 1.0
@@ -136,7 +180,7 @@ def test_plan_pipeline_prints_its_json(capsys) -> None:
     assert result["makespan"] == result["bound"] == result["one_at_a_time"]["makespan"]
     assert result["takt"] is None and result["throughput_per_hour"] == pytest.approx(3600 / result["makespan"])
     assert {"product", "agent", "sub_action", "start", "end"} == set(result["schedule"][0])
-    assert set(result["utilisation"]) == {"YuMiR", "YuMiL", "Human", "caps_support", "hand_press"}
+    assert set(result["utilisation"]) == {"YuMiR", "YuMiL", "Human", "caps_support", "cell.glasses", "hand_press"}
     assert max(e["end"] for e in result["schedule"]) == pytest.approx(result["makespan"])
 
 

@@ -208,11 +208,18 @@ class EventTwin:
         durations, and together they must finish the product. An entry that cannot is a YumiCellError
         naming `where` and the entry by its label (where it is in the file, which need not be in
         order of start)."""
+        return EventSchedule(self._entries(self.replayed_options(planned, where)), 0)
+
+    def replayed_options(self, planned: list[tuple[str, tuple[str, ...], float, str]], where: str,
+                         tolerance: float = _TIME_RESOLUTION) -> list[Option]:
+        """The options (panel, executors, the gstate each completes) of a schedule checked as
+        `replay` checks it, in the order of their starts; a sub-action may start `tolerance` s before
+        what it waits for ends (a schedule of durations rounded)."""
         state = self.initial
         clock = 0.0
         started: list[Option] = []
         for name, agents, start, label in sorted(planned, key=lambda e: e[2]):
-            state, clock = self._run_until(state, clock, start)
+            state, clock = self._run_until(state, clock, start, tolerance)
             match = [o for o in self.startable(state) if o.panel.name == name and set(o.group) == set(agents)]
             if not match:
                 raise YumiCellError(f"{where}: {label} ({' + '.join(agents)} {name} at {start:g} s) "
@@ -224,14 +231,16 @@ class EventTwin:
         state, clock = self._run_until(state, clock, float("inf"))
         if not self.is_final(state):
             raise YumiCellError(f"{where}: the schedule ends before the product is assembled")
-        return EventSchedule(self._entries(started), 0)
+        return started
 
-    def _run_until(self, state: State, clock: float, until: float) -> tuple[State, float]:
-        """Let what runs end, up to time `until` (or until nothing runs)."""
-        while state[1] and clock + min(r for _, r in state[1]) <= until + _TIME_RESOLUTION:
+    def _run_until(self, state: State, clock: float, until: float,
+                   tolerance: float = _TIME_RESOLUTION) -> tuple[State, float]:
+        """Let what runs end, up to time `until` (or until nothing runs); what ends within `tolerance`
+        after it counts as ended by then."""
+        while state[1] and clock + min(r for _, r in state[1]) <= until + tolerance:
             state, step = self.advance(state, ())
             clock += step
-        if state[1] and until != float("inf"):
+        if state[1] and clock < until != float("inf"):
             positions, running = state
             state = (positions, tuple((o, round(r - (until - clock), _TIME_DIGITS)) for o, r in running))
             clock = until
