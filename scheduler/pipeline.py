@@ -29,6 +29,8 @@ SCALE = 1000  # model time units per second
 DEFAULT_TIME_LIMIT = 10.0
 # A periodic schedule's product spans at most this many times one product's optimum.
 SPAN_FACTOR = 2
+# A periodic schedule's takt is searched to this resolution (s).
+TAKT_RESOLUTION = 0.05
 # The resource of `repeat_shift` that is the space between the arms.
 ZONE = "between the arms"
 
@@ -79,14 +81,15 @@ class PipelineSchedule:
         return [{"product": e.product, "agent": agent, "sub_action": e.sub_action, "start": e.start, "end": e.end}
                 for e in sorted(self.entries, key=lambda e: (e.start, e.product)) for agent in e.agents]
 
-    def utilisation(self, agents: tuple[str, ...], fixtures: tuple[str, ...]) -> dict[str, float]:
-        """Each sub-agent's and fixture's busy share of the makespan."""
+    def utilisation(self, agents: tuple[str, ...], fixtures: tuple[str, ...],
+                    copies: dict[str, int] | None = None) -> dict[str, float]:
+        """Each sub-agent's and fixture's busy share of the makespan (of its copies' together)."""
         busy = dict.fromkeys((*agents, *fixtures), 0.0)
         for entry in self.entries:
             for agent in entry.agents:
                 busy[agent] += entry.end - entry.start
         for hold in self.holds:
-            busy[hold.fixture] += hold.end - hold.start
+            busy[hold.fixture] += (hold.end - hold.start) / (copies or {}).get(hold.fixture, 1)
         return {name: seconds / self.makespan if self.makespan > 0 else 0.0 for name, seconds in busy.items()}
 
 
@@ -451,7 +454,7 @@ def pipeline_schedule(graph: WorkflowGraph, means: dict[tuple[str, str], float],
 class PeriodicSchedule:
     """The steady state of a long run: one product's schedule that the next product repeats `takt`
     s later, and the next after it as much again (its sub-actions overlap those of the products
-    before and after it), with the proven lower bound on the takt."""
+    before and after it); `bound`: a takt proven too short (or the busiest sub-agent's load)."""
 
     takt: float
     bound: float
@@ -468,39 +471,62 @@ def periodic_schedule(graph: WorkflowGraph, means: dict[tuple[str, str], float],
                       holds: tuple[FixtureHold, ...], fixture_copies: dict[str, int],
                       zone: frozenset[tuple[str, str]], alone: PipelineSchedule,
                       time_limit: float = DEFAULT_TIME_LIMIT) -> PeriodicSchedule:
-    """The shortest takt of products started one takt apart, each as every other (a periodic, or
-    cyclic, schedule: what a long run settles into), found within `time_limit`. The copies that can
-    overlap one product's span are modelled side by side, each a takt after the one before, sharing
-    the sub-agents, the fixtures and the space between the arms as several products do.
-    `alone`: one product's optimum, whose makespan bounds the takt and the span from above."""
+    """The shortest takt, to TAKT_RESOLUTION, of products started one takt apart, each as every other
+    (a periodic, or cyclic, schedule: what a long run settles into). A bisection between the
+    busiest sub-agent's load and one product's optimum repeated as soon as it fits: each takt tried
+    is a CP-SAT search (within `time_limit`) for one product whose copies that can overlap its span,
+    each a takt after the one before, share the sub-agents, the fixtures and the space between the
+    arms as several products do; among that takt's schedules, the shortest span. A takt the search
+    neither finds nor proves impossible ends the bisection there (`optimal` False).
+    `alone`: one product's optimum."""
     scaled = _scaled_means(means)
     finish = round(alone.makespan * SCALE)
-    horizon = horizon_of(graph, scaled, 1)
-    # The busiest sub-agent of one product alone bounds the takt from below: a sub-agent does one
-    # sub-action of one product at a time, whatever the others do.
+    low = _least_load(graph, scaled, agents, holds, zone, time_limit) - 1  # too short: below the load
+    high = repeat_shift(_used(alone, agents, zone), fixture_copies, -(-SPAN_FACTOR * finish // max(low, 1)) + 1,
+                        finish)
+    best = _periodic(graph, scaled, agents, holds, fixture_copies, zone, alone, high, time_limit)
+    if best is None:
+        raise YumiCellError(f"no periodic schedule found within the time limit of {time_limit:g}: give a longer "
+                            "--time-limit")
+    proven = True
+    while high - low > TAKT_RESOLUTION * SCALE:
+        takt = (low + high) // 2
+        found = _periodic(graph, scaled, agents, holds, fixture_copies, zone, alone, takt, time_limit)
+        if found is False:
+            low = takt
+        elif found is None:
+            proven = False
+            break
+        else:
+            high, best = takt, found
+    entries, span = best
+    return PeriodicSchedule(high / SCALE, (low + 1) / SCALE, proven, entries, span)
+
+
+def _periodic(graph: WorkflowGraph, means: dict[tuple[str, str], int], agents: tuple[str, ...],
+              holds: tuple[FixtureHold, ...], fixture_copies: dict[str, int], zone: frozenset[tuple[str, str]],
+              alone: PipelineSchedule, takt: int, time_limit: float
+              ) -> tuple[tuple[PipelineEntry, ...], float] | bool | None:
+    """One product's schedule (and span) repeated every `takt` (model units); False where none
+    is, None where the search found none within `time_limit` nor proved there is none."""
+    finish = round(alone.makespan * SCALE)
     model = cp_model.CpModel()
-    product = ProductModel(model, graph, scaled, agents, holds, horizon, "", zone)
-    least_takt = max(1, _least_load(graph, scaled, agents, holds, zone, time_limit))
-    takt = model.new_int_var(least_takt, finish, "takt")
-    # A product's span is looked at up to SPAN_FACTOR times one product's optimum: the copies whose
-    # spans can overlap it are those started within that.
+    product = ProductModel(model, graph, means, agents, holds, SPAN_FACTOR * finish, "", zone)
+    # A product's span is looked at up to SPAN_FACTOR times one product's optimum: the copies that
+    # can overlap it are those started within that.
     model.add(product.finish <= SPAN_FACTOR * finish)
-    copies = -(-SPAN_FACTOR * finish // least_takt) + 1
-    units = [(product, k * takt if k else 0) for k in range(copies)]
+    units = [(product, k * takt) for k in range(-(-SPAN_FACTOR * finish // takt) + 1)]
     _one_thing_at_a_time(model, agents, units)
-    _share_fixtures(model, holds, fixture_copies, units, [0] * len(holds), horizon)
-    model.minimize(takt)
-    # From one product's optimum repeated as soon as it fits.
+    _share_fixtures(model, holds, fixture_copies, units, [0] * len(holds), SPAN_FACTOR * finish)
+    model.minimize(product.finish)
     _hint(model, product, alone, 0)
-    model.add_hint(takt, repeat_shift(_used(alone, agents, zone), fixture_copies, copies, finish))
     solver = _solver(time_limit)
     status = solver.solve(model)
+    if status == cp_model.INFEASIBLE:
+        return False
     if status not in (cp_model.OPTIMAL, cp_model.FEASIBLE):
-        raise YumiCellError(f"no periodic schedule found within the time limit of {time_limit:g} "
-                            f"(CP-SAT: {solver.status_name(status)}): give a longer --time-limit")
-    return PeriodicSchedule(solver.value(takt) / SCALE, solver.best_objective_bound / SCALE,
-                            status == cp_model.OPTIMAL, tuple(product.entries(solver, 1)),
-                            solver.value(product.finish) / SCALE)
+        return None
+    return tuple(product.entries(solver, 1)), solver.value(product.finish) / SCALE
 
 
 def _least_load(graph: WorkflowGraph, means: dict[tuple[str, str], int], agents: tuple[str, ...],

@@ -100,13 +100,17 @@ def two_caps_supports(shaker_copy: Path) -> Path:
 def test_a_product_with_two_caps_supports_holds_both_at_once(two_caps_supports: Path, tmp_path: Path) -> None:
     product = load_product(two_caps_supports)
     assert product.layout.fixture_copies["caps_support"] == 2
-    rewards = reward_model(product.mdp, read_durations(CALIBRATED))
-    two = plan_products(product, rewards, 2, 10.0)
-    one = plan_products(load_product(), rewards, 2, 10.0)
+    two = plan_products(product, reward_model(product.mdp, read_durations(CALIBRATED)), 2, 10.0)
     first, second = ((h.start, h.end) for h in two.schedule.holds if h.fixture == "caps_support")
     assert first[0] < second[1] and second[0] < first[1]  # held at once
     assert {two.copy_of[k, "caps_support"] for k in (1, 2)} == {1, 2}
-    assert two.schedule.makespan < one.schedule.makespan - 1.0
+    # The plan says what the second support buys: the same products with one.
+    code, out, _ = _quietly("plan", "--product", str(two_caps_supports), "--durations", str(CALIBRATED),
+                            "--products", "2", "--dispatch", "pipeline", "--json")
+    plan = json.loads(out)
+    assert code == 0 and plan["fixture_copies"] == {"caps_support": 2}
+    assert plan["makespan"] == pytest.approx(two.schedule.makespan)
+    assert plan["one_copy_each"]["makespan"] > plan["makespan"] + 1.0
     # And the cell builds them so: product 2 on the second support.
     code, out, _ = _quietly("play", "--product", str(two_caps_supports), "--durations", str(CALIBRATED),
                             "--products", "2", "--dispatch", "pipeline", "--rrd", str(tmp_path / "two.rrd"), "--json")

@@ -220,3 +220,14 @@ def test_the_scene_command_refuses_what_would_crash_mujoco_in_one_line(tmp_path:
     assert result.returncode == 2, (result.returncode, result.stderr)
     assert result.stderr.splitlines() == [f"yumi-cell scene: error: {edited}: {error}"]
     assert list((tmp_path / "out").iterdir()) == []
+
+
+@pytest.mark.parametrize(("copies", "parts"), [
+    ("copies = [0.29, 0.05]", ["fixtures.caps_support.copies", "expected a list of lists of 2 finite numbers"]),
+    ("copies = [[0.29, 1e300]]", ["fixtures.caps_support.copies", "expected a list of lists"]),
+    # A second caps support where the first stands.
+    ("copies = [[0.42, 0.0]]", ["fixtures.caps_support.copies[0]", "(copy 2)", "overlaps fixtures.caps_support"]),
+])
+def test_a_fixture_copy_off_the_table_or_on_another_element_is_refused(tmp_path: Path, copies: str,
+                                                                        parts: list[str]) -> None:
+    _refused(tmp_path, "product", "[fixtures.caps_support]\n", f"[fixtures.caps_support]\n{copies}\n", *parts)

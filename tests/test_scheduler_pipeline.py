@@ -2,6 +2,8 @@
 the CP-SAT schedule of N products sharing the sub-agents and those fixtures (`plan --dispatch pipeline`)."""
 
 import json
+import math
+from dataclasses import replace
 from pathlib import Path
 
 import pytest
@@ -10,8 +12,9 @@ from conftest import CALIBRATED
 from cell.product import load_product
 from cell.resources import FixtureHold, fixture_holds, shared_elements, shared_zone_work
 from scheduler.cli import main
-from scheduler.pipeline import PipelineSchedule, pipeline_schedule, repeat_shift
-from scheduler.pipeline_command import PlannedPipeline
+from scheduler.pipeline import (TAKT_RESOLUTION, PipelineSchedule, conflict, held_fixtures, periodic_schedule,
+                                pipeline_schedule, repeat_shift)
+from scheduler.pipeline_command import PlannedPipeline, plan_products
 from scheduler.play_command import planned_pipeline
 from twin.durations import read_durations, reward_model
 from twin.events import EventTwin
@@ -192,3 +195,25 @@ def test_plan_pipeline_refuses_a_count_it_cannot_plan(capsys, argv, message) -> 
     assert main(["plan", *argv]) == 2
     err = capsys.readouterr().err
     assert message in err and len(err.strip().splitlines()) == 1
+
+
+def test_a_periodic_schedule_repeated_every_takt_keeps_to_what_the_products_share() -> None:
+    bracket = load_product("bracket")
+    graph, agents = bracket.mdp.graph, bracket.mdp.sub_agents
+    durations = bracket.files.calibrated
+    planned = plan_products(bracket, reward_model(bracket.mdp, read_durations(durations)), 1, 10.0)
+    periodic = periodic_schedule(graph, _means(bracket, durations), agents, planned.holds, planned.copies,
+                                 planned.zone, planned.alone)
+    assert periodic.optimal and periodic.bound <= periodic.takt <= periodic.bound + TAKT_RESOLUTION + 1e-9
+    assert periodic.takt < planned.alone.makespan - 1.0  # the products overlap
+
+    def repeated(takt: float) -> PipelineSchedule:
+        copies = math.ceil(periodic.span / takt) + 1
+        entries = [replace(e, product=k + 1, start=e.start + k * takt, end=e.end + k * takt)
+                   for k in range(copies) for e in periodic.entries]
+        return PipelineSchedule(copies, tuple(entries), held_fixtures(entries, planned.holds),
+                                max(e.end for e in entries), None, False)
+
+    assert conflict(repeated(periodic.takt), planned.holds, planned.zone, planned.copies) is None
+    # Below the bound no schedule repeats, this one neither.
+    assert conflict(repeated(periodic.bound - 0.1), planned.holds, planned.zone, planned.copies) is not None
