@@ -6,7 +6,7 @@ import mujoco
 import numpy as np
 
 from cell.ahead import Ahead, Skill, ticks_while
-from cell.assembly import weld_now
+from cell.assembly import Assembly, weld_now
 from cell.motion import control_period, tick_times
 from cell.poses import slerp, upright_on
 from cell.scene import human_hand
@@ -32,17 +32,20 @@ def _smooth(s: float) -> float:
 
 
 class _Along:
-    """Loose pieces moved with a carried body, kinematically: each kept where it lay relative to the
-    body (its free joint set, at rest), called once per control tick."""
+    """Loose pieces moved with what they rest on, kinematically: each rider (and what is attached to
+    it) kept where it lay relative to its support (its free joint set, at rest), once a control tick."""
 
-    def __init__(self, model: mujoco.MjModel, data: mujoco.MjData, body: int, riders: list[int]) -> None:
-        self.data, self.body, self.riders = data, body, riders
-        self._joints = [(model.jnt_qposadr[model.body_jntadr[r]], model.jnt_dofadr[model.body_jntadr[r]],
-                         *relative_pose(data, body, r)) for r in riders]
+    def __init__(self, model: mujoco.MjModel, data: mujoco.MjData, resting: dict[int, int], assembly: Assembly) -> None:
+        self.data = data
+        self.riders = set().union(*(assembly.group(rider) for rider in resting))
+        self._joints = [(support, model.jnt_qposadr[model.body_jntadr[b]], model.jnt_dofadr[model.body_jntadr[b]],
+                         *relative_pose(data, support, b))
+                        for rider, support in resting.items() for b in sorted(assembly.group(rider))
+                        if model.body_jntnum[b] and model.jnt_type[model.body_jntadr[b]] == mujoco.mjtJoint.mjJNT_FREE]
 
     def __call__(self) -> None:
-        for qpos, dof, position, quaternion in self._joints:
-            place_relative(self.data, self.body, position, quaternion, self.data.qpos[qpos:qpos + 7])
+        for support, qpos, dof, position, quaternion in self._joints:
+            place_relative(self.data, support, position, quaternion, self.data.qpos[qpos:qpos + 7])
             self.data.qvel[dof:dof + 6] = 0.0
 
 
@@ -70,8 +73,8 @@ class HumanHand:
         weld_now(model, data, self.weld, body)
         # What the hand carries: the piece and what is rigidly attached to it (a tethered piece dangles).
         group = self.cell.assembly.group(body, tethered=False)
-        along = self._along(body, self.cell.riders(group))
-        carried = [g for g in range(model.ngeom) if model.geom_bodyid[g] in group | set(along.riders)]
+        along = _Along(model, data, self.cell.resting_on(group), self.cell.assembly)
+        carried = [g for g in range(model.ngeom) if model.geom_bodyid[g] in group | along.riders]
         collision_bits = model.geom_contype[carried].copy(), model.geom_conaffinity[carried].copy()
         model.geom_contype[carried] = model.geom_conaffinity[carried] = 0
         high = max(start[2], goal[2]) + CARRY_HEIGHT
@@ -105,9 +108,6 @@ class HumanHand:
         if set_down:
             data.eq_active[self.weld] = 0
         yield from self._idle(t0, seconds)
-
-    def _along(self, body: int, riders: set[int]) -> "_Along":
-        return _Along(self.model, self.data, body, sorted(riders))
 
     def _idle(self, start: float, seconds: float) -> Skill:
         """Nothing to do until `seconds` have passed since `start` (planned ahead)."""

@@ -187,3 +187,39 @@ def shared_zone_work(book: SkillBook, layout: Layout, graph: WorkflowGraph) -> f
                 if any(_element_of(frame, at, layout) in shared for frame in frames for at in (before, bases)):
                     work.add((panel.name, agent))
     return frozenset(work)
+
+
+def loose_after_robot_moves(book: SkillBook, layout: Layout, graph: WorkflowGraph) -> tuple[tuple[str, str], ...]:
+    """(sub-action, sub-action) pairs: the first sets a piece loose (neither attached nor screwed) on
+    another piece, the second moves that other piece. A human carries it with what rests in it; an
+    arm drags and swings it (Press_Glass draws the glass out from under the ram by its wall), and a
+    rolled manual standing loose in it falls over: where the mover is a robot's, the loose piece goes
+    in after it."""
+    names = dict.fromkeys(panel.name for gstate in graph.gstates for panel in gstate.panels)
+    results = [r for name in names for r in book.sub_action(name).results]
+    # Loose for good: no result attaches it to anything or screws it on (the glass on its foot is
+    # pressed on later; the manual stays loose in the glass).
+    fixed = {r.piece for r in results if r.attached_to is not None or r.screwed_on is not None}
+    pairs = []
+    for loose in names:
+        for result in book.sub_action(loose).results:
+            under = (result.at or "").split(".", 1)[0]
+            if under in layout.pieces and result.piece not in fixed:
+                pairs += [(loose, mover) for mover in names if mover != loose and book.sub_action(mover).arms
+                          and under in book.sub_action(mover).pieces and result.piece not in book.sub_action(mover).pieces]
+    return tuple(dict.fromkeys(pairs))
+
+
+@dataclass(frozen=True)
+class ArmRules:
+    """How the arms' work is kept apart where the products' data says they would meet or spill:
+    `zone`, the (sub-action, arm) that work between the arms, one at a time (`shared_zone_work`);
+    `loose_after`, the (sub-action, sub-action) pairs of a loose piece set only after a robot's
+    move of what it rests on (`loose_after_robot_moves`)."""
+
+    zone: frozenset[tuple[str, str]] = frozenset()
+    loose_after: tuple[tuple[str, str], ...] = ()
+
+
+def arm_rules(book: SkillBook, layout: Layout, graph: WorkflowGraph) -> ArmRules:
+    return ArmRules(shared_zone_work(book, layout, graph), loose_after_robot_moves(book, layout, graph))

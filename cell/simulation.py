@@ -327,19 +327,25 @@ class CellSim:
                 if (self.model.equality(eq).name or "").startswith(human_hand(1)[1][:-1])]
 
     def riders(self, bodies: set[int]) -> set[int]:
-        """The loose pieces resting in or on `bodies` (touching one of them, their origin above its
-        origin: the manual in a glass, not the foot a glass stands on), with what is attached to them
-        and not tethered to `bodies`: what goes where those bodies go."""
-        pieces, riders = set(self.piece_bodies()), set()
+        """The loose pieces resting in or on `bodies` (`resting_on`), with what is attached to them:
+        what goes where those bodies go."""
+        return set().union(*(self.assembly.group(rider) for rider in self.resting_on(bodies))) - set(bodies)
+
+    def resting_on(self, bodies: set[int]) -> dict[int, int]:
+        """Each loose piece resting in or on one of `bodies` (touching it, its origin above its
+        origin: the manual in a glass, not the foot a glass stands on) and not tethered to them, with
+        the body it rests on."""
+        pieces = set(self.piece_bodies())
         # A tethered piece is not a rider: it dangles.
         tethered = set().union(*(self.assembly.group(body) for body in bodies))
+        resting: dict[int, int] = {}
         try:
-            for body, other in self._near(bodies, RESTING_GAP):
-                if other in pieces and self.data.xpos[other][2] > self.data.xpos[body][2]:
-                    riders |= self.assembly.group(other)
+            for body, other in sorted(self._near(bodies, RESTING_GAP)):
+                if other in pieces and other not in tethered and self.data.xpos[other][2] > self.data.xpos[body][2]:
+                    resting.setdefault(other, body)
         finally:
             self._check_model.geom_contype[:], self._check_model.geom_conaffinity[:] = self._collision_bits
-        return riders - bodies - tethered
+        return resting
 
     def lowest_link(self, side: str, q: np.ndarray) -> float:
         """Height (m) of the arm's lowest link origin, the hand's excepted, at joint positions q."""

@@ -18,7 +18,7 @@ from typing import Any
 
 from ortools.sat.python import cp_model
 
-from cell.resources import FixtureHold
+from cell.resources import ArmRules, FixtureHold
 from twin.errors import YumiCellError
 from twin.graph import WorkflowGraph
 from twin.mdp import executor_groups, robot_arms
@@ -120,7 +120,7 @@ def assign_copies(holds: tuple[HeldFixture, ...], copies: dict[str, int]) -> dic
     return assigned
 
 
-def conflict(schedule: PipelineSchedule, holds: tuple[FixtureHold, ...], zone: frozenset[tuple[str, str]],
+def conflict(schedule: PipelineSchedule, holds: tuple[FixtureHold, ...], rules: ArmRules,
              copies: dict[str, int]) -> str | None:
     """What a schedule of several products does that the cell cannot (a sub-agent at two things at
     once, a fixture held by more products than it has copies, two sub-actions between the arms at
@@ -134,7 +134,7 @@ def conflict(schedule: PipelineSchedule, holds: tuple[FixtureHold, ...], zone: f
         what = f"product {e.product} {' + '.join(e.agents)} {e.sub_action} at {e.start:g} s"
         for agent in e.agents:
             use(agent, e.start, e.end, what)
-        if any((e.sub_action, agent) in zone for agent in e.agents):
+        if any((e.sub_action, agent) in rules.zone for agent in e.agents):
             use("the space between the arms", e.start, e.end, what)
     for h in schedule.holds:
         use(h.fixture, h.start, h.end, f"product {h.product}'s hold of {h.fixture} from {h.start:g} s")
@@ -160,7 +160,7 @@ class ProductModel:
 
     def __init__(self, model: cp_model.CpModel, graph: WorkflowGraph, means: dict[tuple[str, str], int],
                  agents: tuple[str, ...], holds: tuple[FixtureHold, ...], horizon: int, tag: str,
-                 zone: frozenset[tuple[str, str]] = frozenset()) -> None:
+                 rules: ArmRules = ArmRules()) -> None:
         arms = robot_arms(agents)
         work = [g for g in graph.gstates if not g.is_object]
         reach = {g.id: model.new_bool_var(f"{tag}reach{g.id}") for g in work}
@@ -204,9 +204,15 @@ class ProductModel:
             elif g.id != graph.root:
                 model.add(sum(consumers[g.id]) == reach[g.id])
         self.finish = self.end[graph.root]
+        # A loose piece set on another after a robot's move of that one (`loose_after_robot_moves`).
+        for loose, mover in rules.loose_after:
+            for name, _, chosen, start, _ in self.options:
+                for other, group, moved, begin, length in self.options:
+                    if name == loose and other == mover and set(group) <= set(arms):
+                        model.add(start >= begin + length).only_enforce_if([chosen, moved])
         # The options whose arms work between the arms (`cell.resources.shared_zone_work`).
         self.in_zone = [(start, length, chosen) for name, group, chosen, start, length in self.options
-                        if any((name, agent) in zone for agent in group)]
+                        if any((name, agent) in rules.zone for agent in group)]
         # Each fixture hold: from the start of the sub-action that takes it to the start (or end) of
         # the one that frees it, or to the product's finish.
         self.holds: list[tuple[str, cp_model.IntVar, cp_model.IntVar]] = []
@@ -292,12 +298,12 @@ def _schedule(solver: cp_model.CpSolver, status: int, built: list["ProductModel"
 
 
 def _alone(graph: WorkflowGraph, means: dict[tuple[str, str], int], agents: tuple[str, ...],
-           holds: tuple[FixtureHold, ...], zone: frozenset[tuple[str, str]], time_limit: float) -> _Alone:
+           holds: tuple[FixtureHold, ...], rules: ArmRules, time_limit: float) -> _Alone:
     horizon = horizon_of(graph, means, 1)
 
     def solved(objective: Callable[[ProductModel], Any]) -> tuple[cp_model.CpSolver, ProductModel, int]:
         model = cp_model.CpModel()
-        product = ProductModel(model, graph, means, agents, holds, horizon, "", zone)
+        product = ProductModel(model, graph, means, agents, holds, horizon, "", rules)
         one_thing_at_a_time(model, agents, [product])
         model.minimize(objective(product))
         solver = _solver(time_limit)
@@ -391,7 +397,7 @@ def _no_overlap(model: cp_model.CpModel, intervals: list[cp_model.IntervalVar], 
         model.add_cumulative(intervals, [1] * len(intervals), capacity)
 
 
-def _used(alone: PipelineSchedule, agents: tuple[str, ...], zone: frozenset[tuple[str, str]]
+def _used(alone: PipelineSchedule, agents: tuple[str, ...], rules: ArmRules
           ) -> dict[str, list[tuple[int, int]]]:
     """When one product's schedule uses each sub-agent, fixture and the space between the arms
     (model units), for `repeat_shift`."""
@@ -400,7 +406,7 @@ def _used(alone: PipelineSchedule, agents: tuple[str, ...], zone: frozenset[tupl
         span = (round(entry.start * SCALE), round(entry.end * SCALE))
         for agent in entry.agents:
             used[agent].append(span)
-        if any((entry.sub_action, agent) in zone for agent in entry.agents):
+        if any((entry.sub_action, agent) in rules.zone for agent in entry.agents):
             used.setdefault(ZONE, []).append(span)
     for hold in alone.holds:
         used.setdefault(hold.fixture, []).append((round(hold.start * SCALE), round(hold.end * SCALE)))
@@ -418,19 +424,19 @@ def _hint(model: cp_model.CpModel, product: ProductModel, alone: PipelineSchedul
 
 def pipeline_schedule(graph: WorkflowGraph, means: dict[tuple[str, str], float], agents: tuple[str, ...],
                       holds: tuple[FixtureHold, ...], products: int, fixture_copies: dict[str, int],
-                      time_limit: float = DEFAULT_TIME_LIMIT, zone: frozenset[tuple[str, str]] = frozenset()
+                      time_limit: float = DEFAULT_TIME_LIMIT, rules: ArmRules = ArmRules()
                       ) -> tuple[PipelineSchedule, PipelineSchedule]:
     """The shortest schedule of `products` products (makespan: the last one finished) that the
     search finds within `time_limit`, with the bound it proved; and one product's alone (the
-    search's start and bounds: what the products at once are compared with). `zone`: the (sub-action,
-    arm) that work between the arms, one at a time."""
+    search's start and bounds: what the products at once are compared with). `rules`: how the arms' work is
+    kept apart (`cell.resources.ArmRules`)."""
     scaled = _scaled_means(means)
-    alone = _alone(graph, scaled, agents, holds, zone, time_limit)
+    alone = _alone(graph, scaled, agents, holds, rules, time_limit)
     model = cp_model.CpModel()
     horizon = horizon_of(graph, scaled, products)
-    built = [ProductModel(model, graph, scaled, agents, holds, horizon, f"p{k}_", zone) for k in range(products)]
+    built = [ProductModel(model, graph, scaled, agents, holds, horizon, f"p{k}_", rules) for k in range(products)]
     # The search starts from one product's optimum repeated, each copy as soon as it fits.
-    shift = repeat_shift(_used(alone.schedule, agents, zone), fixture_copies, products, alone.finish)
+    shift = repeat_shift(_used(alone.schedule, agents, rules), fixture_copies, products, alone.finish)
     for k, product in enumerate(built):
         model.add(product.finish >= alone.finish)
         _hint(model, product, alone.schedule, k * shift)
@@ -469,7 +475,7 @@ class PeriodicSchedule:
 
 def periodic_schedule(graph: WorkflowGraph, means: dict[tuple[str, str], float], agents: tuple[str, ...],
                       holds: tuple[FixtureHold, ...], fixture_copies: dict[str, int],
-                      zone: frozenset[tuple[str, str]], alone: PipelineSchedule,
+                      rules: ArmRules, alone: PipelineSchedule,
                       time_limit: float = DEFAULT_TIME_LIMIT) -> PeriodicSchedule:
     """The shortest takt, to TAKT_RESOLUTION, of products started one takt apart, each as every other
     (a periodic, or cyclic, schedule: what a long run settles into). A bisection between the
@@ -481,17 +487,17 @@ def periodic_schedule(graph: WorkflowGraph, means: dict[tuple[str, str], float],
     `alone`: one product's optimum."""
     scaled = _scaled_means(means)
     finish = round(alone.makespan * SCALE)
-    low = _least_load(graph, scaled, agents, holds, zone, time_limit) - 1  # too short: below the load
-    high = repeat_shift(_used(alone, agents, zone), fixture_copies, -(-SPAN_FACTOR * finish // max(low, 1)) + 1,
+    low = _least_load(graph, scaled, agents, holds, rules, time_limit) - 1  # too short: below the load
+    high = repeat_shift(_used(alone, agents, rules), fixture_copies, -(-SPAN_FACTOR * finish // max(low, 1)) + 1,
                         finish)
-    best = _periodic(graph, scaled, agents, holds, fixture_copies, zone, alone, high, time_limit)
+    best = _periodic(graph, scaled, agents, holds, fixture_copies, rules, alone, high, time_limit)
     if best is None:
         raise YumiCellError(f"no periodic schedule found within the time limit of {time_limit:g}: give a longer "
                             "--time-limit")
     proven = True
     while high - low > TAKT_RESOLUTION * SCALE:
         takt = (low + high) // 2
-        found = _periodic(graph, scaled, agents, holds, fixture_copies, zone, alone, takt, time_limit)
+        found = _periodic(graph, scaled, agents, holds, fixture_copies, rules, alone, takt, time_limit)
         if found is False:
             low = takt
         elif found is None:
@@ -504,14 +510,14 @@ def periodic_schedule(graph: WorkflowGraph, means: dict[tuple[str, str], float],
 
 
 def _periodic(graph: WorkflowGraph, means: dict[tuple[str, str], int], agents: tuple[str, ...],
-              holds: tuple[FixtureHold, ...], fixture_copies: dict[str, int], zone: frozenset[tuple[str, str]],
+              holds: tuple[FixtureHold, ...], fixture_copies: dict[str, int], rules: ArmRules,
               alone: PipelineSchedule, takt: int, time_limit: float
               ) -> tuple[tuple[PipelineEntry, ...], float] | bool | None:
     """One product's schedule (and span) repeated every `takt` (model units); False where none
     is, None where the search found none within `time_limit` nor proved there is none."""
     finish = round(alone.makespan * SCALE)
     model = cp_model.CpModel()
-    product = ProductModel(model, graph, means, agents, holds, SPAN_FACTOR * finish, "", zone)
+    product = ProductModel(model, graph, means, agents, holds, SPAN_FACTOR * finish, "", rules)
     # A product's span is looked at up to SPAN_FACTOR times one product's optimum: the copies that
     # can overlap it are those started within that.
     model.add(product.finish <= SPAN_FACTOR * finish)
@@ -530,11 +536,11 @@ def _periodic(graph: WorkflowGraph, means: dict[tuple[str, str], int], agents: t
 
 
 def _least_load(graph: WorkflowGraph, means: dict[tuple[str, str], int], agents: tuple[str, ...],
-                holds: tuple[FixtureHold, ...], zone: frozenset[tuple[str, str]], time_limit: float) -> int:
+                holds: tuple[FixtureHold, ...], rules: ArmRules, time_limit: float) -> int:
     """The least, over one product's ways through the workflow, of its busiest sub-agent's time
     (model units): no takt is shorter."""
     model = cp_model.CpModel()
-    product = ProductModel(model, graph, means, agents, holds, horizon_of(graph, means, 1), "", zone)
+    product = ProductModel(model, graph, means, agents, holds, horizon_of(graph, means, 1), "", rules)
     busiest = model.new_int_var(0, horizon_of(graph, means, 1), "busiest")
     for agent in agents:
         model.add(busiest >= sum(length * chosen for _, length, chosen in product.intervals[agent]))

@@ -8,7 +8,7 @@ from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
 from cell.commands import load_product_of
-from cell.resources import FixtureHold, fixture_holds, shared_zone_work
+from cell.resources import ArmRules, FixtureHold, arm_rules, fixture_holds
 from scheduler.pipeline import (DEFAULT_TIME_LIMIT, TAKT_RESOLUTION, HeldFixture, PipelineEntry, PipelineSchedule, assign_copies,
                                 held_fixtures, periodic_schedule, pipeline_schedule)
 from scheduler.schedule import table
@@ -55,13 +55,13 @@ def _per_hour(products: int, makespan: float) -> float | None:
 
 @dataclass(frozen=True)
 class PlannedPipeline:
-    """The schedule of the products asked for, the fixtures they hold, what works between the arms,
-    and one product's schedule alone."""
+    """The schedule of the products asked for, the fixtures they hold, how the arms' work is kept
+    apart, and one product's schedule alone."""
 
     schedule: PipelineSchedule
     holds: tuple[FixtureHold, ...]
-    # The (sub-action, arm) that work between the arms, one at a time.
-    zone: frozenset[tuple[str, str]]
+    # How the arms' work is kept apart.
+    rules: ArmRules
     # How many copies of each fixture the cell has.
     copies: dict[str, int]
     # One product with the cell to itself, where it was planned (not for a schedule read from a file).
@@ -91,10 +91,10 @@ def plan_products(product: "Product", rewards: RewardModel, products: int, time_
     mdp = product.mdp
     means = _means(rewards, mdp)
     holds = fixture_holds(product.skills, product.layout, mdp.graph)
-    zone = shared_zone_work(product.skills, product.layout, mdp.graph)
+    rules = arm_rules(product.skills, product.layout, mdp.graph)
     schedule, alone = pipeline_schedule(mdp.graph, means, mdp.sub_agents, holds, products,
-                                        product.layout.fixture_copies, time_limit, zone)
-    return PlannedPipeline(schedule, holds, zone, product.layout.fixture_copies, alone)
+                                        product.layout.fixture_copies, time_limit, rules)
+    return PlannedPipeline(schedule, holds, rules, product.layout.fixture_copies, alone)
 
 
 def pipeline_table(planned: PlannedPipeline, agents: tuple[str, ...]) -> str:
@@ -132,9 +132,9 @@ def plan_pipeline(args: argparse.Namespace) -> int:
     copied = {name: n for name, n in planned.copies.items() if n > 1}
     # What the copies buy: the same products with one of each fixture.
     single = (pipeline_schedule(mdp.graph, means, mdp.sub_agents, planned.holds, products, {},
-                                args.time_limit, planned.zone)[0] if copied else None)
+                                args.time_limit, planned.rules)[0] if copied else None)
     periodic = (periodic_schedule(mdp.graph, means, mdp.sub_agents, planned.holds, planned.copies,
-                                  planned.zone, alone, args.time_limit) if args.periodic else None)
+                                  planned.rules, alone, args.time_limit) if args.periodic else None)
     if args.json:
         print(json_text({
             "dispatch": "pipeline", "products": products, "workflow": mdp.source, "durations": args.durations,

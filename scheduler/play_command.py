@@ -17,7 +17,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from cell.commands import add_product_arguments, load_product_of, real_time
-from cell.resources import FixtureHold, fixture_holds, shared_zone_work
+from cell.resources import FixtureHold, arm_rules, fixture_holds
 from scheduler.commands import DISPATCHES, add_dispatch_arguments, add_model_arguments
 from scheduler.pipeline import DEFAULT_TIME_LIMIT, SCALE, PipelineEntry, PipelineSchedule, conflict, held_fixtures
 from scheduler.pipeline_command import PlannedPipeline, pipeline_table, plan_products, time_limit
@@ -218,13 +218,13 @@ def read_pipeline_schedule(path: Path, twin: EventTwin, product: "Product") -> P
             scheduled.append(PipelineEntry(number_of, option.group, name, start, ends[number_of, name, start],
                                            option.panel.id, option.position))
     holds = fixture_holds(product.skills, product.layout, twin.graph)
-    zone = shared_zone_work(product.skills, product.layout, twin.graph)
+    rules = arm_rules(product.skills, product.layout, twin.graph)
     schedule = PipelineSchedule(len(products), tuple(scheduled), held_fixtures(scheduled, holds),
                                 max(e.end for e in scheduled), None, False)
-    problem = conflict(schedule, holds, zone, product.layout.fixture_copies)
+    problem = conflict(schedule, holds, rules, product.layout.fixture_copies)
     if problem is not None:
         raise YumiCellError(f"{path}: {problem}")
-    return PlannedPipeline(schedule, holds, zone, product.layout.fixture_copies)
+    return PlannedPipeline(schedule, holds, rules, product.layout.fixture_copies)
 
 
 def human_draws(mdp: AssemblyMDP, rewards: RewardModel, sub_actions: list[tuple[str, tuple[str, ...]]],
@@ -323,9 +323,15 @@ def planned_pipeline(mdp: AssemblyMDP, rewards: RewardModel, planned: PlannedPip
                 else:
                     wait_for_free(hold, holder, work)
     # Between the arms, one at a time in the planned order.
-    in_zone = [k for k, e in enumerate(entries) if any((e.sub_action, a) in planned.zone for a in e.agents)]
+    in_zone = [k for k, e in enumerate(entries) if any((e.sub_action, a) in planned.rules.zone for a in e.agents)]
     for previous, k in zip(in_zone, in_zone[1:]):
         after[k].add(previous)
+    # A loose piece set after a robot's move of what it rests on, as planned.
+    for loose, mover in planned.rules.loose_after:
+        for k, e in enumerate(entries):
+            moved = next((j for j in of_product[e.product] if entries[j].sub_action == mover), None)
+            if e.sub_action == loose and moved is not None and entries[moved].end <= e.start + 1e-6:
+                after[k].add(moved)
     return [PlannedJob(e.sub_action, e.agents, tuple(sorted(after[k])), e.start, e.end,
                        f"sub-action {k + 1}", {e.product: draws[k]} if k in draws else {}, e.product,
                        tuple(sorted(after_start[k])))

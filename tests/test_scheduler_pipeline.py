@@ -10,7 +10,7 @@ import pytest
 
 from conftest import CALIBRATED
 from cell.product import load_product
-from cell.resources import FixtureHold, fixture_holds, shared_elements, shared_zone_work
+from cell.resources import ArmRules, FixtureHold, arm_rules, fixture_holds, shared_elements, shared_zone_work
 from scheduler.cli import main
 from scheduler.pipeline import (TAKT_RESOLUTION, PipelineSchedule, conflict, held_fixtures, periodic_schedule,
                                 pipeline_schedule, repeat_shift)
@@ -40,11 +40,11 @@ def _plan(product, durations: Path, products: int, copies: dict[str, int] | None
           issue_model: bool = False) -> PipelineSchedule:
     """The pipeline of the product's data; with `issue_model`, of the issue's fixture model instead."""
     holds = fixture_holds(product.skills, product.layout, product.mdp.graph)
-    zone = shared_zone_work(product.skills, product.layout, product.mdp.graph)
+    rules = arm_rules(product.skills, product.layout, product.mdp.graph)
     if issue_model:
-        holds, zone = tuple(h for h in holds if h.fixture in ISSUE_FIXTURES), frozenset()
+        holds, rules = tuple(h for h in holds if h.fixture in ISSUE_FIXTURES), ArmRules()
     return pipeline_schedule(product.mdp.graph, _means(product, durations), product.mdp.sub_agents, holds,
-                             products, copies or {}, zone=zone)[0]
+                             products, copies or {}, rules=rules)[0]
 
 
 def _overlap(a: tuple[float, float], b: tuple[float, float]) -> bool:
@@ -132,11 +132,24 @@ def test_the_arms_work_one_at_a_time_where_both_reach(shaker) -> None:
     assert not {("Press_Glass", "YuMiL"), ("Place_inBox", "YuMiL")} & zone
 
 
+def test_a_loose_piece_goes_in_after_a_robot_has_moved_what_it_rests_on(shaker, two_shakers) -> None:
+    # The manual stays loose in the glass; the left arm's Press_Glass drags the glass out from under
+    # the ram (in the cell the manual fell over in it), a human carries it upright.
+    rules = arm_rules(shaker.skills, shaker.layout, shaker.mdp.graph)
+    assert ("Place_Manual", "Press_Glass") in rules.loose_after
+    assert all(loose != "Place_Glass" for loose, _ in rules.loose_after)  # the glass is pressed onto its foot
+    for k in (1, 2):
+        own = {e.sub_action: e for e in two_shakers.entries if e.product == k}
+        if own["Press_Glass"].agents == ("YuMiL",):
+            assert own["Place_Manual"].start >= own["Press_Glass"].end - 1e-9
+
+
 def test_the_cell_plays_a_pipeline_waiting_on_the_fixtures_as_planned(shaker, two_shakers) -> None:
     holds = fixture_holds(shaker.skills, shaker.layout, shaker.mdp.graph)
     zone = shared_zone_work(shaker.skills, shaker.layout, shaker.mdp.graph)
     rewards = reward_model(shaker.mdp, read_durations(ISSUE_DURATIONS))
-    jobs = planned_pipeline(shaker.mdp, rewards, PlannedPipeline(two_shakers, holds, zone, shaker.layout.fixture_copies), seed=0)
+    jobs = planned_pipeline(shaker.mdp, rewards, PlannedPipeline(two_shakers, holds, arm_rules(shaker.skills, shaker.layout, shaker.mdp.graph),
+                                                          shaker.layout.fixture_copies), seed=0)
 
     def index(product: int, name: str) -> int:
         return next(k for k, job in enumerate(jobs) if job.product == product and job.sub_action == name)
@@ -203,7 +216,7 @@ def test_a_periodic_schedule_repeated_every_takt_keeps_to_what_the_products_shar
     durations = bracket.files.calibrated
     planned = plan_products(bracket, reward_model(bracket.mdp, read_durations(durations)), 1, 10.0)
     periodic = periodic_schedule(graph, _means(bracket, durations), agents, planned.holds, planned.copies,
-                                 planned.zone, planned.alone)
+                                 planned.rules, planned.alone)
     assert periodic.optimal and periodic.bound <= periodic.takt <= periodic.bound + TAKT_RESOLUTION + 1e-9
     assert periodic.takt < planned.alone.makespan - 1.0  # the products overlap
 
@@ -214,6 +227,6 @@ def test_a_periodic_schedule_repeated_every_takt_keeps_to_what_the_products_shar
         return PipelineSchedule(copies, tuple(entries), held_fixtures(entries, planned.holds),
                                 max(e.end for e in entries), None, False)
 
-    assert conflict(repeated(periodic.takt), planned.holds, planned.zone, planned.copies) is None
+    assert conflict(repeated(periodic.takt), planned.holds, planned.rules, planned.copies) is None
     # Below the bound no schedule repeats, this one neither.
-    assert conflict(repeated(periodic.bound - 0.1), planned.holds, planned.zone, planned.copies) is not None
+    assert conflict(repeated(periodic.bound - 0.1), planned.holds, planned.rules, planned.copies) is not None
