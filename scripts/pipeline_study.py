@@ -133,6 +133,13 @@ def main() -> int:
         "(tests/test_scheduler_pipeline.py), ours with the cell's are longer.",
         "- Executed against planned: the human's durations are drawn (variance 0.25 s²), the robot's come "
         "from the physics of that run, and an arm waits for the other where they would meet.",
+        "- What the cell still fails: where the arms screw the small cap on (Screw_C1 by both arms, which the "
+        "pipeline gives them where one product at a time gives it the human), the left arm's lift of the finished "
+        "shaker by that cap in Place_inBox pulls it back up its thread, to 87 % of the way home (90 % counts as "
+        "home): one product of 3 to 6 is not complete. With the second caps support 11 cm from the first, the "
+        "left arm on its way to the second meets the upper part of another product standing on the first "
+        "(Press_Filter: `collision`), which the plan does not model: the what-if's planned gain is not one the "
+        "cell delivers there.",
         "- Against the thesis' 82.63 products/h: its schedule is synchronous (each step waits for its "
         "slowest sub-agent) and one product at a time; the event-driven optimum alone gains the steps' "
         "waits, the pipeline the waits between products.", "",
