@@ -393,7 +393,7 @@ class ArmPlanner:
 
     @property
     def _other_arm(self) -> Arm:
-        return next(arm for arm in self.cell.arms.values() if arm is not self.arm)
+        return self.cell.other_arm(self.arm)
 
     def _carried(self) -> set[int]:
         """What the arm may touch on the way: the piece in the hand and the ones the sub-action

@@ -19,7 +19,7 @@ import itertools
 from dataclasses import dataclass, replace
 
 from cell.layout import BOX_SLOT, CELL_FRAME, Layout
-from cell.subactions import PieceResult, SkillBook
+from cell.subactions import PieceResult, SkillBook, SubAction
 from twin.errors import InputFileError
 from twin.graph import WorkflowGraph
 from twin.workflow import Panel
@@ -89,6 +89,18 @@ def _fixture_under(piece: str, bases: dict[str, Base]) -> str | None:
     return base[1] if base is not None and base[0] == "fixture" else None
 
 
+def _set_down(bases: dict[str, Base], sub_action: SubAction, layout: Layout) -> None:
+    """What each piece a sub-action's results place, attach or screw is set on once it has ended."""
+    for result in sub_action.results:
+        if result.at is not None or result.screwed_on is not None or result.attached_to is not None:
+            bases[result.piece] = _base(result, layout)
+
+
+def _sub_action_names(graph: WorkflowGraph) -> list[str]:
+    """The workflow's sub-actions, each once, on whichever way through its alternatives."""
+    return list(dict.fromkeys(panel.name for gstate in graph.gstates for panel in gstate.panels))
+
+
 def _route_holds(route: list[Panel], book: SkillBook, layout: Layout) -> list[FixtureHold]:
     """The holds of one way through the workflow, its sub-actions' results applied in turn."""
     bases: dict[str, Base] = {}
@@ -96,9 +108,7 @@ def _route_holds(route: list[Panel], book: SkillBook, layout: Layout) -> list[Fi
     holds = []
     for panel in route:
         before = {_fixture_under(piece, bases) for piece in bases} - {None}
-        for result in book.sub_action(panel.name).results:
-            if result.at is not None or result.screwed_on is not None or result.attached_to is not None:
-                bases[result.piece] = _base(result, layout)
+        _set_down(bases, book.sub_action(panel.name), layout)
         after = {_fixture_under(piece, bases) for piece in bases} - {None}
         for fixture in sorted(after - before):
             if fixture in taken or any(h.fixture == fixture for h in holds):
@@ -133,20 +143,16 @@ def _with_work(hold: FixtureHold, book: SkillBook, layout: Layout, graph: Workfl
     if owner != CELL_FRAME:
         return hold
     stocked = layout.warehouses[warehouse].piece
-    names = dict.fromkeys(panel.name for gstate in graph.gstates for panel in gstate.panels)
-    work = tuple(name for name in names if name not in (hold.taken_by, hold.freed_by)
+    work = tuple(name for name in _sub_action_names(graph) if name not in (hold.taken_by, hold.freed_by)
                  and any((r.at or r.screwed_on or "").split(".", 1)[0] == stocked for r in book.sub_action(name).results))
     return replace(hold, worked_by=work)
-
-
-def _arms_of(targets: tuple) -> set[str]:
-    return {target.arm for target in targets}
 
 
 def shared_elements(layout: Layout) -> tuple[str, ...]:
     """The warehouses and fixtures that both arms reach (their targets name both): between the arms."""
     elements = {**layout.warehouses, **layout.fixtures}
-    return tuple(name for name, element in elements.items() if _arms_of(element.targets) >= {"left", "right"})
+    return tuple(name for name, element in elements.items()
+                 if {target.arm for target in element.targets} >= {"left", "right"})
 
 
 def _element_of(frame: str, bases: dict[str, Base], layout: Layout) -> str | None:
@@ -177,9 +183,7 @@ def shared_zone_work(book: SkillBook, layout: Layout, graph: WorkflowGraph) -> f
         for panel in route:
             sub_action = book.sub_action(panel.name)
             before = dict(bases)
-            for result in sub_action.results:
-                if result.at is not None or result.screwed_on is not None or result.attached_to is not None:
-                    bases[result.piece] = _base(result, layout)
+            _set_down(bases, sub_action, layout)
             for agent, steps in sub_action.arms.items():
                 frames = [value for step in steps for key, value in step.args.items()
                           if key in ("from", "at", "piece") and isinstance(value, str)]
@@ -195,7 +199,7 @@ def loose_after_robot_moves(book: SkillBook, layout: Layout, graph: WorkflowGrap
     arm drags and swings it (Press_Glass draws the glass out from under the ram by its wall), and a
     rolled manual standing loose in it falls over: where the mover is a robot's, the loose piece goes
     in after it."""
-    names = dict.fromkeys(panel.name for gstate in graph.gstates for panel in gstate.panels)
+    names = _sub_action_names(graph)
     results = [r for name in names for r in book.sub_action(name).results]
     # Loose for good: no result attaches it to anything or screws it on (the glass on its foot is
     # pressed on later; the manual stays loose in the glass).

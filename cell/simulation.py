@@ -250,7 +250,7 @@ class CellSim:
         try:
             touching = self.body_mask({other for _, other in self._near(held, clearance)}) if held else None
             self._collide_only(mine_mask[model.geom_bodyid])
-            other = next(a for a in self.arms.values() if a is not arm)
+            other = self.other_arm(arm)
             for k, q in enumerate(configurations):
                 scratch.qpos[arm.qpos_adr] = q
                 if other_q is not None:
@@ -323,8 +323,11 @@ class CellSim:
 
     @cached_property
     def _human_grips(self) -> list[int]:
-        return [eq for eq in range(self.model.neq)
-                if (self.model.equality(eq).name or "").startswith(human_hand(1)[1][:-1])]
+        return [self.model.equality(human_hand(index)[1]).id for index in range(1, self.agents.hands + 1)]
+
+    def other_arm(self, arm: Arm) -> Arm:
+        """The robot's arm that is not `arm`."""
+        return next(other for other in self.arms.values() if other is not arm)
 
     def riders(self, bodies: set[int]) -> set[int]:
         """The loose pieces resting in or on `bodies` (`resting_on`), with what is attached to them:

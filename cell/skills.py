@@ -189,7 +189,7 @@ class ArmSkills:
         """`plan()`, made again every INTERLOCK_RETRY s while the arm holds still where the other
         arm stands in every way (`ArmInTheWay`), up to INTERLOCK_TIMEOUT."""
         waited = 0.0
-        other = next(arm for arm in self.cell.arms.values() if arm is not self.arm)
+        other = self.cell.other_arm(self.arm)
         try:
             while True:
                 try:

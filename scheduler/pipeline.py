@@ -6,8 +6,8 @@ It is an OR-Tools CP-SAT model over the workflow's graph of gstates (the rules o
 a panel needs the gstates it is reached from, a robot's selected arms execute a sub-action together,
 a sub-agent does one thing at a time), with each fixture a product holds (`cell/resources.py`) an
 interval that no other product's hold of it may overlap (or, with several copies of a fixture, no
-more than that many at once), nor any sub-action of another product that works at it. Durations are the expected ones, in whole milliseconds (CP-SAT is
-an integer solver). The search runs on one worker with a deterministic time limit, so the same
+more than that many at once), nor any sub-action of another product that works at it. Durations are
+the expected ones, in whole milliseconds (CP-SAT is an integer solver). The search runs on one worker with a deterministic time limit, so the same
 inputs give the same schedule on any machine.
 """
 
@@ -31,8 +31,8 @@ DEFAULT_TIME_LIMIT = 10.0
 SPAN_FACTOR = 2
 # A periodic schedule's takt is searched to this resolution (s).
 TAKT_RESOLUTION = 0.05
-# The resource of `repeat_shift` that is the space between the arms.
-ZONE = "between the arms"
+# The resource (of `repeat_shift`, of `conflict`) that is the space between the arms.
+ZONE = "the space between the arms"
 
 
 @dataclass(frozen=True)
@@ -135,7 +135,7 @@ def conflict(schedule: PipelineSchedule, holds: tuple[FixtureHold, ...], rules: 
         for agent in e.agents:
             use(agent, e.start, e.end, what)
         if any((e.sub_action, agent) in rules.zone for agent in e.agents):
-            use("the space between the arms", e.start, e.end, what)
+            use(ZONE, e.start, e.end, what)
     for h in schedule.holds:
         use(h.fixture, h.start, h.end, f"product {h.product}'s hold of {h.fixture} from {h.start:g} s")
         for hold in holds:
@@ -258,10 +258,10 @@ def _solver(time_limit: float) -> cp_model.CpSolver:
 
 
 def _hold_interval(model: cp_model.CpModel, taken: cp_model.IntVar, freed: cp_model.IntVar,
-                   least: int, horizon: int, shift: Any = 0) -> cp_model.IntervalVar:
+                   least: int, horizon: int, shift: int = 0) -> cp_model.IntervalVar:
     length = model.new_int_var(least, horizon, "")
     model.add(length == freed - taken)
-    return model.new_interval_var(_shifted(model, taken, shift), length, _shifted(model, freed, shift), "")
+    return model.new_interval_var(taken + shift, length, freed + shift, "")
 
 
 @dataclass(frozen=True)
@@ -322,24 +322,15 @@ def _alone(graph: WorkflowGraph, means: dict[tuple[str, str], int], agents: tupl
                   [least(lambda p, k=k: p.finish - p.holds[k][2]) for k in range(len(holds))])
 
 
-# A product in a model and how far its times are shifted there: products of their own (0), or one
-# product's copies each a takt later (a periodic schedule).
-Unit = tuple[ProductModel, Any]
-
-
-def _shifted(model: cp_model.CpModel, start: Any, shift: Any) -> Any:
-    """`start + shift` as an interval's start may be (one variable, affine)."""
-    if isinstance(shift, int):
-        return start + shift
-    shifted = model.new_int_var(0, cp_model.INT32_MAX, "")
-    model.add(shifted == start + shift)
-    return shifted
+# A product in a model and how far (model units) its times are shifted there: products of their
+# own (0), or one product's copies each a takt later (a periodic schedule).
+Unit = tuple[ProductModel, int]
 
 
 def _optional(model: cp_model.CpModel, options: list[tuple[cp_model.IntVar, int, cp_model.IntVar]],
-              shift: Any = 0) -> list[cp_model.IntervalVar]:
-    return [model.new_optional_interval_var(begin, length, begin + length, chosen, "")
-            for start, length, chosen in options for begin in [_shifted(model, start, shift)]]
+              shift: int = 0) -> list[cp_model.IntervalVar]:
+    return [model.new_optional_interval_var(start + shift, length, start + shift + length, chosen, "")
+            for start, length, chosen in options]
 
 
 def one_thing_at_a_time(model: cp_model.CpModel, agents: tuple[str, ...], products: list[ProductModel]) -> None:

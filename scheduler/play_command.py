@@ -303,6 +303,7 @@ def planned_pipeline(mdp: AssemblyMDP, rewards: RewardModel, planned: PlannedPip
             (after if hold.freed_at_end else after_start)[waiting].add(freer)
 
     copy_of = planned.copy_of
+    held = {(h.product, h.fixture): h for h in planned.schedule.holds}
     for hold in planned.holds:
         # The products in the order they take the fixture (entries are sorted by start): each waits
         # for the one before it on the same copy.
@@ -312,7 +313,6 @@ def planned_pipeline(mdp: AssemblyMDP, rewards: RewardModel, planned: PlannedPip
             for previous, taker in zip(on_copy, on_copy[1:]):
                 wait_for_free(hold, entries[previous].product, taker)
         # Work at the fixture outside its own hold: before another product's hold, or after it.
-        held = {(h.product, h.fixture): h for h in planned.schedule.holds}
         for work in (k for k, e in enumerate(entries) if e.sub_action in hold.worked_by):
             for taker in takers:
                 holder = entries[taker].product
