@@ -22,6 +22,7 @@ from cell.layout import BOX_SLOT, CELL_FRAME, Layout
 from cell.subactions import PieceResult, SkillBook, SubAction
 from twin.errors import InputFileError
 from twin.graph import WorkflowGraph
+from twin.mdp import robot_arms
 from twin.workflow import Panel
 
 # More ways through a workflow's alternatives than this are not followed one by one.
@@ -219,11 +220,14 @@ class ArmRules:
     """How the arms' work is kept apart where the products' data says they would meet or spill:
     `zone`, the (sub-action, arm) that work between the arms, one at a time (`shared_zone_work`);
     `loose_after`, the (sub-action, sub-action) pairs of a loose piece set only after a robot's
-    move of what it rests on (`loose_after_robot_moves`)."""
+    move of what it rests on (`loose_after_robot_moves`), where `arms` make that move."""
 
     zone: frozenset[tuple[str, str]] = frozenset()
     loose_after: tuple[tuple[str, str], ...] = ()
+    # The workflow's sub-agents that are the robot's arms (`twin.mdp.robot_arms`).
+    arms: frozenset[str] = frozenset()
 
 
 def arm_rules(book: SkillBook, layout: Layout, graph: WorkflowGraph) -> ArmRules:
-    return ArmRules(shared_zone_work(book, layout, graph), loose_after_robot_moves(book, layout, graph))
+    return ArmRules(shared_zone_work(book, layout, graph), loose_after_robot_moves(book, layout, graph),
+                    frozenset(robot_arms(graph.workflow.sub_agents)))

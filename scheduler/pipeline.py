@@ -124,7 +124,15 @@ def conflict(schedule: PipelineSchedule, holds: tuple[FixtureHold, ...], rules: 
              copies: dict[str, int]) -> str | None:
     """What a schedule of several products does that the cell cannot (a sub-agent at two things at
     once, a fixture held by more products than it has copies, two sub-actions between the arms at
-    once, work at a warehouse another product holds), or None."""
+    once, work at a warehouse another product holds, a loose piece set before a robot's move of
+    what it rests on), or None."""
+    for loose, mover in rules.loose_after:
+        for e in schedule.entries:
+            moved = next((m for m in schedule.entries if m.product == e.product and m.sub_action == mover), None)
+            if (e.sub_action == loose and moved is not None and set(moved.agents) <= rules.arms
+                    and e.start < moved.end - 1e-6):
+                return (f"product {e.product} {e.sub_action} at {e.start:g} s comes before the end of its "
+                        f"{' + '.join(moved.agents)} {mover} at {moved.end:g} s, which moves what it sets a piece on")
     uses: dict[str, list[tuple[float, float, str]]] = {}
 
     def use(resource: str, start: float, end: float, what: str) -> None:

@@ -12,7 +12,7 @@ from conftest import CALIBRATED
 from cell.product import load_product
 from cell.resources import ArmRules, FixtureHold, arm_rules, fixture_holds, shared_elements, shared_zone_work
 from scheduler.cli import main
-from scheduler.pipeline import (TAKT_RESOLUTION, PipelineSchedule, conflict, held_fixtures, periodic_schedule,
+from scheduler.pipeline import (TAKT_RESOLUTION, PipelineEntry, PipelineSchedule, conflict, held_fixtures, periodic_schedule,
                                 pipeline_schedule, repeat_shift)
 from scheduler.pipeline_command import PlannedPipeline, plan_products
 from scheduler.play_command import planned_pipeline
@@ -142,6 +142,19 @@ def test_a_loose_piece_goes_in_after_a_robot_has_moved_what_it_rests_on(shaker, 
         own = {e.sub_action: e for e in two_shakers.entries if e.product == k}
         if own["Press_Glass"].agents == ("YuMiL",):
             assert own["Place_Manual"].start >= own["Press_Glass"].end - 1e-9
+
+
+def test_a_schedule_that_sets_the_manual_in_before_the_arm_moves_the_glass_is_a_conflict(shaker) -> None:
+    rules = arm_rules(shaker.skills, shaker.layout, shaker.mdp.graph)
+
+    def schedule(press_by: tuple[str, ...]) -> PipelineSchedule:
+        entries = (PipelineEntry(1, ("YuMiL",), "Place_Manual", 0.0, 5.0, 0, 0),
+                   PipelineEntry(1, press_by, "Press_Glass", 5.0, 15.0, 1, 1))
+        return PipelineSchedule(1, entries, (), 15.0, None, False)
+
+    assert "Place_Manual at 0 s comes before the end of its YuMiL Press_Glass" in conflict(
+        schedule(("YuMiL",)), (), rules, {})
+    assert conflict(schedule(("Human",)), (), rules, {}) is None  # a human carries it upright
 
 
 def test_the_cell_plays_a_pipeline_waiting_on_the_fixtures_as_planned(shaker, two_shakers) -> None:
