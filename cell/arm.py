@@ -32,6 +32,7 @@ class Arm:
     finger_qpos_adr: int
     finger_geoms: np.ndarray
     vacuum_actuator: int
+    vacuum_pad_geom: int
     stroke_actuator: int
     stroke_qpos_adr: int
     tcp_site: int
@@ -63,7 +64,7 @@ class Arm:
             feed_forward=servo_lead(model, actuators),
             finger_actuator=model.actuator(f"gripper_{s}").id,
             finger_qpos_adr=int(model.jnt_qposadr[finger_joint]), finger_geoms=finger_geoms,
-            vacuum_actuator=model.actuator(f"vacuum_{s}").id,
+            vacuum_actuator=model.actuator(f"vacuum_{s}").id, vacuum_pad_geom=model.geom(f"gripper_{s}_vacuum_pad").id,
             stroke_actuator=model.actuator(f"vacuum_{s}_stroke").id,
             stroke_qpos_adr=int(model.jnt_qposadr[model.joint(vacuum_stroke_joint(side)).id]),
             tcp_site=model.site(f"tcp_{s}").id, vacuum_site=model.site(f"vacuum_{s}").id,

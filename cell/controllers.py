@@ -374,24 +374,17 @@ class Screwing:
         """The thread's axis now: the carrier's z (the piece advances along it, into the threaded one)."""
         return self.data.xmat[self.thread.carrier].reshape(3, 3)[:, 2]
 
-    def turned(self) -> float:
-        """How far the thread is screwed by its turn (its coupled advance, pushed on, runs ahead of it)."""
-        return float(self.data.qpos[self.thread.turn_qpos] / self.thread.turns)
-
     def stroke(self) -> Generator[None, None, bool]:
         """Turn the piece by one stroke of the wrist, or less where the flange would run out of its
         range; True where the thread is tight: at its end, or home and no longer advancing (the piece
-        seated on its face). Both read by what the piece has turned (and the advance it had as the
-        stroke began): pushed down the thread, the coupled advance runs ahead of the turn (0.98 of
-        the travel at 0.67 of the turn in cell 1) and springs back once the fingers let go."""
+        seated on its face)."""
         data, tcp, carrier = self.data, self.arm.tcp_site, self.thread.carrier
         turned = 0.0
         # Where along the axis the fingers hold the piece: they go down the thread with it.
         grasp_depth = (data.site_xpos[tcp] - data.xpos[carrier]) @ self.axis
-        ahead = self.assembly.thread_progress(self.carrier, data) - self.turned()
 
         def screwed() -> float:
-            return min(self.assembly.thread_progress(self.carrier, data), self.turned() + ahead)
+            return self.assembly.thread_progress(self.carrier, data)
 
         window_end = data.time + SCREW_STALL_WINDOW
         window_progress = screwed()

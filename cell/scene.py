@@ -46,8 +46,11 @@ COUPLING_SOLIMP = (0.99, 0.999, 0.001, 0.5, 2.0)
 # stably at 2 ms (physics.md); hinge damping stands for the thread's friction (assumed).
 THREAD_SLIDE_ARMATURE = 0.05
 THREAD_TURN_DAMPING = 0.002
-# A thread holds where it was left (it is self-locking): a little dry friction on its turn (N m).
+# A thread holds where it was left (it is self-locking): a little dry friction on its turn (N m),
+# as stiff as the contacts: with MuJoCo's default friction reference (0.02 s) a 2 N pull along the
+# thread (a shaker hung from its cap) backed it out 0.5 % of its travel a second.
 THREAD_TURN_FRICTION = 0.01
+THREAD_FRICTION_SOLREF = STIFF_SOLREF
 # Rotor inertia of the turn (kg m²): a 1 g carrier alone spins up numerically when carried fast.
 THREAD_TURN_ARMATURE = 2e-5
 THREAD_SLIDE_FRICTION = 0.5  # N, along the thread
@@ -214,9 +217,11 @@ def _add_thread_carrier(piece: mujoco.MjsBody, name: str, thread: ThreadSpec) ->
                      mass=THREAD_CARRIER_MASS, contype=0, conaffinity=0, group=4)
     turns = 2 * np.pi * thread.turns
     carrier.add_joint(name=f"{name}_turn", type=mujoco.mjtJoint.mjJNT_HINGE, axis=[0, 0, 1], range=[0, turns],
-                      damping=THREAD_TURN_DAMPING, armature=THREAD_TURN_ARMATURE, frictionloss=THREAD_TURN_FRICTION)
+                      damping=THREAD_TURN_DAMPING, armature=THREAD_TURN_ARMATURE, frictionloss=THREAD_TURN_FRICTION,
+                      solref_friction=THREAD_FRICTION_SOLREF)
     carrier.add_joint(name=f"{name}_advance", type=mujoco.mjtJoint.mjJNT_SLIDE, axis=[0, 0, 1],
-                      range=[0, thread.travel], armature=THREAD_SLIDE_ARMATURE, frictionloss=THREAD_SLIDE_FRICTION)
+                      range=[0, thread.travel], armature=THREAD_SLIDE_ARMATURE, frictionloss=THREAD_SLIDE_FRICTION,
+                      solref_friction=THREAD_FRICTION_SOLREF)
 
 
 def _add_pieces(spec: mujoco.MjSpec, layout: Layout, free_pieces: bool) -> None:
@@ -341,9 +346,12 @@ def _add_attachments(spec: mujoco.MjSpec, attachments: Attachments) -> None:
         for thread in (t for t in attachments.threads if t.product == product):
             if thread.coupling not in coupled:  # one coupling per carrier, whatever screws onto it
                 coupled.add(thread.coupling)
+                # The turn follows the advance, not the other way round: MuJoCo softens a joint
+                # coupling by its joints' inverse inertias without the pitch, so with the light turn
+                # as its second joint the advance gave 1.6 mm under a 2 N pull; this way, 4 nm.
                 spec.add_equality(name=thread.coupling, type=mujoco.mjtEq.mjEQ_JOINT,
-                                  name1=f"{thread.carrier}_advance", name2=f"{thread.carrier}_turn",
-                                  data=[0, thread.pitch / (2 * np.pi)] + [0.0] * 10,
+                                  name1=f"{thread.carrier}_turn", name2=f"{thread.carrier}_advance",
+                                  data=[0, 2 * np.pi / thread.pitch] + [0.0] * 10,
                                   solref=COUPLING_SOLREF, solimp=COUPLING_SOLIMP)
             spec.add_equality(name=thread.eq, name1=thread.child, name2=thread.carrier, **weld)
     for tether in attachments.tethers:

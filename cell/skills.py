@@ -70,8 +70,8 @@ SCREW_MAX_STROKES = 10
 # How far past home (of the thread's travel) a piece let go after a stroke that did not tighten it
 # must be to count as screwed home.
 SCREW_HOME_MARGIN = 0.05
-# And one seated on its face by the stroke: let go, it drifts back up to 0.02 of the travel (measured
-# on the shaker's perturbed calibration: 0.90 at the let-go, 0.89 at the check).
+# And one seated on its face by the stroke: the shaker's small cap seats at 0.980-0.984 of the travel
+# and stays there let go (perturbed calibration, cells 1-6); less is a stroke that slipped in the fingers.
 SCREW_SEATED_MARGIN = 0.02
 # The fingers let go of a screwed piece this far clear of it on each side (m), to turn back round it.
 SCREW_RELEASE = 0.004
@@ -321,10 +321,8 @@ class ArmSkills:
         without `lift` it stays there, held. With `from`, the piece must be at that frame."""
         body = self.piece(piece)
         self._check_present(body, where.get("from"))
-        position, rotation = self.cell.frame(at, self.product, self.agent) if at else self.piece_pose(body)
         height = 0.0 if at else self.cell.piece_height(piece)
-        face = position + rotation @ np.array([*offset, height])
-        normal = rotation[:, 2]
+        face, normal = self._vacuum_face(body, at, offset, height)
         site = self.arm.vacuum_site
         yield from self._dwell(stroke(self.arm, self.data, extended=True))
         if normal[2] > FACING_UP:
@@ -344,21 +342,35 @@ class ArmSkills:
         yield from self._dwell(hold_for(self.arm, self.data, VACUUM_SETTLE))
         self.held = Held(body, "vacuum")
         if pull:
-            yield from self._pull(body, normal, pull)
+            yield from self._pull(body, normal, pull, lambda: self._vacuum_face(body, at, offset, height))
         if lift:
             yield from self._lift_and_check(body, site)
 
-    def _pull(self, body: int, normal: np.ndarray, pull: float) -> Skill:
+    def _vacuum_face(self, body: int, at: str | None, offset: tuple[float, float],
+                     height: float) -> tuple[np.ndarray, np.ndarray]:
+        """Where the pad goes on the piece now (the frame `at`, or its top, `height` up) and the
+        face's outward normal."""
+        position, rotation = self.cell.frame(at, self.product, self.agent) if at else self.piece_pose(body)
+        return position + rotation @ np.array([*offset, height]), rotation[:, 2]
+
+    def _pull(self, body: int, normal: np.ndarray, pull: float,
+              face: Callable[[], tuple[np.ndarray, np.ndarray]]) -> Skill:
         """Slide the piece on the cup `pull` along `normal`. The compliant cup stretches as it drags
         the piece: the line is extended by what the piece lagged, until the piece itself has come
-        the whole way."""
+        the whole way. Where the cup has come off the piece (a tall glass on a foot rocked off it as
+        the line stopped, 5 mm short in calibration cell 1), it goes back onto the face, sealed
+        again, first."""
         start = self.data.xpos[body].copy()
+        site = self.arm.vacuum_site
         for _ in range(PULL_TRIES):
             lagged = pull - float((self.data.xpos[body] - start) @ normal)
             if lagged < PULL_TOLERANCE:
                 return
-            position, _ = self.arm.site_pose(self.data, self.arm.vacuum_site)
-            yield from self.line_to(position + normal * lagged, site=self.arm.vacuum_site)
+            if not self.cell.touching({self.arm.vacuum_pad_geom}, body):
+                yield from self.line_to(face()[0], site=site)
+                yield from self._dwell(hold_for(self.arm, self.data, VACUUM_SETTLE))
+            position, _ = self.arm.site_pose(self.data, site)
+            yield from self.line_to(position + normal * lagged, site=site)
         raise SkillFailure("dropped", f"{self.model.body(body).name} slid {(pull - lagged) * 1e3:.0f} mm "
                                       f"of {pull * 1e3:.0f} mm")
 
@@ -504,18 +516,17 @@ class ArmSkills:
             if not self.cell.assembly.is_engaged(carrier, self.data):
                 raise SkillFailure("thread not engaged", f"{self.model.body(body).name} did not catch on {thread}")
             if seated:
-                # The arm stops pushing (its reference where it is) before the fingers let go, so that
-                # the piece, pressed on its seat, does not spring back up the thread.
+                # The arm stops pushing (its reference where it is) before the fingers let go: the
+                # piece is left on its seat, not pressed into it.
                 self.arm.command(self.data, self.arm.q(self.data))
             # Opened SCREW_RELEASE clear of it: the fingers turn back round the piece without dragging it.
             yield from self._dwell(fingers_to(self.arm, self.data, min(
                 float(self.data.qpos[self.arm.finger_qpos_adr]) + SCREW_RELEASE, FINGER_OPEN)))
             self.held = None
-            # Let go, a piece pushed down its thread springs back up it (the thread's coupling gives
-            # under the push): home is checked once it is free, and another stroke turns it on if not.
-            # A stroke that ran out of the flange's range (1.24 of the thread's 1.5 turns) leaves it
-            # only just home (0.89-0.92 of the travel, drifting back 0.02 after): it must be home by a
-            # margin to count without the stroke that tightens it.
+            # Home is checked once it is free, and another stroke turns it on if not. A stroke that
+            # ran out of the flange's range (1.24 of the thread's 1.5 turns) leaves it only just home
+            # (0.89-0.92 of the travel): it must be home by a margin to count without the stroke that
+            # tightens it.
             progress = self.cell.assembly.thread_progress(carrier, self.data)
             if progress >= THREAD_HOME + (SCREW_SEATED_MARGIN if seated else SCREW_HOME_MARGIN):
                 break

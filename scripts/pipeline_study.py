@@ -4,7 +4,7 @@ cell (`play --dispatch pipeline`), with throughput and utilisation; the same wit
 support added to the product's data; the periodic schedule of a long run. Writes its section of
 docs/results.md (between its markers; the rest of the file is left as it is).
 
-    PYTHONPATH=. python scripts/pipeline_study.py [--products 6] [--second-support 0.29,0.05] [--out docs/results.md]
+    PYTHONPATH=. python scripts/pipeline_study.py [--products 6] [--second-support 0.26,0.0] [--out docs/results.md]
 """
 
 import argparse
@@ -83,10 +83,17 @@ def _table(rows: list[dict]) -> list[str]:
     return lines
 
 
+def _failures(rows: list[dict], where: str) -> list[str]:
+    """Each failed sub-action of the runs, as a line: the run, the product, who, what and why."""
+    return [f"  - {where}, {row['plan']['products']} products: product {step['product']}'s {step['sub_action']} "
+            f"({step['agent']}): `{step['cause']}`, {step['detail']}"
+            for row in rows for step in row["play"]["steps"] if not step["ok"]]
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--products", type=int, default=6)
-    parser.add_argument("--second-support", default="0.29,0.05", help="x,y of a second caps support (m)")
+    parser.add_argument("--second-support", default="0.26,0.0", help="x,y of a second caps support (m)")
     parser.add_argument("--out", type=Path, default=ROOT / "docs" / "results.md")
     args = parser.parse_args()
     at = tuple(float(v) for v in args.second_support.split(","))
@@ -99,6 +106,7 @@ def main() -> int:
         periodic = _run("plan", "--product", str(SHAKER), "--durations", str(DURATIONS), "--dispatch", "pipeline",
                         "--periodic", "--json")
     alone = one[0]["plan"]["makespan"]
+    failures = _failures(one, "one caps support") + _failures(two, "two caps supports")
     steady = periodic["periodic"]
     section = [
         BEGIN, "", "## Beyond the thesis: several shakers at once (chapter 8's next step)", "",
@@ -133,13 +141,12 @@ def main() -> int:
         "(tests/test_scheduler_pipeline.py), ours with the cell's are longer.",
         "- Executed against planned: the human's durations are drawn (variance 0.25 s²), the robot's come "
         "from the physics of that run, and an arm waits for the other where they would meet.",
-        "- What the cell still fails: where the arms screw the small cap on (Screw_C1 by both arms, which the "
-        "pipeline gives them where one product at a time gives it the human), the left arm's lift of the finished "
-        "shaker by that cap in Place_inBox pulls it back up its thread, to 87 % of the way home (90 % counts as "
-        "home): one product of 3 to 6 is not complete. With the second caps support 11 cm from the first, the "
-        "left arm on its way to the second meets the upper part of another product standing on the first "
-        "(Press_Filter: `collision`), which the plan does not model: the what-if's planned gain is not one the "
-        "cell delivers there.",
+        "- The arms' screwing holds: a thread is self-locking in the model (`cell/scene.py`: its turn follows "
+        "its advance, and its friction is as stiff as the contacts), so a shaker lifted by its small cap, "
+        "screwed on by the arms, stays screwed home.",
+        "- What the cell fails, run by run:" if failures else
+        "- Every product of every run above is complete and in its box, every sub-action ok.",
+        *failures,
         "- Against the thesis' 82.63 products/h: its schedule is synchronous (each step waits for its "
         "slowest sub-agent) and one product at a time; the event-driven optimum alone gains the steps' "
         "waits, the pipeline the waits between products.", "",

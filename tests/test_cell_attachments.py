@@ -205,6 +205,32 @@ def test_a_thread_declared_in_data_engages_when_turned_and_screws_home(cell, lay
     assert data.body("nuts_1_nut").xpos[2] == pytest.approx(FREE_SPOT[2] + 0.02, abs=1e-3)
 
 
+def test_a_thread_part_way_holds_where_it_was_left_under_a_pull(cell, layout) -> None:
+    """Self-locking: a nut screwed part way on, pulled off its bolt with 2 N for 2 s (a product
+    hung from its cap, as a box-placing lift does), neither turns back nor slides up the thread."""
+    model, data, assembly = cell
+    thread = layout.thread("bolt.tip")
+    bolt, nut = model.body("bolts_1_bolt").id, model.body("nuts_1_nut").id
+    _place(model, data, "bolts_1_bolt", FREE_SPOT + [0.0, 0.1, 0.0])
+    _place(model, data, "nuts_1_nut", FREE_SPOT + [0.0, 0.1, 0.02 + thread.travel])
+    data.qvel[model.jnt_dofadr[model.body(nut).jntadr[0]] + 5] = -3.0
+    mujoco.mj_forward(model, data)
+    assembly.update(data)
+    carrier = "bolts_1_bolt_tip"
+    while assembly.thread_progress(carrier, data) < 0.6:
+        data.xfrc_applied[nut, 5], data.xfrc_applied[bolt, 5] = -0.03, 0.03
+        data.xfrc_applied[bolt, 2] = -1.0
+        mujoco.mj_step(model, data)
+        assert data.time < 10.0, "the nut did not screw on"
+    data.xfrc_applied[:] = 0.0
+    left = assembly.thread_progress(carrier, data)
+    for _ in range(1000):
+        data.xfrc_applied[nut, 2], data.xfrc_applied[bolt, 2] = 2.0, -2.0
+        mujoco.mj_step(model, data)
+    # 0.01 of the 4 mm travel: 0.04 mm. A coupling softened by the light turn gave 1.6 mm.
+    assert assembly.thread_progress(carrier, data) == pytest.approx(left, abs=0.01)
+
+
 def test_a_tether_declared_in_data_fixes_when_its_pieces_are_pressed_together(cell) -> None:
     model, data, assembly = cell
     top = data.site("plates_1_plate_top").xpos.copy()

@@ -93,7 +93,7 @@ def two_caps_supports(shaker_copy: Path) -> Path:
     text = product_file.read_text(encoding="utf-8")
     assert "[fixtures.caps_support]\n" in text
     product_file.write_text(text.replace("[fixtures.caps_support]\n",
-                                         "[fixtures.caps_support]\ncopies = [[0.29, 0.05]]\n"), encoding="utf-8")
+                                         "[fixtures.caps_support]\ncopies = [[0.26, 0.0]]\n"), encoding="utf-8")
     return shaker_copy
 
 

@@ -163,6 +163,32 @@ def test_press_reaches_its_force_and_snaps_the_filter_into_the_large_cap(cell: C
     assert cell.assembly.is_attached(filter_, large_cap)
 
 
+def test_a_vacuum_pull_that_loses_the_piece_seals_on_it_again_and_slides_it_the_whole_way(
+        cell: CellSim, book: SkillBook) -> None:
+    """Press_Glass's slide of the glass out from under the ram, the vacuum lost for 0.1 s half-way
+    (the cup came off a rocking glass so in calibration): the slide is finished, not reported dropped."""
+    human_does(cell, book, "Place_Glass")
+    skills = skills_of(cell, "YuMiL", "glass", "foot")
+    glass = skills.piece("glass")
+    drive(cell, skills.press("hand_press.knob", 15.0, ["glass", "foot"], travel=0.04))
+    start, pull = cell.data.xpos[glass].copy(), 0.086
+    vacuum = skills.arm.vacuum_actuator
+    lost = []
+
+    def watch() -> None:
+        moved = np.linalg.norm((cell.data.xpos[glass] - start)[:2])
+        if moved > 0.04 and len(lost) < int(0.1 / cell.control_dt):
+            cell.data.ctrl[vacuum] = 0.0
+            lost.append(moved)
+        elif lost:
+            cell.data.ctrl[vacuum] = 1.0
+
+    drive(cell, skills.vacuum_pick("glass", at="glass.side", pull=pull, lift=False), watch=watch)
+    assert lost, "the vacuum was never switched off"
+    assert np.linalg.norm((cell.data.xpos[glass] - start)[:2]) > pull - 0.003
+    assert cell.touching({skills.arm.vacuum_pad_geom}, glass)
+
+
 def test_a_hand_runs_alongside_a_motion_step_by_step_until_both_end(cell: CellSim) -> None:
     steps: list[str] = []
 
