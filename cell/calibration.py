@@ -340,6 +340,34 @@ class RecordingParts:
     def paths(self) -> list[Path]:
         return sorted(self.folder.glob("run-*.rrd"))
 
+    def write_summary(self, results: list[RunResult]) -> None:
+        """A part of its own: the table of every run's result, and the layout the recording opens on."""
+        import rerun as rr
+
+        from cell.blueprints import calibration_blueprint
+
+        def log(recording: rr.RecordingStream) -> None:
+            recording.log("summary", rr.TextDocument(runs_markdown(results), media_type=rr.MediaType.MARKDOWN),
+                          static=True)
+            recording.send_blueprint(calibration_blueprint())
+
+        data, _ = record_in_memory(CALIBRATION_APPLICATION_ID, log, recording_id=CALIBRATION_APPLICATION_ID)
+        self.write(len(results), data)
+
+
+def runs_markdown(results: list[RunResult]) -> str:
+    """Every run's result as a Markdown table, with where the run starts in the recording."""
+    lines = ["| at s | sub-action | arms | cell | run | WIP built by | result | s |",
+             "|---:|---|---|---:|---:|---|---|---:|"]
+    for index, result in enumerate(results):
+        task = result.task
+        failed = next((e for e in result.executions if not e.ok), None)
+        verdict = "ok" if failed is None else f"{failed.cause}: {failed.detail}"
+        lines.append(f"| {index * RECORDING_SLOT_SECONDS:.0f} | {task.sub_action} | {'+'.join(task.agents)} | "
+                     f"{task.cell} | {task.run + 1} | {task.built_by} | {verdict.replace('|', '/')} | "
+                     f"{result.sim_time:.2f} |")
+    return "\n".join(lines)
+
 
 @contextmanager
 def recording_parts(output: str) -> Iterator[RecordingParts]:

@@ -258,6 +258,7 @@ def run_calibrate(args: argparse.Namespace) -> int:
                 if path is args.out:
                     output.write_text(durations_toml(rows, human, header))
                 else:
+                    parts.write_summary(results)
                     merge_recordings(parts.paths(), output)
     sim_time = sum(r.sim_time for r in results)
     # The reference columns only where the product has a reference table (the shaker's: thesis 5.1).

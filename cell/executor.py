@@ -188,12 +188,14 @@ def execute_step(cell: CellSim, book: SkillBook, assignment: dict[str, str], pro
 
 def execute_jobs(cell: CellSim, book: SkillBook, jobs: list[Job], product: int | None,
                  timeout: float = SUB_ACTION_TIMEOUT,
-                 on_start: Callable[[int], None] = lambda index: None) -> list[list[Execution]]:
+                 on_start: Callable[[int, list[Execution]], None] = lambda index, executions: None
+                 ) -> list[list[Execution]]:
     """Run `jobs` on `product` (each job that names no product of its own: all of them name one where
     several products are built at once), each as soon as the jobs it waits for have ended well and
     those it waits to see started have started (and its sub-agents are free: the jobs of one
     sub-agent must wait for each other); returns each job's executions (none for a job that never
-    started) once nothing runs any more."""
+    started) once nothing runs any more. `on_start` is told each job that starts, with its
+    executions (their ends are set as they end)."""
     jobs = [job if job.product is not None else replace(job, product=product) for job in jobs]
     results: list[list[Execution]] = [[] for _ in jobs]
     finished: set[int] = set()  # ended well
@@ -209,7 +211,7 @@ def execute_jobs(cell: CellSim, book: SkillBook, jobs: list[Job], product: int |
                 if _ready(job, finished, pending) and not any(a in active for a in job.agents):
                     pending.discard(index)
                     run = _start(cell, book, job, index, active, watched)
-                    on_start(index)
+                    on_start(index, run.executions)
                     for other in running:
                         running[other].beside.add(index)
                         run.beside.add(other)

@@ -178,6 +178,12 @@ def _record_product(recorder: PoseRecorder, product: PlayedProduct, jobs: list[P
                       product.end)
 
 
+def style_product_series(recording: rr.RecordingStream, agents: list[str]) -> None:
+    """The products' cycle and wait times as points, one per product (a line needs two of them)."""
+    for entity in ("products/cycle_time", "products/planned_cycle_time", *(f"products/wait/{a}" for a in agents)):
+        recording.log(entity, rr.SeriesPoints(markers="circle", marker_sizes=4.0), static=True)
+
+
 def play(cell: CellSim, book: SkillBook, jobs: list[PlannedJob], products: list[int],
          agents: list[str], stream: rr.RecordingStream | None = None,
          progress: bool = True) -> list[PlayedProduct]:
@@ -194,7 +200,7 @@ def play(cell: CellSim, book: SkillBook, jobs: list[PlannedJob], products: list[
             product = PlayedProduct(product_number, cell.data.time)
             product.jobs = execute_jobs(cell, book, [
                 Job(job.sub_action, job.agents, job.after, job.human_seconds.get(product_number))
-                for job in jobs], product_number)
+                for job in jobs], product_number, on_start=lambda index, executions: _filmed(cell, executions))
             product.end = cell.data.time
             _product_check(cell, book, product)
             if recorder is not None:
@@ -210,7 +216,8 @@ def play_together(cell: CellSim, book: SkillBook, jobs: list[PlannedJob], agents
     previous job, a fixture's previous holder), has ended; each product checked once all have."""
     started = time.perf_counter()
 
-    def shown(index: int) -> None:
+    def begun(index: int, executions: list[Execution]) -> None:
+        _filmed(cell, executions)
         if progress:
             print(f"\rplay: {index + 1} of {len(jobs)} sub-actions started (product {jobs[index].product}; "
                   f"simulated {cell.data.time:.1f} s, wall {time.perf_counter() - started:.0f} s)", end="",
@@ -219,7 +226,7 @@ def play_together(cell: CellSim, book: SkillBook, jobs: list[PlannedJob], agents
     with recording(cell, stream) as recorder, _progress_line(progress):
         executions = execute_jobs(cell, book, [
             Job(job.sub_action, job.agents, job.after, job.human_seconds.get(job.product), job.product,
-                job.after_start) for job in jobs], None, on_start=shown)
+                job.after_start) for job in jobs], None, on_start=begun)
         played = []
         for number in sorted({job.product for job in jobs}):
             own = [k for k, job in enumerate(jobs) if job.product == number]
@@ -232,6 +239,12 @@ def play_together(cell: CellSim, book: SkillBook, jobs: list[PlannedJob], agents
                 _record_product(recorder, product, [jobs[k] for k in own], agents)
             played.append(product)
     return played
+
+
+def _filmed(cell: CellSim, executions: list[Execution]) -> None:
+    """The videos and pictures being made follow each job that starts."""
+    for camera in cell.cameras:
+        camera.follow(executions)
 
 
 @contextmanager

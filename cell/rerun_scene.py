@@ -10,6 +10,8 @@ from twin.rrd import write_recording
 APPLICATION_ID = "yumi_cell"
 # Collision geoms of the robot overlap its visual geoms; they go under their own root to be toggled.
 COLLISION_GROUP = 3
+# Half the side of a plane as logged (m): the table (1.2 x 1.7 m about x 0.25) and a margin round it.
+SHOWN_PLANE_HALF_EXTENT = 1.2
 
 
 def geom_entity_path(model: mujoco.MjModel, geom: int) -> str:
@@ -33,7 +35,9 @@ def geom_shape(model: mujoco.MjModel, geom: int) -> object | None:
     if kind == mujoco.mjtGeom.mjGEOM_BOX:
         return rr.Boxes3D(half_sizes=[size], colors=color, fill_mode="solid")
     if kind == mujoco.mjtGeom.mjGEOM_PLANE:
-        return rr.Boxes3D(half_sizes=[[size[0], size[1], 1e-4]], colors=color, fill_mode="solid")
+        # The floor shown as far as the table needs: the scene's 6 m floor made the cell a speck.
+        half = np.minimum(size[:2], SHOWN_PLANE_HALF_EXTENT)
+        return rr.Boxes3D(half_sizes=[[half[0], half[1], 1e-4]], colors=color, fill_mode="solid")
     if kind == mujoco.mjtGeom.mjGEOM_SPHERE:
         return rr.Ellipsoids3D(half_sizes=[[size[0]] * 3], colors=color, fill_mode="solid")
     if kind == mujoco.mjtGeom.mjGEOM_CYLINDER:

@@ -5,6 +5,7 @@ import copy
 import time
 from dataclasses import dataclass
 from functools import cached_property
+from typing import TYPE_CHECKING
 
 import mujoco
 import numpy as np
@@ -17,6 +18,9 @@ from cell.motion import CONTROL_SUBSTEPS_NUMERIC, ArmIK, arm_limits
 from cell.reach import COLLISION_CLEARANCE_M, COLLISION_DETECTION_M, SIDE, arm_joint_names, subtree_bodies
 from cell.recorder import PoseRecorder
 from cell.scene import COLLISION_BITS, build_scene_spec, compile_scene_spec, human_hand, scene_attachments, thread_carrier
+
+if TYPE_CHECKING:  # cell/video.py needs an OpenGL context: imported only where a video is made
+    from cell.video import SubActionPictures, VideoRecorder
 
 # Room a planned arm move keeps to everything it must not touch (m), and the most any check asks:
 # the clearance and detection distance the reach check of issue 4 holds its IK solutions to.
@@ -118,6 +122,8 @@ class CellSim:
         self.limits = {side: arm_limits(self.model, side) for side in self.arms}
         self.assembly = Assembly(self.model, scene_attachments(layout))
         self.recorder: PoseRecorder | None = None
+        # Videos and pictures being made of the run (cell/video.py: `log(data)`, `follow(executions)`).
+        self.cameras: list["VideoRecorder | SubActionPictures"] = []
         self._home = self.model.key("home").id
         # Per arm, the history indices (sensor, sample) of its watch: one gather a tick. The contact
         # counts' rows: anything, within itself, the other arm, then the slots that `watch` aims.
@@ -393,9 +399,12 @@ class CellSim:
         self.log_step()
 
     def log_step(self) -> None:
-        """After `step_physics`, where the attachments have nothing to switch on: the recorder only."""
+        """After `step_physics`, where the attachments have nothing to switch on: the recorder and
+        the cameras only."""
         if self.recorder is not None:
             self.recorder.log(self.data)
+        for camera in self.cameras:
+            camera.log(self.data)
 
     def home_q(self, side: str) -> np.ndarray:
         return self.model.key_qpos[self._home][self.arms[side].qpos_adr].copy()

@@ -154,6 +154,7 @@ def write_curves(output: PendingOutput, reference: list[float], summaries: list[
     timeline, into `output`'s temporary file."""
     import rerun as rr
 
+    from scheduler.recording import curves_blueprint
     from twin.rrd import write_recording
 
     products = np.arange(1, len(reference) + 1)
@@ -167,6 +168,9 @@ def write_curves(output: PendingOutput, reference: list[float], summaries: list[
         for entity, values in series.items():
             recording.send_columns(entity, indexes=[rr.TimeColumn("product", sequence=products)],
                                    columns=rr.Scalars.columns(scalars=np.asarray(values, float)))
+        recording.send_blueprint(curves_blueprint({
+            "Mean cycle time per product (s)": ["reference/cycle_time", *(e for e in series if e.endswith("/mean_cycle_time"))],
+            "P(reference) per product": [e for e in series if e.endswith("/p_reference")]}, "product"))
 
     write_recording(output, APPLICATION_ID, log)
 

@@ -10,6 +10,8 @@ import argparse
 import json
 import math
 import time
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager, nullcontext
 from dataclasses import replace
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -23,7 +25,7 @@ from scheduler.pipeline import DEFAULT_TIME_LIMIT, SCALE, PipelineEntry, Pipelin
 from scheduler.pipeline_command import PlannedPipeline, pipeline_table, plan_products, time_limit
 from scheduler.policy_iteration import reference_optimum
 from scheduler.schedule import expected_cycle_time, format_event_schedule, format_schedule
-from twin.atomic import atomic_outputs, validate_outputs
+from twin.atomic import atomic_folder, atomic_outputs, validate_output_folder, validate_outputs
 from twin.commands import add_seed_argument
 from twin.durations import (MAX_MEAN_S, RewardModel, human_agents, read_durations, reward_model,
                             truncated_normal)
@@ -34,7 +36,11 @@ from twin.json_output import json_text
 from twin.mdp import WAIT, AssemblyMDP
 
 if TYPE_CHECKING:
-    from cell.playback import PlannedJob
+    import rerun as rr
+
+    from cell.playback import PlannedJob, PlayedProduct
+    from cell.simulation import CellSim
+    from twin.atomic import PendingOutput
 
 PLAYBACK_APPLICATION_ID = "yumi_cell_playback"
 
@@ -60,7 +66,66 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     add_seed_argument(play, "the human's drawn durations")
     add_product_arguments(play, skills=True, product=False)
     play.add_argument("--rrd", required=True, metavar="FILE", help="write the recording here")
+    play.add_argument("--video", metavar="FILE.mp4", default=None,
+                      help="also write a video of the run (H.264 MP4, 640x480, the cell from the human's side, "
+                           "each sub-agent's sub-action written on it; about 0.15 s of wall time a frame on a "
+                           "software renderer)")
+    play.add_argument("--pictures", metavar="DIR", default=None,
+                      help="also write a picture of the cell (PNG, the video's view) as each sub-action ends, into "
+                           "this folder (new or empty)")
+    play.add_argument("--video-fps", type=_video_rate("--video-fps", MAX_VIDEO_FPS), default=DEFAULT_VIDEO_FPS,
+                      metavar="F", help=f"the video's frames per second (default {DEFAULT_VIDEO_FPS:g})")
+    play.add_argument("--video-speed", type=_video_rate("--video-speed", MAX_VIDEO_SPEED),
+                      default=DEFAULT_VIDEO_SPEED, metavar="X",
+                      help=f"simulated seconds per second of video (default {DEFAULT_VIDEO_SPEED:g}: real time)")
     play.set_defaults(func=_play)
+
+
+DEFAULT_VIDEO_FPS, MAX_VIDEO_FPS = 10.0, 60.0
+DEFAULT_VIDEO_SPEED, MAX_VIDEO_SPEED = 1.0, 100.0
+
+
+def _video_rate(option: str, most: float) -> "Callable[[str], float]":
+    def parse(text: str) -> float:
+        try:
+            value = float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{option} must be a number, got {text!r}") from None
+        if not 0.0 < value <= most:
+            raise argparse.ArgumentTypeError(f"{option} must be above 0 and at most {most:g}, got {text}")
+        return value
+    return parse
+
+
+@contextmanager
+def filmed(cell: "CellSim", videos: list["PendingOutput"], fps: float, speed: float,
+           pictures: Path | None, expected_time: float) -> Iterator[dict]:
+    """While in the block, a video of `cell` is made into the one output of `videos` (none without
+    one), checked frame by frame once the block ends, and a picture as each sub-action ends into
+    the folder `pictures` (a progress line for the video, against the `expected_time` of the run);
+    the dict yielded gets their counts and wall time."""
+    film: dict = {}
+    if not videos and pictures is None:
+        yield film
+        return
+    from cell.video import DEFAULT_SIZE, SubActionPictures, VideoRecorder, check_video
+
+    if videos:
+        with videos[0].naming_errors():
+            cell.cameras.append(VideoRecorder(cell.model, videos[0].tmp, fps, speed, expected_time=expected_time))
+    if pictures is not None:
+        cell.cameras.append(SubActionPictures(cell.model, cell.data, pictures))
+    try:
+        yield film
+    finally:
+        counts = [camera.close() for camera in cell.cameras]
+        film["wall_time"] = sum(camera.wall_time for camera in cell.cameras)
+        cell.cameras = []
+    if videos:
+        film["frames"] = counts[0]
+        check_video(videos[0].tmp, videos[0].name, counts[0], DEFAULT_SIZE)
+    if pictures is not None:
+        film["pictures"] = counts[-1]
 
 
 # A `plan --json` schedule is about 90 bytes per entry (the shaker's event-driven one: 13 entries,
@@ -383,13 +448,19 @@ def _play(args: argparse.Namespace) -> int:
         path = read_schedule(args.schedule, mdp) if args.schedule is not None else reference_optimum(mdp, rewards).path
         jobs = planned_steps(mdp, rewards, path, products, args.seed)
         planned_cycle, table = expected_cycle_time(path, rewards), format_schedule(mdp, path, rewards)
-    validate_outputs({"--rrd": args.rrd}, inputs)
+    if args.video is not None and Path(args.video).suffix.lower() != ".mp4":
+        raise YumiCellError(f"--video {args.video}: the video is MP4; give a file ending in .mp4")
+    validate_outputs({"--rrd": args.rrd, "--video": args.video}, inputs)
+    if args.pictures is not None:
+        validate_output_folder(args.pictures, "--pictures")
     if not args.json:
         print(table)
         print(f"\nplanned cycle time {planned_cycle:.2f} s ({args.dispatch} dispatch); "
               f"playing {products} product(s) in the cell")
 
-    from cell.playback import play, play_together
+    from cell.blueprints import playback_blueprint
+    from cell.gantt import executed_bars, log_gantt, planned_bars
+    from cell.playback import play, play_together, style_product_series
     from cell.simulation import CellSim
     from twin.rrd import write_recording
 
@@ -398,12 +469,6 @@ def _play(args: argparse.Namespace) -> int:
     if args.dispatch == "pipeline":
         cell.fixture_copy = planned.copy_of
     agents = list(mdp.sub_agents)
-    started = time.perf_counter()
-    with atomic_outputs([args.rrd], inputs) as (output,):
-        played = write_recording(output, PLAYBACK_APPLICATION_ID, lambda recording: (
-            play_together(cell, book, jobs, agents, recording) if args.dispatch == "pipeline"
-            else play(cell, book, jobs, list(range(1, products + 1)), agents, recording)))
-    wall_time = time.perf_counter() - started
 
     def planned_of(number: int) -> list["PlannedJob"]:
         """A product's planned jobs, as its played jobs hold their executions."""
@@ -413,20 +478,46 @@ def _play(args: argparse.Namespace) -> int:
         own = planned_of(number)
         return max(job.planned_end for job in own) - min(job.planned_start for job in own)
 
-    records = [{"product": p.product, "label": job.label, "agent": e.agent, "sub_action": e.sub_action,
-                "start": e.start, "end": e.end, "planned_start": job.planned_start, "planned_end": job.planned_end,
-                "ok": e.ok, "cause": e.cause, "detail": e.detail}
-               for p in played for job, executions in zip(planned_of(p.product), p.jobs) for e in executions]
+    def played_records(played: list["PlayedProduct"]) -> list[dict]:
+        return [{"product": p.product, "label": job.label, "agent": e.agent, "sub_action": e.sub_action,
+                 "start": e.start, "end": e.end, "planned_start": job.planned_start, "planned_end": job.planned_end,
+                 "ok": e.ok, "cause": e.cause, "detail": e.detail}
+                for p in played for job, executions in zip(planned_of(p.product), p.jobs) for e in executions]
+
+    def record(recording: "rr.RecordingStream") -> tuple[list["PlayedProduct"], list[dict]]:
+        """The run, then its Gantt chart and the layout the recording opens on."""
+        played = (play_together(cell, book, jobs, agents, recording) if args.dispatch == "pipeline"
+                  else play(cell, book, jobs, list(range(1, products + 1)), agents, recording))
+        entries = played_records(played)
+        # A pipelined plan is timed from the run's start; the others from their product's.
+        starts = {p.product: 0.0 if args.dispatch == "pipeline" else p.start for p in played}
+        planned = planned_bars(entries, starts)
+        length = max([cell.data.time, *(bar.end for bar in planned)])
+        log_gantt(recording, agents, executed_bars(entries), planned, length)
+        style_product_series(recording, agents)
+        recording.send_blueprint(playback_blueprint(agents, length))
+        return played, entries
+
+    planned_makespan = (planned_cycle if args.dispatch == "pipeline" else planned_cycle * products)
+    started = time.perf_counter()
+    with atomic_outputs([args.rrd, *([args.video] if args.video is not None else [])], inputs) as pending:
+        with (atomic_folder(args.pictures, "--pictures") if args.pictures is not None else nullcontext()) as pictures, \
+                filmed(cell, pending[1:], args.video_fps, args.video_speed, pictures, planned_makespan) as film:
+            played, records = write_recording(pending[0], PLAYBACK_APPLICATION_ID, record)
+    wall_time = time.perf_counter() - started
     never = [{"product": p.product, "label": job.label, "sub_action": job.sub_action, "agents": list(job.agents)}
              for p in played for job, executions in zip(planned_of(p.product), p.jobs) if not executions]
     makespan = max(p.end for p in played) - min(p.start for p in played)
-    planned_makespan = (planned_cycle if args.dispatch == "pipeline" else planned_cycle * products)
     if args.json:
         print(json_text({
             "dispatch": args.dispatch, "products": products, "completed": sum(p.complete for p in played),
             "in_box": sum(p.in_box for p in played), "cycle_times": [p.cycle_time for p in played],
             "planned_cycle_time": planned_cycle, "makespan": makespan, "planned_makespan": planned_makespan,
             "sim_time": float(cell.data.time), "wall_time": wall_time,
+            **({"video": {"file": args.video, "frames": film["frames"], "fps": args.video_fps,
+                          "speed": args.video_speed, "length": film["frames"] / args.video_fps,
+                          "wall_time": film["wall_time"]}} if "frames" in film else {}),
+            **({"pictures": {"folder": args.pictures, "count": film["pictures"]}} if "pictures" in film else {}),
             "steps": records, "never_started": never,
             "problems": [{"product": p.product, "problems": p.problems} for p in played if p.problems],
         }))
@@ -447,5 +538,11 @@ def _play(args: argparse.Namespace) -> int:
             print(f"    product {job['product']} {job['label']} {' + '.join(job['agents'])} {job['sub_action']}: "
                   "never started (what it waits for failed)")
         print(real_time(cell.data.time, wall_time))
+        if "pictures" in film:
+            print(f"{film['pictures']} pictures written to {args.pictures}")
+        if "frames" in film:
+            print(f"video written to {args.video}: {film['frames']} frames, {film['frames'] / args.video_fps:.1f} s "
+                  f"at {args.video_fps:g} frames/s ({args.video_speed:g}x real time), rendered in "
+                  f"{film['wall_time']:.0f} s of the wall time (pictures included)")
         print(f"recording written to {args.rrd}: open it with `rerun {args.rrd}`")
     return 0 if all(p.ok for p in played) else 1

@@ -4,6 +4,7 @@ from collections.abc import Sequence
 
 import numpy as np
 import rerun as rr
+import rerun.blueprint as rrb
 
 from scheduler.experiments import SeedResult
 from scheduler.metrics import moving_average, regret
@@ -32,6 +33,21 @@ def log_learning_curves(recording: rr.RecordingStream, results: list[SeedResult]
             recording.send_columns(f"seed_{result.seed}/{name}",
                                    indexes=[rr.TimeColumn("episode", sequence=episodes)],
                                    columns=rr.Scalars.columns(scalars=values))
+    recording.send_blueprint(curves_blueprint(
+        {title: [f"seed_{r.seed}/{name}" for r in results] for name, title in CURVE_TITLES.items()}, "episode"))
+
+
+def curves_blueprint(views: dict[str, list[str]], timeline: str) -> rrb.Blueprint:
+    """What a recording of curves opens on: one plot per title of `views`, of its entities, in a grid,
+    on `timeline` (the other panels shut)."""
+    return rrb.Blueprint(
+        rrb.Grid(*(rrb.TimeSeriesView(name=title, origin="/", contents=entities) for title, entities in views.items())),
+        rrb.BlueprintPanel(state="collapsed"), rrb.SelectionPanel(state="collapsed"),
+        rrb.TimePanel(state="collapsed", timeline=timeline))
+
+
+CURVE_TITLES = {"total_reward": "Total reward per episode", "total_reward_moving_average": "Total reward, 10-episode mean",
+                "regret": "Regret (s, eq. 5.9)", "human_wait": "Human wait (s)", "robot_wait": "Robot wait (s)"}
 
 
 def write_learning_curves(path: PathArg, results: list[SeedResult], optimal_cycle_time: float,

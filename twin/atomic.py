@@ -166,3 +166,35 @@ def write_text_atomic(path: PathArg, text: str, inputs: Sequence[PathArg] = ()) 
     """Write `text` to `path` atomically (UTF-8), refusing a path that is one of `inputs`."""
     with atomic_outputs([path], inputs) as (output,):
         output.write_text(text)
+
+
+def validate_output_folder(path: PathArg, option: str) -> Path:
+    """The folder that output `path` (given as `option`) will be: absent or empty, so that what a
+    command writes there replaces nothing the user had."""
+    refuse_empty_path(path, option)
+    target = Path(path).resolve()
+    if target.exists() and (not target.is_dir() or any(target.iterdir())):
+        raise OutputFileError(path, "exists and is not an empty folder; give a new one")
+    _probe_folder(path, target / "probe")
+    return target
+
+
+@contextmanager
+def atomic_folder(path: PathArg, option: str) -> Iterator[Path]:
+    """A temporary folder beside `path` for the block to fill; it becomes `path` (absent or empty)
+    only when the block succeeds, and is removed otherwise."""
+    import shutil
+
+    target = validate_output_folder(path, option)
+    target.parent.mkdir(parents=True, exist_ok=True)
+    with _errors_naming(os.fspath(path)):
+        scratch = Path(tempfile.mkdtemp(prefix=f".{target.name}.", suffix=".tmp", dir=target.parent))
+    try:
+        yield scratch
+        raise_if_signalled()
+        with _errors_naming(os.fspath(path)):
+            if target.exists():
+                target.rmdir()
+            os.replace(scratch, target)
+    finally:
+        shutil.rmtree(scratch, ignore_errors=True)
