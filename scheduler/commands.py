@@ -4,13 +4,14 @@ chapter 5)."""
 
 import argparse
 import os
+from pathlib import Path
 
 import numpy as np
 
 from cell.commands import add_product_arguments
-from scheduler.experiments import (ALGORITHMS, DEFAULT_EPISODES, MAX_DELAYED_M, MAX_EPISODES, MAX_EPS1_S,
-                                   MAX_JOBS, MAX_SEEDS,
-                                   TrainingConfig, check_jobs, check_run_size, median_episodes, train_seeds)
+from scheduler.experiments import (ALGORITHMS, DEFAULT_EPISODES, ENVIRONMENTS, MAX_DELAYED_M, MAX_EPISODES,
+                                   MAX_EPS1_S, MAX_JOBS, MAX_SEEDS, CellSetting, SeedResult, TrainingConfig,
+                                   check_jobs, check_run_size, median_episodes, train_seeds)
 from scheduler.metrics import WaitSplit, schedule_indexes
 from scheduler.pipeline_command import add_pipeline_arguments
 from scheduler.policy_iteration import GAMMA, reference_optimum
@@ -29,6 +30,9 @@ from twin.parallel import add_ray_argument
 
 
 DISPATCHES = ("steps", "event")
+# Observations a prior durations table counts as: a few, so that a handful of measurements in the
+# cell outweigh a table that is wrong about them.
+DEFAULT_PRIOR_WEIGHT = 3.0
 # The search keeps about 1 kB per state (the shaker's: 0.6 MB at the peak for 710 states) and visits
 # some 10,000 a second: ten million is some 10 GB and a quarter of an hour, five times the default.
 MAX_SEARCH_STATES = 10_000_000
@@ -99,25 +103,46 @@ def _plan_events(args: argparse.Namespace, mdp: AssemblyMDP, rewards: RewardMode
     return 0
 
 
+def _cell_time_to(result: SeedResult) -> float | None:
+    """Cell time (s) of the episodes before the greedy policy became optimal, for good."""
+    if result.episodes_to_optimal is None:
+        return None
+    return float(result.trace.cycle_times[:result.episodes_to_optimal].sum())
+
+
 def _train(args: argparse.Namespace) -> int:
-    inputs = [args.workflow, args.durations]
+    inputs = [args.workflow, args.durations, *([args.prior] if args.prior is not None else [])]
+    if args.prior is not None and args.algorithm != "model-based":
+        raise YumiCellError("--prior: only the model-based learner starts from a durations table")
     config = TrainingConfig(algorithm=args.algorithm,
                             episodes=(DEFAULT_EPISODES[args.algorithm] if args.episodes is None
                                       else args.episodes),
                             strategy=args.strategy, averaged_reward=args.averaged_reward,
-                            m=args.m, eps1=args.eps1)
+                            m=args.m, eps1=args.eps1, env=args.env,
+                            prior_weight=args.prior_weight if args.prior is not None else 0.0)
     if args.seeds < 1 or args.jobs < 1:
         raise YumiCellError("--seeds and --jobs must be at least 1")
     check_jobs(args.jobs)
     check_run_size(config.episodes, args.seeds)
     if args.rrd is not None:
         validate_output(args.rrd, inputs, "--rrd")  # before the training, not after it
-    mdp, rewards = load_model(args)
+    if args.env == "cell":
+        from cell.commands import load_product_of
+
+        product = load_product_of(args)
+        mdp = product.mdp
+        rewards = reward_model(mdp, read_durations(args.durations), args.human_var)
+    else:
+        mdp, rewards = load_model(args)
+    prior = reward_model(mdp, read_durations(args.prior)) if args.prior is not None else None
     # A scenario only pins choices and keeps the optimal path, so its optimum is the full MDP's.
     optimum = reference_optimum(mdp, rewards)
     scenario = build_scenario(mdp, optimum, args.scenario)
+    # A scrapped product costs the cell the time to build another: at best the optimal cycle time.
+    cell = (CellSetting(product.layout, product.agents, product.skills, product.layout.max_products,
+                        optimum.cycle_time) if args.env == "cell" else None)
     results = train_seeds(scenario.mdp, rewards, config, list(range(args.seeds)),
-                          optimum.cycle_time, jobs=args.jobs)
+                          optimum.cycle_time, jobs=args.jobs, prior=prior, cell=cell)
     if args.rrd is not None:
         write_learning_curves(args.rrd, results, optimum.cycle_time, inputs)
     median = median_episodes(results)
@@ -138,17 +163,26 @@ def _train(args: argparse.Namespace) -> int:
             "final_cycle_time": [r.final_cycle_time for r in results],
             "learning_phase_time": [r.learning_phase_time for r in results],
             "mean_learning_phase_time": float(np.mean(phases)) if phases else None,
+            "env": config.env, "prior": None if args.prior is None else str(args.prior),
+            "prior_weight": config.prior_weight if args.prior is not None else None,
+            "wall_time": [r.wall_time for r in results],
+            **({"cell_time": [r.cell_time for r in results], "failures": [r.failures for r in results],
+                "cell_time_to_optimal": [_cell_time_to(r) for r in results]} if config.env == "cell" else {}),
         }))
         return 0
     print(f"scenario n = {scenario.thesis_n}: {scenario.free_pairs} free state-action pairs; "
           f"optimal expected cycle time {optimum.cycle_time:.4f} s")
+    in_cell = config.env == "cell"
     print(f"{'seed':>4}  {'episodes to optimal':>19}  {'final optimal':>13}  "
-          f"{'final cycle [s]':>15}  {'learning phase [s]':>18}")
+          f"{'final cycle [s]':>15}  {'learning phase [s]':>18}"
+          + (f"  {'cell time [s]':>13}  {'wall [s]':>8}  failures" if in_cell else ""))
     for r in results:
         converged = "never" if r.episodes_to_optimal is None else str(r.episodes_to_optimal)
         phase = "-" if r.learning_phase_time is None else f"{r.learning_phase_time:.1f}"
         print(f"{r.seed:>4}  {converged:>19}  {'yes' if r.final_optimal else 'no':>13}  "
-              f"{r.final_cycle_time:>15.4f}  {phase:>18}")
+              f"{r.final_cycle_time:>15.4f}  {phase:>18}"
+              + (f"  {r.cell_time:>13.1f}  {r.wall_time:>8.1f}  "
+                 + (", ".join(f"{k} x{n}" for k, n in r.failures.items()) or "none") if in_cell else ""))
     converged = sum(r.episodes_to_optimal is not None for r in results)
     print(f"median episodes to optimal  {'never' if median is None else f'{median:g}'} "
           f"({converged}/{len(results)} seeds converged)")
@@ -241,6 +275,16 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     train.add_argument("--jobs", type=int, default=os.cpu_count() or 1, metavar="J",
                        help=f"parallel processes, at most one per seed and CPU, 1 to {MAX_JOBS} (default: "
                             "the CPU count)")
+    train.add_argument("--env", choices=ENVIRONMENTS, default="twin",
+                       help="where the learner learns: the twin (durations drawn from the table; default) or "
+                            "the physics cell (each step's sub-actions executed there, one product an episode)")
+    train.add_argument("--prior", type=Path, metavar="TOML",
+                       help="model-based: start from this durations table (e.g. the calibrated one) as prior "
+                            "observations")
+    train.add_argument("--prior-weight", type=float, default=DEFAULT_PRIOR_WEIGHT, metavar="W",
+                       help=f"--prior: how many observations of each sub-action it counts as (default "
+                            f"{DEFAULT_PRIOR_WEIGHT:g})")
+    add_product_arguments(train, skills=True, product=False)
     add_ray_argument(train)
     train.add_argument("--rrd", metavar="FILE", help="write the learning curves as a rerun recording")
     train.set_defaults(func=_train)

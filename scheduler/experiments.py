@@ -4,7 +4,9 @@ Seed k gives two independent streams from numpy's SeedSequence(k): the environme
 the learner's exploration; the same seed always gives the same numbers.
 """
 
-from dataclasses import dataclass
+import time
+from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -20,7 +22,16 @@ from twin.inputs import size_text
 from twin.mdp import AssemblyMDP
 from twin.parallel import MAX_JOBS, parallel_map
 
+if TYPE_CHECKING:  # the physics cell is imported only where a run learns in it
+    from cell.agents import CellAgents
+    from cell.env import CellEnv
+    from cell.layout import Layout
+    from cell.subactions import SkillBook
+
 ALGORITHMS = ("q-learning", "delayed-q", "model-based")
+# Where a learner learns: the twin (durations drawn from the table) or the physics cell (cell/env.py).
+ENVIRONMENTS = ("twin", "cell")
+MAX_PRIOR_WEIGHT = 1e6
 # Long enough for the thesis' settings to converge in every seed on the full shaker MDP: Q-learning
 # B-C with averaged reward at high variance (the learning phase sets how fast ε decays), Delayed
 # Q-learning with m = 5 at high variance (~1500 episodes, table 5.5).
@@ -69,6 +80,9 @@ class TrainingConfig:
     averaged_reward: bool = False
     m: int = 1
     eps1: float = 1.0
+    env: str = "twin"
+    # Observations a model-based learner's prior table counts as, per (sub-agent, sub-action).
+    prior_weight: float = 0.0
 
     def __post_init__(self) -> None:
         if self.algorithm not in ALGORITHMS:
@@ -78,13 +92,18 @@ class TrainingConfig:
             raise YumiCellError(f"--episodes must be at least 1, got {self.episodes}")
         if not 1 <= self.m <= MAX_DELAYED_M:
             raise YumiCellError(f"--m must be at least 1 and at most {MAX_DELAYED_M:,}, got {self.m}")
+        if self.env not in ENVIRONMENTS:
+            raise YumiCellError(f"unknown environment {self.env!r}: choose one of {', '.join(ENVIRONMENTS)}")
+        if not (self.prior_weight == 0 or 1 <= self.prior_weight <= MAX_PRIOR_WEIGHT):
+            raise YumiCellError(f"--prior-weight must be 1 to {MAX_PRIOR_WEIGHT:g} observations, got {self.prior_weight:g}")
         if not 0 < self.eps1 <= MAX_EPS1_S:  # NaN fails both comparisons
             raise YumiCellError(f"--eps1 must be over 0 and at most {MAX_EPS1_S:g} s, got {self.eps1:g}")
 
 
 @dataclass(frozen=True)
 class SeedResult:
-    """One seed's learning run and its §5.2 metrics."""
+    """One seed's learning run and its §5.2 metrics; in the physics cell, also the cell time it
+    took (simulated s), its wall time and its failures per "sub-agent sub-action"."""
 
     seed: int
     trace: LearningTrace
@@ -92,33 +111,85 @@ class SeedResult:
     final_cycle_time: float
     final_optimal: bool
     learning_phase_time: float | None
+    cell_time: float | None = None
+    wall_time: float = 0.0
+    failures: dict[str, int] = field(default_factory=dict)
 
 
-def make_learner(config: TrainingConfig, mdp: AssemblyMDP, rng: np.random.Generator) -> Learner:
+@dataclass(frozen=True)
+class CellSetting:
+    """What a process needs to learn in the physics cell (cell/env.py): its product's layout,
+    sub-agents and skills, the products a refill holds and what a scrapped product costs (s)."""
+
+    layout: "Layout"
+    agents: "CellAgents"
+    book: "SkillBook"
+    capacity: int
+    failure_cost: float
+
+
+# Per process: the one cell its seeds learn in (built once: compiling the scene takes seconds).
+_cell_worker: dict[str, object] = {}
+
+
+def start_cell_worker(setting: CellSetting | None) -> None:
+    if setting is not None:
+        from cell.simulation import CellSim
+
+        _cell_worker.update(cell=CellSim(setting.layout, setting.agents), setting=setting)
+
+
+def make_learner(config: TrainingConfig, mdp: AssemblyMDP, rng: np.random.Generator,
+                 prior: RewardModel | None = None) -> Learner:
     if config.algorithm == "q-learning":
         return QLearner(mdp, config.episodes, rng, config.strategy, config.averaged_reward)
     if config.algorithm == "model-based":
-        return ModelBasedLearner(mdp)
+        learner = ModelBasedLearner(mdp)
+        if prior is not None:
+            learner.start_from(prior, config.prior_weight)
+        return learner
     return DelayedQLearner(mdp, config.m, config.eps1)
 
 
-def learn(mdp: AssemblyMDP, rewards: RewardModel, config: TrainingConfig, seed: int) -> LearningTrace:
-    """One learner from scratch on a fresh environment for `config.episodes` episodes."""
+def _environment(mdp: AssemblyMDP, rewards: RewardModel, config: TrainingConfig, seed: int) -> "AssemblyEnv | CellEnv":
+    """The twin's environment, or this process's physics cell (start_cell_worker) as one."""
+    if config.env == "twin":
+        return AssemblyEnv(mdp, rewards, seed)
+    from cell.env import CellEnv
+
+    setting: CellSetting = _cell_worker["setting"]
+    return CellEnv(mdp, rewards, _cell_worker["cell"], setting.book, setting.capacity, setting.failure_cost, seed)
+
+
+def learn(mdp: AssemblyMDP, rewards: RewardModel, config: TrainingConfig, seed: int,
+          prior: RewardModel | None = None) -> LearningTrace:
+    """One learner from scratch (or from `prior`) on a fresh environment for `config.episodes` episodes."""
+    return _learn(mdp, rewards, config, seed, prior)[0]
+
+
+def _learn(mdp: AssemblyMDP, rewards: RewardModel, config: TrainingConfig, seed: int,
+           prior: RewardModel | None) -> tuple[LearningTrace, "AssemblyEnv | CellEnv"]:
     env_seed, learner_seed = np.random.SeedSequence(seed).generate_state(2)
-    learner = make_learner(config, mdp, np.random.default_rng(int(learner_seed)))
-    return run_episodes(learner, AssemblyEnv(mdp, rewards, int(env_seed)), config.episodes)
+    learner = make_learner(config, mdp, np.random.default_rng(int(learner_seed)), prior)
+    env = _environment(mdp, rewards, config, int(env_seed))
+    return run_episodes(learner, env, config.episodes), env
 
 
 def train_seed(mdp: AssemblyMDP, rewards: RewardModel, config: TrainingConfig, seed: int,
-               optimal_cycle_time: float) -> SeedResult:
+               optimal_cycle_time: float, prior: RewardModel | None = None) -> SeedResult:
     """`learn`, and the §5.2 metrics of its run against the optimal cycle time."""
-    trace = learn(mdp, rewards, config, seed)
+    started = time.perf_counter()
+    trace, env = _learn(mdp, rewards, config, seed, prior)
     converged_at = episodes_to_optimal(trace.greedy_cycle_times[1:], optimal_cycle_time)
     final_cycle_time = float(trace.greedy_cycle_times[-1])
+    in_cell = config.env == "cell"
     return SeedResult(seed=seed, trace=trace, episodes_to_optimal=converged_at,
                       final_cycle_time=final_cycle_time,
                       final_optimal=bool(is_optimal(final_cycle_time, optimal_cycle_time)),
-                      learning_phase_time=learning_phase_time(trace.cycle_times, converged_at))
+                      learning_phase_time=learning_phase_time(trace.cycle_times, converged_at),
+                      cell_time=env.sim_time if in_cell else None, wall_time=time.perf_counter() - started,
+                      failures={f"{agent} {name}": count for (agent, name), count in sorted(env.failures.items())}
+                      if in_cell else {})
 
 
 def _train_seed_task(task: tuple) -> SeedResult:
@@ -126,11 +197,13 @@ def _train_seed_task(task: tuple) -> SeedResult:
 
 
 def train_seeds(mdp: AssemblyMDP, rewards: RewardModel, config: TrainingConfig, seeds: list[int],
-                optimal_cycle_time: float, jobs: int = 1, label: str = "train") -> list[SeedResult]:
+                optimal_cycle_time: float, jobs: int = 1, label: str = "train",
+                prior: RewardModel | None = None, cell: CellSetting | None = None) -> list[SeedResult]:
     """`train_seed` for every seed, over at most `jobs` processes (twin.parallel), with a progress
-    line on stderr."""
-    return parallel_map(_train_seed_task, [(mdp, rewards, config, seed, optimal_cycle_time) for seed in seeds],
-                        jobs, label, "seeds")
+    line on stderr; in the physics cell (`config.env`), one cell per process, built from `cell`."""
+    return parallel_map(_train_seed_task, [(mdp, rewards, config, seed, optimal_cycle_time, prior) for seed in seeds],
+                        jobs, label, "seeds", initializer=start_cell_worker if cell is not None else None,
+                        initargs=(cell,))
 
 
 def median_episodes(results: list[SeedResult]) -> float | None:

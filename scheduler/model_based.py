@@ -13,6 +13,7 @@ until the data says it is not, and replans after every step.
 import numpy as np
 
 from scheduler.policy_iteration import GAMMA, policy_iteration
+from twin.durations import RewardModel
 from twin.mdp import AssemblyMDP
 
 # Standard errors below the mean that a duration may still be (optimism), and the spread assumed of a
@@ -31,6 +32,17 @@ class ModelBasedLearner:
         self.mean = np.zeros(shape)
         self._squares = np.zeros(shape)  # Welford's sum of squared deviations
         self._agents = np.arange(len(mdp.sub_agents))
+        self._replan()
+
+    def start_from(self, prior: RewardModel, weight: float) -> None:
+        """Take a durations table (the twin's, say the calibrated one) as `weight` observations of
+        each (sub-agent, sub-action) it has, at its mean and variance: learning then refines what the
+        twin knows instead of starting from nothing."""
+        index = {name: k for k, name in enumerate(self.mdp.sub_actions)}
+        for (name, agent), (mean, std) in prior.per_sub_action(self.mdp).items():
+            pair = (self.mdp.sub_agents.index(agent), index[name])
+            self.count[pair], self.mean[pair] = weight, mean
+            self._squares[pair] = std ** 2 * max(weight - 1.0, 0.0)
         self._replan()
 
     def optimistic_durations(self) -> np.ndarray:

@@ -1,0 +1,116 @@
+"""The physics cell as a learning environment (issue 19, cell/env.py): the twin's interface, each
+step executed in the cell from the WIP the episode built, a product per episode, failures scrapping
+the product and counted, and learning in it through `yumi-cell train --env cell`."""
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from cell.env import CellEnv
+from cell.product import load_product
+from cell.simulation import CellSim
+from scheduler.cli import main
+from scheduler.policy_iteration import reference_optimum
+from twin.durations import read_durations, reward_model
+from twin.env import AssemblyEnv
+from twin.errors import InadmissibleActionError
+
+BRACKET = load_product("bracket")
+BRACKET_DURATIONS = Path(__file__).resolve().parent.parent / "assets" / "products" / "bracket" / "calibrated.toml"
+
+
+@pytest.fixture(scope="module")
+def bracket_cell() -> CellSim:
+    return CellSim(BRACKET.layout, BRACKET.agents)
+
+
+@pytest.fixture(scope="module")
+def rewards():
+    return reward_model(BRACKET.mdp, read_durations(BRACKET_DURATIONS))
+
+
+def _env(cell: CellSim, rewards, capacity: int = 4, seed: int = 0) -> CellEnv:
+    return CellEnv(BRACKET.mdp, rewards, cell, BRACKET.skills, capacity, failure_cost=100.0, seed=seed)
+
+
+def test_an_inadmissible_action_is_refused_with_the_twins_error(bracket_cell, rewards) -> None:
+    mdp = BRACKET.mdp
+    env, twin = _env(bracket_cell, rewards), AssemblyEnv(mdp, rewards, seed=0)
+    env.reset(), twin.reset()
+    refused = next(a for a in range(mdp.n_actions) if mdp.successor[mdp.initial_state, a] < 0)
+    with pytest.raises(InadmissibleActionError) as in_cell:
+        env.step(refused)
+    with pytest.raises(InadmissibleActionError) as in_twin:
+        twin.step(refused)
+    assert str(in_cell.value) == str(in_twin.value)
+    assert env.sim_time == 0.0  # nothing ran
+
+
+def test_two_episodes_build_two_products_in_the_cell_the_second_after_a_refill(bracket_cell, rewards) -> None:
+    mdp = BRACKET.mdp
+    path = reference_optimum(mdp, rewards).path
+    env = _env(bracket_cell, rewards, capacity=1)
+    for episode in (1, 2):
+        step = env.reset()
+        total = 0.0
+        for action in path:
+            assert step.observation != mdp.absorbing_state
+            step = env.step(action)
+            total += step.reward
+            # Each step reports every sub-agent's executed duration, the step's time the longest.
+            assert step.reward == pytest.approx(-env.last_durations.max())
+        assert step.last() and step.observation == mdp.absorbing_state
+        assert env.product == 1 and env.episodes == episode  # one cell: refilled for the second
+        assert 10.0 < -total < 40.0  # the bracket's 22 s, give or take what the cell did
+    assert not env.failures
+    assert env.sim_time == pytest.approx(-2 * total, rel=0.3)
+
+
+def test_a_failed_sub_action_ends_the_episode_is_counted_and_the_next_takes_the_next_cells(
+        bracket_cell, rewards) -> None:
+    mdp = BRACKET.mdp
+    env = _env(bracket_cell, rewards)
+    env.reset()
+    action = reference_optimum(mdp, rewards).path[0]
+    robot = next((k, index) for k, index in enumerate(mdp.action_table[action])
+                 if index and bracket_cell.agents.side(mdp.sub_agents[k]) is not None)
+    agent, name = mdp.sub_agents[robot[0]], mdp.sub_actions[robot[1]]
+    # What the arm picks is not where it should be: each piece of its sub-action lifted 0.3 m away.
+    moved = [bracket_cell.piece_body(piece, env.product, agent) for piece in BRACKET.skills.sub_action(name).pieces]
+    before = [float(bracket_cell.data.xpos[body][2]) for body in moved]
+    for body in moved:
+        address = bracket_cell.model.jnt_qposadr[bracket_cell.model.body_jntadr[body]]
+        bracket_cell.data.qpos[address + 2] += 0.3
+    bracket_cell.forward()
+    step = env.step(action)
+    assert step.last() and step.observation == mdp.absorbing_state
+    assert env.failures == {(agent, name): 1}
+    # The step's time and the scrapped product's cost.
+    assert step.reward == pytest.approx(-env.last_durations.max()) and step.reward <= -100.0
+    env.reset()
+    assert env.product == 2
+    # The scrap cleared away: the cell is as it was before the product began.
+    assert [float(bracket_cell.data.xpos[body][2]) for body in moved] == pytest.approx(before, abs=1e-6)
+
+
+def test_train_learns_in_the_cell_and_reports_cell_time_and_failures(tmp_path: Path, capsys) -> None:
+    code = main(["train", "--product", "bracket", "--env", "cell", "--algorithm", "model-based",
+                 "--episodes", "2", "--seeds", "1", "--jobs", "1", "--prior", str(BRACKET_DURATIONS), "--json"])
+    result = json.loads(capsys.readouterr().out)
+    assert code == 0 and result["env"] == "cell" and result["prior_weight"] == 3.0
+    # Started from the calibrated table, its greedy policy is the optimum from the first episode on.
+    assert result["episodes_to_optimal"] == [1]
+    assert result["cell_time"][0] > 2 * 10.0 and result["failures"] == [{}]
+
+
+def test_the_same_seeds_give_the_same_numbers_in_one_process_and_in_two(capsys) -> None:
+    runs = []
+    for jobs in ("1", "2"):
+        assert main(["train", "--product", "bracket", "--env", "cell", "--algorithm", "q-learning", "--episodes", "2",
+                     "--seeds", "2", "--jobs", jobs, "--json"]) == 0
+        result = json.loads(capsys.readouterr().out)
+        runs.append({key: value for key, value in result.items() if key != "wall_time"})
+    assert runs[0] == runs[1]
+    assert runs[0]["cell_time"][0] != runs[0]["cell_time"][1]  # two seeds, two different runs
