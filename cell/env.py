@@ -17,16 +17,54 @@ of durations learns it the same way. Failures are counted per (sub-agent, sub-ac
 """
 
 from collections import Counter
+from typing import TYPE_CHECKING
 
 import dm_env
 import numpy as np
 
-from cell.executor import execute_step
+from cell.executor import Execution, Job, execute_jobs, execute_step
 from cell.simulation import CellSim, CellState
 from cell.subactions import SkillBook
 from twin.durations import RewardModel, human_agents
 from twin.env import WipEnvironment, check_admissible
 from twin.mdp import AssemblyMDP
+
+if TYPE_CHECKING:
+    from twin.events import EventSchedule
+
+
+class CellProducts:
+    """The cell's products one after the other: product k of warehouse cells ((k - 1) mod C) + 1,
+    the cell refilled when all C are used, a scrapped product's cell restored to before it began;
+    the cell time of what ran and the failures per (sub-agent, sub-action)."""
+
+    def __init__(self, cell: CellSim, capacity: int) -> None:
+        self.cell, self.capacity = cell, capacity
+        cell.reset()
+        self._full: CellState = cell.save()
+        self._start: CellState | None = None
+        self.episodes = 0
+        self.product = 0
+        self.sim_time = 0.0
+        self.failures: Counter[tuple[str, str]] = Counter()
+        self.failure_details: list[str] = []
+
+    def begin(self) -> int:
+        """The next product's number (its warehouse cells and box slot)."""
+        self.episodes += 1
+        self.product = (self.episodes - 1) % self.capacity + 1
+        if self.product == 1 and self.episodes > 1:
+            self.cell.restore(self._full)  # refilled: every warehouse cell and box slot free again
+        self._start = self.cell.save()
+        return self.product
+
+    def scrap(self, failed: list[Execution]) -> None:
+        """The product is scrapped for `failed`: counted, and the cell cleared of it."""
+        for execution in failed:
+            self.failures[execution.agent, execution.sub_action] += 1
+            self.failure_details.append(f"product {self.product}: {execution.agent} {execution.sub_action}: "
+                                        f"{execution.cause}: {execution.detail}")
+        self.cell.restore(self._start)
 
 
 class CellEnv(WipEnvironment):
@@ -35,24 +73,28 @@ class CellEnv(WipEnvironment):
     def __init__(self, mdp: AssemblyMDP, rewards: RewardModel, cell: CellSim, book: SkillBook,
                  capacity: int, failure_cost: float, seed: int) -> None:
         super().__init__(mdp, rewards, seed)
-        self.cell, self.book = cell, book
-        self.capacity, self.failure_cost = capacity, failure_cost
+        self.cell, self.book, self.failure_cost = cell, book, failure_cost
+        self.products = CellProducts(cell, capacity)
         self._humans = [k for k, agent in enumerate(mdp.sub_agents) if agent in human_agents(mdp)]
-        cell.reset()
-        self._full: CellState = cell.save()
-        self._product_start: CellState | None = None
-        self.episodes = 0
-        self.product = 0
-        self.sim_time = 0.0  # executed cell time over every step
-        self.failures: Counter[tuple[str, str]] = Counter()
-        self.failure_details: list[str] = []
+
+    @property
+    def product(self) -> int:
+        return self.products.product
+
+    @property
+    def episodes(self) -> int:
+        return self.products.episodes
+
+    @property
+    def sim_time(self) -> float:
+        return self.products.sim_time
+
+    @property
+    def failures(self) -> Counter[tuple[str, str]]:
+        return self.products.failures
 
     def reset(self) -> dm_env.TimeStep:
-        self.episodes += 1
-        self.product = (self.episodes - 1) % self.capacity + 1
-        if self.product == 1 and self.episodes > 1:
-            self.cell.restore(self._full)  # refilled: every warehouse cell and box slot free again
-        self._product_start = self.cell.save()
+        self.products.begin()
         self._state = self.mdp.initial_state
         return dm_env.restart(self._state)
 
@@ -68,16 +110,13 @@ class CellEnv(WipEnvironment):
         executions = {e.agent: e for e in execute_step(self.cell, self.book, assignment, self.product, humans)}
         durations = np.array([executions[agent].duration or 0.0 if agent in executions else 0.0
                               for agent in self.mdp.sub_agents])
-        self.sim_time += float(durations.max())
+        self.products.sim_time += float(durations.max())
         failed = [e for e in executions.values() if not e.ok]
         if failed:
             for execution in failed:
-                self.failures[execution.agent, execution.sub_action] += 1
-                self.failure_details.append(f"product {self.product}: {execution.agent} {execution.sub_action}: "
-                                            f"{execution.cause}: {execution.detail}")
                 durations[self.mdp.sub_agents.index(execution.agent)] += self.failure_cost
             self.last_durations = durations
-            self.cell.restore(self._product_start)  # the scrap cleared away
+            self.products.scrap(failed)
             self._state = self.mdp.absorbing_state
             return dm_env.termination(-float(durations.max()), self._state)
         self.last_durations = durations
@@ -86,3 +125,29 @@ class CellEnv(WipEnvironment):
             return dm_env.termination(-float(durations.max()), self._state)
         return dm_env.transition(-float(durations.max()), self._state)
 
+
+
+class CellEventRunner:
+    """Event-driven learning's episodes in the cell (scheduler/event_learning.py): a product built
+    to an event-driven schedule, each entry started when those it waits for have ended, the human's
+    parts lasting the durations drawn for them; returns each entry's sub-agents' executed durations
+    (None for an entry that failed or never started: the product is then scrapped)."""
+
+    def __init__(self, cell: CellSim, book: SkillBook, capacity: int, humans: set[str]) -> None:
+        self.cell, self.book, self.humans = cell, book, humans
+        self.products = CellProducts(cell, capacity)
+
+    def __call__(self, schedule: "EventSchedule", drawn: list[dict[str, float]]) -> list[dict[str, float] | None]:
+        product = self.products.begin()
+        jobs = [Job(e.sub_action, e.agents, e.after,
+                    human_seconds=next((drawn[k][a] for a in e.agents if a in self.humans), None))
+                for k, e in enumerate(schedule.entries)]
+        started = self.cell.data.time
+        executions = execute_jobs(self.cell, self.book, jobs, product)
+        self.products.sim_time += max((e.end for job in executions for e in job if e.end is not None),
+                                      default=started) - started
+        failed = [e for job in executions for e in job if not e.ok]
+        if failed:
+            self.products.scrap(failed)
+        return [None if not job or any(not e.ok for e in job) else {e.agent: e.duration for e in job}
+                for job in executions]

@@ -16,7 +16,7 @@ from scheduler.metrics import WaitSplit, schedule_indexes
 from scheduler.pipeline_command import add_pipeline_arguments
 from scheduler.policy_iteration import GAMMA, reference_optimum
 from scheduler.recording import write_learning_curves
-from scheduler.scenarios import THESIS_SCENARIOS, build_scenario
+from scheduler.scenarios import FULL_MDP_SCENARIO, THESIS_SCENARIOS, build_scenario
 from scheduler.schedule import format_event_schedule, format_schedule, schedule_steps
 from scheduler.strategies import STRATEGIES
 from twin.atomic import validate_output
@@ -118,7 +118,7 @@ def _train(args: argparse.Namespace) -> int:
                             episodes=(DEFAULT_EPISODES[args.algorithm] if args.episodes is None
                                       else args.episodes),
                             strategy=args.strategy, averaged_reward=args.averaged_reward,
-                            m=args.m, eps1=args.eps1, env=args.env,
+                            m=args.m, eps1=args.eps1, env=args.env, dispatch=args.dispatch,
                             prior_weight=args.prior_weight if args.prior is not None else 0.0)
     if args.seeds < 1 or args.jobs < 1:
         raise YumiCellError("--seeds and --jobs must be at least 1")
@@ -138,13 +138,20 @@ def _train(args: argparse.Namespace) -> int:
     # A scenario only pins choices and keeps the optimal path, so its optimum is the full MDP's.
     optimum = reference_optimum(mdp, rewards)
     scenario = build_scenario(mdp, optimum, args.scenario)
+    if args.dispatch == "event":
+        if args.scenario != FULL_MDP_SCENARIO:
+            raise YumiCellError("--scenario: the thesis' scenarios pin synchronous steps; --dispatch event learns "
+                                "on the whole workflow")
+        best = EventTwin(mdp, rewards).optimal_schedule().cycle_time
+    else:
+        best = optimum.cycle_time
     # A scrapped product costs the cell the time to build another: at best the optimal cycle time.
-    cell = (CellSetting(product.layout, product.agents, product.skills, product.layout.max_products,
-                        optimum.cycle_time) if args.env == "cell" else None)
+    cell = (CellSetting(product.layout, product.agents, product.skills, product.layout.max_products, best)
+            if args.env == "cell" else None)
     results = train_seeds(scenario.mdp, rewards, config, list(range(args.seeds)),
-                          optimum.cycle_time, jobs=args.jobs, prior=prior, cell=cell)
+                          best, jobs=args.jobs, prior=prior, cell=cell)
     if args.rrd is not None:
-        write_learning_curves(args.rrd, results, optimum.cycle_time, inputs)
+        write_learning_curves(args.rrd, results, best, inputs)
     median = median_episodes(results)
     phases = [r.learning_phase_time for r in results if r.learning_phase_time is not None]
     if args.json:
@@ -155,7 +162,7 @@ def _train(args: argparse.Namespace) -> int:
             "m": config.m if config.algorithm == "delayed-q" else None,
             "eps1": config.eps1 if config.algorithm == "delayed-q" else None,
             "human_var": args.human_var, "scenario": scenario.thesis_n,
-            "free_pairs": scenario.free_pairs, "optimal_cycle_time": optimum.cycle_time,
+            "free_pairs": scenario.free_pairs, "optimal_cycle_time": best, "dispatch": config.dispatch,
             "seeds": [r.seed for r in results],
             "episodes_to_optimal": [r.episodes_to_optimal for r in results],
             "median_episodes_to_optimal": median,
@@ -171,7 +178,7 @@ def _train(args: argparse.Namespace) -> int:
         }))
         return 0
     print(f"scenario n = {scenario.thesis_n}: {scenario.free_pairs} free state-action pairs; "
-          f"optimal expected cycle time {optimum.cycle_time:.4f} s")
+          f"optimal expected cycle time {best:.4f} s ({config.dispatch} dispatch)")
     in_cell = config.env == "cell"
     print(f"{'seed':>4}  {'episodes to optimal':>19}  {'final optimal':>13}  "
           f"{'final cycle [s]':>15}  {'learning phase [s]':>18}"
@@ -275,6 +282,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     train.add_argument("--jobs", type=int, default=os.cpu_count() or 1, metavar="J",
                        help=f"parallel processes, at most one per seed and CPU, 1 to {MAX_JOBS} (default: "
                             "the CPU count)")
+    train.add_argument("--dispatch", choices=DISPATCHES, default="steps",
+                       help="steps: the thesis' synchronous steps (default); event: model-based, a product an "
+                            "episode to the exact event-driven schedule of its estimates")
     train.add_argument("--env", choices=ENVIRONMENTS, default="twin",
                        help="where the learner learns: the twin (durations drawn from the table; default) or "
                             "the physics cell (each step's sub-actions executed there, one product an episode)")

@@ -12,10 +12,10 @@ import numpy as np
 
 from scheduler.delayed_q import DelayedQLearner
 from scheduler.episodes import Learner, LearningTrace, run_episodes
-from scheduler.model_based import ModelBasedLearner
+from scheduler.model_based import DurationEstimates, ModelBasedLearner
 from scheduler.metrics import episodes_to_optimal, is_optimal, learning_phase_time
 from scheduler.q_learning import QLearner
-from twin.durations import MAX_MEAN_S, RewardModel
+from twin.durations import MAX_MEAN_S, RewardModel, human_agents
 from twin.env import AssemblyEnv
 from twin.errors import YumiCellError
 from twin.inputs import size_text
@@ -81,6 +81,9 @@ class TrainingConfig:
     m: int = 1
     eps1: float = 1.0
     env: str = "twin"
+    # steps: the thesis' synchronous steps; event: a sub-action whenever a sub-agent is free
+    # (scheduler/event_learning.py, the model-based learner only).
+    dispatch: str = "steps"
     # Observations a model-based learner's prior table counts as, per (sub-agent, sub-action).
     prior_weight: float = 0.0
 
@@ -92,6 +95,10 @@ class TrainingConfig:
             raise YumiCellError(f"--episodes must be at least 1, got {self.episodes}")
         if not 1 <= self.m <= MAX_DELAYED_M:
             raise YumiCellError(f"--m must be at least 1 and at most {MAX_DELAYED_M:,}, got {self.m}")
+        if self.dispatch not in ("steps", "event"):
+            raise YumiCellError(f"unknown dispatch {self.dispatch!r}: choose steps or event")
+        if self.dispatch == "event" and self.algorithm != "model-based":
+            raise YumiCellError("--dispatch event: only the model-based learner plans event-driven schedules")
         if self.env not in ENVIRONMENTS:
             raise YumiCellError(f"unknown environment {self.env!r}: choose one of {', '.join(ENVIRONMENTS)}")
         if not (self.prior_weight == 0 or 1 <= self.prior_weight <= MAX_PRIOR_WEIGHT):
@@ -175,11 +182,31 @@ def _learn(mdp: AssemblyMDP, rewards: RewardModel, config: TrainingConfig, seed:
     return run_episodes(learner, env, config.episodes), env
 
 
+def _learn_events(mdp: AssemblyMDP, rewards: RewardModel, config: TrainingConfig, seed: int,
+                  prior: RewardModel | None) -> tuple[LearningTrace, object]:
+    """Event-driven learning: a product an episode to the event-driven schedule of the estimates."""
+    from scheduler.event_learning import EventEpisodes
+
+    env_seed, _ = np.random.SeedSequence(seed).generate_state(2)
+    estimates = DurationEstimates(mdp)
+    if prior is not None:
+        estimates.start_from(prior, config.prior_weight)
+    runner, cost = None, 0.0
+    if config.env == "cell":
+        from cell.env import CellEventRunner
+
+        setting: CellSetting = _cell_worker["setting"]
+        runner = CellEventRunner(_cell_worker["cell"], setting.book, setting.capacity, set(human_agents(mdp)))
+        cost = setting.failure_cost
+    trace = EventEpisodes(mdp, rewards, int(env_seed), estimates, cost, runner).run(config.episodes)
+    return trace, runner.products if runner is not None else None
+
+
 def train_seed(mdp: AssemblyMDP, rewards: RewardModel, config: TrainingConfig, seed: int,
                optimal_cycle_time: float, prior: RewardModel | None = None) -> SeedResult:
     """`learn`, and the §5.2 metrics of its run against the optimal cycle time."""
     started = time.perf_counter()
-    trace, env = _learn(mdp, rewards, config, seed, prior)
+    trace, env = (_learn_events if config.dispatch == "event" else _learn)(mdp, rewards, config, seed, prior)
     converged_at = episodes_to_optimal(trace.greedy_cycle_times[1:], optimal_cycle_time)
     final_cycle_time = float(trace.greedy_cycle_times[-1])
     in_cell = config.env == "cell"

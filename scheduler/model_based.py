@@ -22,17 +22,16 @@ DEFAULT_CONFIDENCE = 1.0
 PRIOR_STD_S = 1.0
 
 
-class ModelBasedLearner:
-    """Duration estimates per (sub-agent, sub-action) and the optimistic plan on them."""
+class DurationEstimates:
+    """Per (sub-agent, sub-action): how often its duration was seen, its mean and spread, and the
+    optimistic bound a learner plans on."""
 
-    def __init__(self, mdp: AssemblyMDP, confidence: float = DEFAULT_CONFIDENCE, gamma: float = GAMMA) -> None:
-        self.mdp, self.confidence, self.gamma = mdp, confidence, gamma
+    def __init__(self, mdp: AssemblyMDP, confidence: float = DEFAULT_CONFIDENCE) -> None:
+        self.mdp, self.confidence = mdp, confidence
         shape = (len(mdp.sub_agents), len(mdp.sub_actions))
         self.count = np.zeros(shape)
         self.mean = np.zeros(shape)
         self._squares = np.zeros(shape)  # Welford's sum of squared deviations
-        self._agents = np.arange(len(mdp.sub_agents))
-        self._replan()
 
     def start_from(self, prior: RewardModel, weight: float) -> None:
         """Take a durations table (the twin's, say the calibrated one) as `weight` observations of
@@ -43,18 +42,52 @@ class ModelBasedLearner:
             pair = (self.mdp.sub_agents.index(agent), index[name])
             self.count[pair], self.mean[pair] = weight, mean
             self._squares[pair] = std ** 2 * max(weight - 1.0, 0.0)
-        self._replan()
 
-    def optimistic_durations(self) -> np.ndarray:
+    def observe(self, agent: int, sub_action: int, duration: float) -> None:
+        self.count[agent, sub_action] += 1
+        delta = duration - self.mean[agent, sub_action]
+        self.mean[agent, sub_action] += delta / self.count[agent, sub_action]
+        self._squares[agent, sub_action] += delta * (duration - self.mean[agent, sub_action])
+
+    def optimistic(self) -> np.ndarray:
         """[sub-agent, sub-action] lower confidence bounds (0 where never seen; Wait, index 0, is 0)."""
         seen = self.count > 0
         variance = np.where(self.count > 1, self._squares / np.maximum(self.count - 1, 1), PRIOR_STD_S ** 2)
         bound = self.mean - self.confidence * np.sqrt(variance / np.maximum(self.count, 1))
         return np.where(seen, np.maximum(bound, 0.0), 0.0)
 
+    def as_rewards(self, durations: np.ndarray) -> RewardModel:
+        """A reward model whose actions last what `durations` [sub-agent, sub-action] says, exactly."""
+        means = durations[np.arange(len(self.mdp.sub_agents)), self.mdp.action_table]
+        return RewardModel(mean=means, std=np.zeros_like(means))
+
+
+class ModelBasedLearner:
+    """Duration estimates per (sub-agent, sub-action) and the optimistic plan on them."""
+
+    def __init__(self, mdp: AssemblyMDP, confidence: float = DEFAULT_CONFIDENCE, gamma: float = GAMMA) -> None:
+        self.mdp, self.gamma = mdp, gamma
+        self.estimates = DurationEstimates(mdp, confidence)
+        self._replan()
+
+    @property
+    def count(self) -> np.ndarray:
+        return self.estimates.count
+
+    @property
+    def mean(self) -> np.ndarray:
+        return self.estimates.mean
+
+    def start_from(self, prior: RewardModel, weight: float) -> None:
+        self.estimates.start_from(prior, weight)
+        self._replan()
+
+    def optimistic_durations(self) -> np.ndarray:
+        return self.estimates.optimistic()
+
     def _replan(self) -> None:
-        durations = self.optimistic_durations()[self._agents, self.mdp.action_table]  # [A, K]
-        self.q = policy_iteration(self.mdp, -durations.max(axis=1), self.gamma).q_values
+        self.q = policy_iteration(self.mdp, self.estimates.as_rewards(self.optimistic_durations()).expected_reward,
+                                  self.gamma).q_values
 
     def begin_episode(self, episode: int) -> None:
         """Nothing changes per episode: the plan follows the data."""
@@ -66,10 +99,7 @@ class ModelBasedLearner:
         """The sampled duration of each sub-agent's sub-action in one step (Wait excluded)."""
         for agent, sub_action in enumerate(self.mdp.action_table[action]):
             if sub_action:
-                self.count[agent, sub_action] += 1
-                delta = durations[agent] - self.mean[agent, sub_action]
-                self.mean[agent, sub_action] += delta / self.count[agent, sub_action]
-                self._squares[agent, sub_action] += delta * (durations[agent] - self.mean[agent, sub_action])
+                self.estimates.observe(agent, sub_action, durations[agent])
 
     def learn(self, state: int, action: int, reward: float, next_state: int) -> None:
         """The reward adds nothing the durations did not say: replan on the new estimates."""

@@ -114,3 +114,26 @@ def test_the_same_seeds_give_the_same_numbers_in_one_process_and_in_two(capsys) 
         runs.append({key: value for key, value in result.items() if key != "wall_time"})
     assert runs[0] == runs[1]
     assert runs[0]["cell_time"][0] != runs[0]["cell_time"][1]  # two seeds, two different runs
+
+
+def test_event_driven_learning_reaches_the_event_driven_optimum_in_the_twin(capsys) -> None:
+    assert main(["train", "--algorithm", "model-based", "--dispatch", "event", "--episodes", "30", "--seeds", "3",
+                 "--jobs", "1", "--json"]) == 0
+    result = json.loads(capsys.readouterr().out)
+    assert result["dispatch"] == "event" and None not in result["episodes_to_optimal"]
+    assert result["final_cycle_time"] == pytest.approx([result["optimal_cycle_time"]] * 3)
+
+
+def test_event_driven_learning_in_the_cell_builds_its_products_there(capsys) -> None:
+    assert main(["train", "--product", "bracket", "--env", "cell", "--algorithm", "model-based", "--dispatch",
+                 "event", "--episodes", "2", "--seeds", "1", "--jobs", "1", "--prior", str(BRACKET_DURATIONS),
+                 "--json"]) == 0
+    result = json.loads(capsys.readouterr().out)
+    assert result["episodes_to_optimal"] == [1] and result["failures"] == [{}]
+    # Two brackets of about 22 s each, built event-driven in the cell.
+    assert 2 * 15.0 < result["cell_time"][0] < 2 * 40.0
+
+
+def test_event_driven_learning_is_the_model_based_learners_only(capsys) -> None:
+    assert main(["train", "--algorithm", "q-learning", "--dispatch", "event", "--episodes", "2", "--seeds", "1"]) == 2
+    assert "--dispatch event: only the model-based learner plans event-driven schedules" in capsys.readouterr().err
