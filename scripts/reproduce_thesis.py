@@ -30,7 +30,7 @@ from twin.atomic import atomic_outputs, validate_output, write_text_atomic  # no
 from twin.durations import read_durations, reward_model, truncated_normal  # noqa: E402
 from twin.events import EventTwin  # noqa: E402
 from twin.mdp import compile_workflow  # noqa: E402
-from pipeline_study import BEGIN as PIPELINE_BEGIN, END as PIPELINE_END  # noqa: E402  (this folder's)
+from _sections import study_sections  # noqa: E402  (this folder's)
 
 SHAKER = ROOT / "assets/products/shaker/workflow.drawio"
 DURATIONS = ROOT / "assets/products/shaker/reference.toml"
@@ -355,11 +355,10 @@ def main() -> int:
         f"k = {EXPONENTIAL_RATE:g}; episodes per run: Q-learning {DEFAULT_EPISODES['q-learning']}, "
         f"Delayed Q-learning {DEFAULT_EPISODES['delayed-q']}._",
     ]
-    # The section another study writes into the same file (scripts/pipeline_study.py) is kept.
+    # The sections other studies write into the same file (scripts/_sections.py) are kept.
     kept = Path(args.out).read_text(encoding="utf-8") if Path(args.out).is_file() else ""
-    if PIPELINE_BEGIN in kept and PIPELINE_END in kept:
-        start, end = kept.index(PIPELINE_BEGIN), kept.index(PIPELINE_END) + len(PIPELINE_END)
-        lines += ["", kept[start:end]]
+    for section in study_sections(kept):
+        lines += ["", section]
     write_text_atomic(args.out, "\n".join(lines) + "\n", [SHAKER, DURATIONS])
     print(f"wrote {args.out}", file=sys.stderr)
     return 0
