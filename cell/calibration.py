@@ -37,7 +37,7 @@ from twin.durations import DurationTable, read_durations
 from twin.errors import OutputFileError
 from twin.mdp import WAIT, AssemblyMDP
 from twin.parallel import parallel_map
-from twin.rrd import record_in_memory
+from twin.rrd import RecordingParts, record_in_memory
 
 # Each piece the human carries in a setup takes this long: fast, since the setup is not timed.
 SETUP_SECONDS_PER_SUB_ACTION = 1.5
@@ -321,38 +321,19 @@ CALIBRATION_APPLICATION_ID = "yumi_cell_calibration"
 _worker: dict[str, object] = {}
 
 
-@dataclass(frozen=True)
-class RecordingParts:
-    """The folder where each run's recording is written before they are merged into `output` (as
-    the user named it): beside the output, on the disk the user chose for it, so that a full disk
-    is reported as the output's and no temporary folder elsewhere is needed."""
+def write_summary(parts: RecordingParts, results: list[RunResult]) -> None:
+    """A part of its own: the table of every run's result, and the layout the recording opens on."""
+    import rerun as rr
 
-    folder: Path
-    output: str
+    from cell.blueprints import calibration_blueprint
 
-    def write(self, index: int, data: bytes) -> None:
-        try:
-            (self.folder / f"run-{index:05d}.rrd").write_bytes(data)
-        except OSError as error:
-            raise OutputFileError(self.output, f"cannot be written (the recording of run {index + 1}: "
-                                               f"{error.strerror or error})") from None
+    def log(recording: rr.RecordingStream) -> None:
+        recording.log("summary", rr.TextDocument(runs_markdown(results), media_type=rr.MediaType.MARKDOWN),
+                      static=True)
+        recording.send_blueprint(calibration_blueprint())
 
-    def paths(self) -> list[Path]:
-        return sorted(self.folder.glob("run-*.rrd"))
-
-    def write_summary(self, results: list[RunResult]) -> None:
-        """A part of its own: the table of every run's result, and the layout the recording opens on."""
-        import rerun as rr
-
-        from cell.blueprints import calibration_blueprint
-
-        def log(recording: rr.RecordingStream) -> None:
-            recording.log("summary", rr.TextDocument(runs_markdown(results), media_type=rr.MediaType.MARKDOWN),
-                          static=True)
-            recording.send_blueprint(calibration_blueprint())
-
-        data, _ = record_in_memory(CALIBRATION_APPLICATION_ID, log, recording_id=CALIBRATION_APPLICATION_ID)
-        self.write(len(results), data)
+    data, _ = record_in_memory(CALIBRATION_APPLICATION_ID, log, recording_id=CALIBRATION_APPLICATION_ID)
+    parts.write(len(results), data)
 
 
 def runs_markdown(results: list[RunResult]) -> str:
@@ -367,21 +348,6 @@ def runs_markdown(results: list[RunResult]) -> str:
                      f"{task.cell} | {task.run + 1} | {task.built_by} | {verdict.replace('|', '/')} | "
                      f"{result.sim_time:.2f} |")
     return "\n".join(lines)
-
-
-@contextmanager
-def recording_parts(output: str) -> Iterator[RecordingParts]:
-    """A hidden folder beside `output` for the runs' recordings, removed afterwards whatever happens."""
-    target = Path(output).resolve()
-    try:
-        target.parent.mkdir(parents=True, exist_ok=True)
-        folder = Path(tempfile.mkdtemp(prefix=f".{target.name}.", suffix=".parts", dir=target.parent))
-    except OSError as error:
-        raise OutputFileError(output, f"cannot be written ({error.strerror or error})") from None
-    try:
-        yield RecordingParts(folder, output)
-    finally:
-        shutil.rmtree(folder, ignore_errors=True)
 
 
 def _start_worker(layout: Layout, agents: CellAgents, book: SkillBook, parts: RecordingParts | None) -> None:

@@ -207,11 +207,11 @@ def _shown(path: Path) -> str:
 
 def run_calibrate(args: argparse.Namespace) -> int:
     """Calibrate; exit 0 when every run succeeded, 1 when some failed (the table is written anyway)."""
-    from cell.calibration import (calibration_tasks, durations_toml, recording_parts, reference_means,
-                                  run_calibration, summarise)
+    from cell.calibration import (calibration_tasks, durations_toml, reference_means, run_calibration, summarise,
+                                  write_summary)
     from cell.layout import nearest
     from twin.atomic import atomic_outputs, validate_outputs
-    from twin.rrd import merge_recordings
+    from twin.rrd import merge_recordings, recording_parts
     from twin.durations import check_coverage, human_agents, read_durations
 
     mm, deg = args.perturb
@@ -258,7 +258,7 @@ def run_calibrate(args: argparse.Namespace) -> int:
                 if path is args.out:
                     output.write_text(durations_toml(rows, human, header))
                 else:
-                    parts.write_summary(results)
+                    write_summary(parts, results)
                     merge_recordings(parts.paths(), output)
     sim_time = sum(r.sim_time for r in results)
     # The reference columns only where the product has a reference table (the shaker's: thesis 5.1).

@@ -33,6 +33,11 @@ if TYPE_CHECKING:
     from twin.events import EventSchedule
 
 
+# Simulated seconds between two episodes' starts in a recording of them: longer than a product takes
+# (the shaker's 37-90 s, a sub-action's timeout included).
+EPISODE_SLOT_S = 300.0
+
+
 class CellProducts:
     """The cell's products one after the other: product k of warehouse cells ((k - 1) mod C) + 1,
     the cell refilled when all C are used, a scrapped product's cell restored to before it began;
@@ -40,6 +45,8 @@ class CellProducts:
 
     def __init__(self, cell: CellSim, capacity: int) -> None:
         self.cell, self.capacity = cell, capacity
+        # Where a recording of the cell (cell.recorder) puts the first episode.
+        self.recording_start = cell.recorder.time_offset if cell.recorder is not None else 0.0
         cell.reset()
         self._full: CellState = cell.save()
         self._start: CellState | None = None
@@ -50,13 +57,21 @@ class CellProducts:
         self.failure_details: list[str] = []
 
     def begin(self) -> int:
-        """The next product's number (its warehouse cells and box slot)."""
+        """The next product's number (its warehouse cells and box slot). Where the cell is recorded,
+        episode k's poses go at `recording_start` + (k - 1) EPISODE_SLOT_S on the recording's time
+        line (a restored cell's clock goes back)."""
         self.episodes += 1
         self.product = (self.episodes - 1) % self.capacity + 1
         if self.product == 1 and self.episodes > 1:
             self.cell.restore(self._full)  # refilled: every warehouse cell and box slot free again
         self._start = self.cell.save()
+        if self.cell.recorder is not None:
+            self.cell.recorder.time_offset = self.episode_start(self.episodes) - self.cell.data.time
         return self.product
+
+    def episode_start(self, episode: int) -> float:
+        """Where episode `episode` (1-based) starts in a recording of the cell."""
+        return self.recording_start + (episode - 1) * EPISODE_SLOT_S
 
     def scrap(self, failed: list[Execution]) -> None:
         """The product is scrapped for `failed`: counted, and the cell cleared of it."""

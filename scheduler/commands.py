@@ -4,6 +4,7 @@ chapter 5)."""
 
 import argparse
 import os
+from contextlib import nullcontext
 from pathlib import Path
 
 import numpy as np
@@ -27,6 +28,7 @@ from twin.events import DEFAULT_MAX_SEARCH_STATES, EventTwin
 from twin.json_output import json_text
 from twin.mdp import AssemblyMDP
 from twin.parallel import add_ray_argument
+from twin.rrd import recording_parts
 
 
 DISPATCHES = ("steps", "event")
@@ -112,6 +114,9 @@ def _cell_time_to(result: SeedResult) -> float | None:
 
 def _train(args: argparse.Namespace) -> int:
     inputs = [args.workflow, args.durations, *([args.prior] if args.prior is not None else [])]
+    if args.record_episodes and (args.env != "cell" or args.rrd is None):
+        raise YumiCellError("--record-episodes: the 3-D of the episodes is the physics cell's: give --env cell "
+                            "and --rrd FILE")
     if args.prior is not None and args.algorithm != "model-based":
         raise YumiCellError("--prior: only the model-based learner starts from a durations table")
     config = TrainingConfig(algorithm=args.algorithm,
@@ -148,10 +153,11 @@ def _train(args: argparse.Namespace) -> int:
     # A scrapped product costs the cell the time to build another: at best the optimal cycle time.
     cell = (CellSetting(product.layout, product.agents, product.skills, product.layout.max_products, best)
             if args.env == "cell" else None)
-    results = train_seeds(scenario.mdp, rewards, config, list(range(args.seeds)),
-                          best, jobs=args.jobs, prior=prior, cell=cell)
-    if args.rrd is not None:
-        write_learning_curves(args.rrd, results, best, inputs)
+    with recording_parts(args.rrd) if args.record_episodes else nullcontext() as episodes:
+        results = train_seeds(scenario.mdp, rewards, config, list(range(args.seeds)),
+                              best, jobs=args.jobs, prior=prior, cell=cell, episodes=episodes)
+        if args.rrd is not None:
+            write_learning_curves(args.rrd, results, best, inputs, episodes)
     median = median_episodes(results)
     phases = [r.learning_phase_time for r in results if r.learning_phase_time is not None]
     if args.json:
@@ -297,4 +303,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     add_product_arguments(train, skills=True, product=False)
     add_ray_argument(train)
     train.add_argument("--rrd", metavar="FILE", help="write the learning curves as a rerun recording")
+    train.add_argument("--record-episodes", action="store_true",
+                       help="--env cell: also record the cell's 3-D into --rrd, every episode of every seed one "
+                            "after the other on sim_time, each in a slot of its own")
     train.set_defaults(func=_train)

@@ -23,6 +23,9 @@ from twin.mdp import AssemblyMDP
 from twin.parallel import MAX_JOBS, parallel_map
 
 if TYPE_CHECKING:  # the physics cell is imported only where a run learns in it
+    from collections.abc import Callable
+
+    from twin.rrd import RecordingParts
     from cell.agents import CellAgents
     from cell.env import CellEnv
     from cell.layout import Layout
@@ -202,11 +205,44 @@ def _learn_events(mdp: AssemblyMDP, rewards: RewardModel, config: TrainingConfig
     return trace, runner.products if runner is not None else None
 
 
+def _recorded(run: "Callable[[], tuple[LearningTrace, object]]", seed: int, config: TrainingConfig,
+              parts: "RecordingParts") -> tuple[LearningTrace, object]:
+    """`run()` with this process's cell recorded into a part of `parts`: seed `seed`'s episodes one
+    after the other on the recording's time line (cell/env.py CellProducts), each named under
+    `episodes` with its cycle time."""
+    from cell.env import EPISODE_SLOT_S
+    from cell.recorder import recording
+    from scheduler.recording import APPLICATION_ID
+    from twin.rrd import record_in_memory
+
+    cell = _cell_worker["cell"]
+
+    def log(stream: object) -> tuple[LearningTrace, object]:
+        with recording(cell, stream, time_offset=seed * config.episodes * EPISODE_SLOT_S) as recorder:
+            trace, env = run()
+            products = getattr(env, "products", env)
+            recorder.time_offset = 0.0
+            for episode, cycle in enumerate(trace.cycle_times, start=1):
+                recorder.annotate("episodes", f"seed {seed}, episode {episode}: {cycle:.2f} s",
+                                  products.episode_start(episode))
+        return trace, env
+
+    data, (trace, env) = record_in_memory(APPLICATION_ID, log, recording_id=APPLICATION_ID)
+    parts.write(seed, data)
+    return trace, env
+
+
 def train_seed(mdp: AssemblyMDP, rewards: RewardModel, config: TrainingConfig, seed: int,
-               optimal_cycle_time: float, prior: RewardModel | None = None) -> SeedResult:
-    """`learn`, and the §5.2 metrics of its run against the optimal cycle time."""
+               optimal_cycle_time: float, prior: RewardModel | None = None,
+               parts: "RecordingParts | None" = None) -> SeedResult:
+    """`learn`, and the §5.2 metrics of its run against the optimal cycle time; with `parts`, the
+    cell's episodes recorded into a part of them."""
     started = time.perf_counter()
-    trace, env = (_learn_events if config.dispatch == "event" else _learn)(mdp, rewards, config, seed, prior)
+    learning = _learn_events if config.dispatch == "event" else _learn
+    if parts is None:
+        trace, env = learning(mdp, rewards, config, seed, prior)
+    else:
+        trace, env = _recorded(lambda: learning(mdp, rewards, config, seed, prior), seed, config, parts)
     converged_at = episodes_to_optimal(trace.greedy_cycle_times[1:], optimal_cycle_time)
     final_cycle_time = float(trace.greedy_cycle_times[-1])
     in_cell = config.env == "cell"
@@ -225,10 +261,13 @@ def _train_seed_task(task: tuple) -> SeedResult:
 
 def train_seeds(mdp: AssemblyMDP, rewards: RewardModel, config: TrainingConfig, seeds: list[int],
                 optimal_cycle_time: float, jobs: int = 1, label: str = "train",
-                prior: RewardModel | None = None, cell: CellSetting | None = None) -> list[SeedResult]:
+                prior: RewardModel | None = None, cell: CellSetting | None = None,
+                episodes: "RecordingParts | None" = None) -> list[SeedResult]:
     """`train_seed` for every seed, over at most `jobs` processes (twin.parallel), with a progress
-    line on stderr; in the physics cell (`config.env`), one cell per process, built from `cell`."""
-    return parallel_map(_train_seed_task, [(mdp, rewards, config, seed, optimal_cycle_time, prior) for seed in seeds],
+    line on stderr; in the physics cell (`config.env`), one cell per process, built from `cell`,
+    its episodes recorded into `episodes` where given."""
+    return parallel_map(_train_seed_task, [(mdp, rewards, config, seed, optimal_cycle_time, prior, episodes)
+                                           for seed in seeds],
                         jobs, label, "seeds", initializer=start_cell_worker if cell is not None else None,
                         initargs=(cell,))
 

@@ -137,3 +137,27 @@ def test_event_driven_learning_in_the_cell_builds_its_products_there(capsys) -> 
 def test_event_driven_learning_is_the_model_based_learners_only(capsys) -> None:
     assert main(["train", "--algorithm", "q-learning", "--dispatch", "event", "--episodes", "2", "--seeds", "1"]) == 2
     assert "--dispatch event: only the model-based learner plans event-driven schedules" in capsys.readouterr().err
+
+
+def test_the_episodes_recorded_in_the_cell_go_one_after_the_other_beside_the_curves(tmp_path: Path, capsys) -> None:
+    import rerun.chunk as chunk
+
+    rrd = tmp_path / "train.rrd"
+    assert main(["train", "--product", "bracket", "--env", "cell", "--algorithm", "model-based", "--episodes", "2",
+                 "--seeds", "1", "--jobs", "1", "--rrd", str(rrd), "--record-episodes"]) == 0
+    capsys.readouterr()
+    reader = chunk.RrdReader(str(rrd))
+    episodes = sorted((row["sim_time"].total_seconds(), row["TextLog:text"][0])
+                      for piece in reader.stream().to_chunks() if str(piece.entity_path) == "/episodes"
+                      for row in piece.to_record_batch().to_pylist())
+    assert [(at, text.split(":")[0]) for at, text in episodes] == [(0.0, "seed 0, episode 1"),
+                                                                   (300.0, "seed 0, episode 2")]
+    moved = {str(piece.entity_path) for piece in reader.stream().to_chunks()
+             if str(piece.entity_path).startswith("/cell/") and "sim_time" in piece.timeline_names}
+    assert "/cell/yumi_link_7_r" in moved  # the arm's poses over the episodes
+    assert any(str(piece.entity_path).startswith("/seed_0/") for piece in reader.stream().to_chunks())  # the curves
+
+
+def test_recording_episodes_needs_the_cell_and_a_recording(capsys) -> None:
+    assert main(["train", "--algorithm", "model-based", "--episodes", "2", "--seeds", "1", "--record-episodes"]) == 2
+    assert "--record-episodes: the 3-D of the episodes is the physics cell's" in capsys.readouterr().err

@@ -12,7 +12,7 @@ from pathlib import Path
 
 import pytest
 
-from cell.calibration import recording_parts
+from twin.rrd import recording_parts
 from conftest import ROOT
 from scheduler.cli import main
 from twin.errors import OutputFileError
@@ -89,7 +89,7 @@ def test_a_recordings_part_that_cannot_be_written_names_the_output(tmp_path: Pat
         parts.write(0, b"a run")
         assert [path.read_bytes() for path in parts.paths()] == [b"a run"]
         shutil.rmtree(parts.folder)  # as a full disk, the write fails
-        with pytest.raises(OutputFileError, match=rf"^{output}: cannot be written \(the recording of run 2: "):
+        with pytest.raises(OutputFileError, match=rf"^{output}: cannot be written \(the recording of part 2: "):
             parts.write(1, b"another")
     assert list(output.parent.iterdir()) == []
 
@@ -109,7 +109,7 @@ def test_a_full_disk_under_the_recordings_parts_is_one_line(tmp_path: Path, caps
     progress, err = capsys.readouterr().err.strip().split("\n")  # the progress line, ended, and the error
     assert progress.startswith("calibrate: 0/1 groups of runs")
     assert err == (f"yumi-cell calibrate: error: {tmp_path / 'runs.rrd'}: cannot be written (the recording of "
-                   "run 1: No space left on device)")
+                   "part 1: No space left on device)")
     assert list(tmp_path.iterdir()) == []
 
 

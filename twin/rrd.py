@@ -1,10 +1,14 @@
 """Rerun recordings (.rrd) that are written whole or not at all: every recording goes through
 `write_recording`."""
 
+import shutil
 import subprocess
 import sys
+import tempfile
 import warnings
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
+from dataclasses import dataclass
 from pathlib import Path
 from typing import TypeVar
 
@@ -67,3 +71,38 @@ def _verify_recording(output: PendingOutput) -> None:
             # The first sentence says what is wrong; rerun goes on about its legacy format.
             reason = str(error).replace(str(output.tmp), output.name).split(". ")[0]
             raise OutputFileError(output.name, f"the recording read back is incomplete ({reason})") from None
+
+
+@dataclass(frozen=True)
+class RecordingParts:
+    """The folder where each run's recording is written before they are merged into `output` (as
+    the user named it): beside the output, on the disk the user chose for it, so that a full disk
+    is reported as the output's and no temporary folder elsewhere is needed."""
+
+    folder: Path
+    output: str
+
+    def write(self, index: int, data: bytes) -> None:
+        try:
+            (self.folder / f"run-{index:05d}.rrd").write_bytes(data)
+        except OSError as error:
+            raise OutputFileError(self.output, f"cannot be written (the recording of part {index + 1}: "
+                                               f"{error.strerror or error})") from None
+
+    def paths(self) -> list[Path]:
+        return sorted(self.folder.glob("run-*.rrd"))
+
+
+@contextmanager
+def recording_parts(output: str) -> Iterator[RecordingParts]:
+    """A hidden folder beside `output` for the runs' recordings, removed afterwards whatever happens."""
+    target = Path(output).resolve()
+    try:
+        target.parent.mkdir(parents=True, exist_ok=True)
+        folder = Path(tempfile.mkdtemp(prefix=f".{target.name}.", suffix=".parts", dir=target.parent))
+    except OSError as error:
+        raise OutputFileError(output, f"cannot be written ({error.strerror or error})") from None
+    try:
+        yield RecordingParts(folder, output)
+    finally:
+        shutil.rmtree(folder, ignore_errors=True)
