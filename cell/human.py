@@ -8,10 +8,10 @@ import numpy as np
 from cell.ahead import Ahead, Skill, ticks_while
 from cell.assembly import Assembly, weld_now
 from cell.motion import control_period, tick_times
-from cell.poses import slerp, upright_on
+from cell.poses import slerp, upright_on, yaw_of
 from cell.scene import human_hand
 from cell.simulation import place_relative, relative_pose
-from cell.subactions import SubAction
+from cell.subactions import PieceResult, SubAction
 
 # The hand lifts a piece this high over everything on the way, and sets it down this far above its place.
 CARRY_HEIGHT = 0.12
@@ -135,6 +135,14 @@ class HumanHand:
             yield
         data.qvel[turn_dof] = data.qvel[advance_dof] = 0.0
 
+    def _yaw(self, result: PieceResult, product: int, body: int, frame: np.ndarray) -> float | None:
+        """The heading (degrees from world x) a result sets its piece at: its `yaw`, or the one that
+        turns its `facing` piece's x along the frame's x (the piece turns with it), or None: as it is."""
+        if result.facing is None:
+            return result.yaw_deg
+        facing = self.data.xmat[self.cell.piece_body(result.facing, product, self.agent)].reshape(3, 3)
+        return float(np.degrees(yaw_of(frame) + yaw_of(self.data.xmat[body].reshape(3, 3)) - yaw_of(facing)))
+
     def perform(self, sub_action: SubAction, product: int, duration: float) -> Skill:
         """Carry every piece the sub-action moves to its place, then make its attachments."""
         moves = [r for r in sub_action.results if r.at is not None or r.screwed_on is not None]
@@ -147,7 +155,8 @@ class HumanHand:
                 position, rotation = self.cell.frame(result.at, product, self.agent)
                 goal = position + rotation[:, 2] * (result.height + SET_DOWN_HEIGHT)
                 yield from self._carry(body, goal, upright_on(rotation, self.data.xmat[body].reshape(3, 3),
-                                                              result.yaw_deg, result.flipped), share)
+                                                              self._yaw(result, product, body, rotation),
+                                                              result.flipped), share)
             if result.attached_to is not None:
                 assembly.attach(self.data, body, self.cell.piece_body(result.attached_to, product, self.agent))
             if result.screwed_on is not None:

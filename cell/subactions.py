@@ -38,7 +38,7 @@ PRIMITIVES: dict[str, tuple[frozenset[str], frozenset[str]]] = {
 # What a `wait_for` waits on: a pair of pieces attached, or another arm (held, released, idle, presented).
 WAIT_KEYS = ("attached", "held_by", "released_by", "idle", "presented_by")
 RESULT_KEYS = frozenset({"piece", "at", "height", "attached_to", "screwed_on", "yaw", "flipped", "position_mm",
-                         "tilt_deg"})
+                         "tilt_deg", "facing"})
 DEFAULT_POSITION_TOLERANCE_MM = 3.0
 DEFAULT_TILT_TOLERANCE_DEG = 5.0
 # One arm reaches 559 mm (IRB 14000 datasheet, thesis appendix; ../shared/facts/yumi.md): no length
@@ -104,6 +104,10 @@ class PieceResult:
     position_mm: float | None = None
     tilt_deg: float | None = None
     flipped: bool = False
+    # The piece (rigidly attached to this one) whose x goes along the `at` frame's x when the piece
+    # is set there, as an arm that holds it by that piece sets it (the shaker's leash turned out of
+    # the box by its large cap); None: the piece keeps its heading (or takes `yaw`).
+    facing: str | None = None
 
 
 @dataclass(frozen=True)
@@ -205,11 +209,14 @@ def _result(path: Path, element: str, raw: object) -> PieceResult:
     flipped = raw.get("flipped", False)
     if not isinstance(flipped, bool):
         raise SkillsError(path, f"'flipped' must be true or false, got {flipped!r}", element)
-    for key in ("piece", "at", "attached_to", "screwed_on"):
+    for key in ("piece", "at", "attached_to", "screwed_on", "facing"):
         if key in raw and not isinstance(raw[key], str):
             raise SkillsError(path, f"'{key}' must be a name, got {raw[key]!r}", element)
+    if "facing" in raw and ("at" not in raw or "yaw" in raw):
+        raise SkillsError(path, "'facing' turns a piece set `at` a frame: give it with `at`, and not with `yaw`",
+                          element)
     return PieceResult(str(raw["piece"]), raw.get("at"), height or 0.0, yaw, raw.get("attached_to"),
-                       raw.get("screwed_on"), position, tilt, flipped)
+                       raw.get("screwed_on"), position, tilt, flipped, raw.get("facing"))
 
 
 def load_skills(path: str | Path, arms: tuple[str, ...]) -> SkillBook:
@@ -321,6 +328,8 @@ def _check_result(book: SkillBook, layout: Layout, element: str, result: PieceRe
     _check_piece(book, layout, element, "piece", result.piece)
     if result.at is not None:
         _check_frame(book, layout, element, "at", result.at)
+    if result.facing is not None:
+        _check_piece(book, layout, element, "facing", result.facing)
     if result.attached_to is not None:
         _check_join(book, layout, element, "attached_to", result.piece, result.attached_to)
     if result.screwed_on is not None:

@@ -501,3 +501,31 @@ def test_a_human_job_dropped_mid_carry_leaves_the_pieces_colliding_and_a_restore
     cell.model.geom_contype[geoms] = 0
     cell.restore(saved)
     np.testing.assert_array_equal(cell.model.geom_contype[geoms], built)
+
+
+@pytest.mark.parametrize("result", [
+    '{ piece = "small_cap", attached_to = "large_cap", facing = "large_cap" }',
+    '{ piece = "small_cap", at = "caps_support.small_cap_seat", yaw = 10, facing = "large_cap" }',
+], ids=["without-at", "with-yaw"])
+def test_a_facing_result_needs_a_frame_and_no_yaw(tmp_path: Path, result: str) -> None:
+    path = tmp_path / "broken.toml"
+    path.write_text(f"[Place_C1]\nresult = [{result}]\n", encoding="utf-8")
+    with pytest.raises(SkillsError) as error:
+        load_skills(path, ARMS)
+    assert str(error.value).startswith(f"{path}: [Place_C1]")
+    assert "'facing' turns a piece set `at` a frame: give it with `at`, and not with `yaw`" in str(error.value)
+
+
+def test_the_human_boxes_a_shaker_beside_three_boxed_ones_its_leash_along_the_slots_facing(
+        cell: CellSim, book: SkillBook) -> None:
+    """Place_inBox's result turns the shaker by its large cap (`facing`), as the left arm holds it:
+    the human set the fourth down at the heading it had, against a neighbour, 12 mm off and 9° tilted."""
+    order = ["Place_C1", "Place_Glass", "Place_C2", "Press_Glass", "Press_Leash", "Manual_ready",
+             "Press_VortexFilter", "Place_Manual", "Screw_C1", "Screw_C2", "Place_inBox"]
+    for product in range(1, 5):
+        for name in order:
+            [execution] = execute_step(cell, book, {HUMAN: name}, product, {HUMAN: 2.0})
+            assert execution.ok, f"product {product} {name}: {execution.cause}: {execution.detail}"
+    slot = cell.frame("box.slot", 4, HUMAN)[1]
+    leash = cell.data.xmat[cell.piece_body("large_cap", 4, HUMAN)].reshape(3, 3)[:, 0]
+    assert float(leash[:2] @ slot[:2, 0]) / np.linalg.norm(leash[:2]) > np.cos(np.radians(5.0))
