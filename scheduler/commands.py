@@ -9,7 +9,7 @@ from pathlib import Path
 
 import numpy as np
 
-from cell.commands import add_product_arguments
+from cell.commands import add_product_arguments, load_product_of
 from scheduler.experiments import (ALGORITHMS, DEFAULT_EPISODES, ENVIRONMENTS, MAX_DELAYED_M, MAX_EPISODES,
                                    MAX_EPS1_S, MAX_JOBS, MAX_SEEDS, CellSetting, SeedResult, TrainingConfig,
                                    check_jobs, check_run_size, median_episodes, train_seeds)
@@ -132,8 +132,6 @@ def _train(args: argparse.Namespace) -> int:
     if args.rrd is not None:
         validate_output(args.rrd, inputs, "--rrd")  # before the training, not after it
     if args.env == "cell":
-        from cell.commands import load_product_of
-
         product = load_product_of(args)
         mdp = product.mdp
         rewards = reward_model(mdp, read_durations(args.durations), args.human_var)

@@ -1,6 +1,10 @@
 """The sections of docs/results.md that study scripts write, each between its own markers, the
 rest of the file kept as it is (scripts/reproduce_thesis.py writes the rest and keeps these)."""
 
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+
 STUDIES = ("pipeline_study.py", "cell_learning_study.py")
 
 
@@ -25,3 +29,12 @@ def study_sections(text: str) -> list[str]:
         if begin in text and end in text:
             found.append(text[text.index(begin):text.index(end) + len(end)])
     return found
+
+
+def write_section(out: Path, study: str, lines: list[str], inputs: Sequence[Path]) -> None:
+    """`study`'s section of the file `out` rewritten with `lines` (the rest kept), atomically."""
+    from twin.atomic import write_text_atomic
+
+    text = out.read_text(encoding="utf-8") if out.exists() else ""
+    write_text_atomic(str(out), with_section(text, study, lines), inputs)
+    print(f"wrote {out}", file=sys.stderr)
