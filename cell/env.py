@@ -54,7 +54,6 @@ class CellProducts:
         self.product = 0
         self.sim_time = 0.0
         self.failures: Counter[tuple[str, str]] = Counter()
-        self.failure_details: list[str] = []
 
     def begin(self) -> int:
         """The next product's number (its warehouse cells and box slot). Where the cell is recorded,
@@ -77,8 +76,6 @@ class CellProducts:
         """The product is scrapped for `failed`: counted, and the cell cleared of it."""
         for execution in failed:
             self.failures[execution.agent, execution.sub_action] += 1
-            self.failure_details.append(f"product {self.product}: {execution.agent} {execution.sub_action}: "
-                                        f"{execution.cause}: {execution.detail}")
         self.cell.restore(self._start)
 
 
