@@ -14,23 +14,26 @@ to be built again, from nothing, in at best that long): an action that fails the
 failure costs the factory, and a learner weighs it against the time it would save. The sub-agent
 whose sub-action failed is reported that cost as its duration (`last_durations`), so that a learner
 of durations learns it the same way. Failures are counted per (sub-agent, sub-action).
+
+CellEventEnv is the same cell as the event-driven semi-MDP of twin/event_env.py: a decision whenever
+a sub-action ends, the cell's executor (cell/executor.py job_events) starting the decided sub-actions
+in the control tick it is taken in.
 """
 
+import time
 from collections import Counter
-from typing import TYPE_CHECKING
+from collections.abc import Generator
 
 import dm_env
 import numpy as np
 
-from cell.executor import Execution, Job, execute_jobs, execute_step
+from cell.executor import Execution, Job, execute_step, job_events
 from cell.simulation import CellSim, CellState
 from cell.subactions import SkillBook
 from twin.durations import RewardModel, human_agents
 from twin.env import WipEnvironment, check_admissible
-from twin.mdp import AssemblyMDP
-
-if TYPE_CHECKING:
-    from twin.events import EventSchedule
+from twin.event_env import Ended, EventEnvironment
+from twin.mdp import AssemblyMDP, Option
 
 
 # Simulated seconds between two episodes' starts in a recording of them: longer than a product takes
@@ -54,12 +57,14 @@ class CellProducts:
         self.product = 0
         self.sim_time = 0.0
         self.failures: Counter[tuple[str, str]] = Counter()
+        self._begun: list[tuple[float, float]] = []  # (cell time, wall clock) as each episode began
 
     def begin(self) -> int:
         """The next product's number (its warehouse cells and box slot). Where the cell is recorded,
         episode k's poses go at `recording_start` + (k - 1) EPISODE_SLOT_S on the recording's time
         line (a restored cell's clock goes back)."""
         self.episodes += 1
+        self._begun.append((self.sim_time, time.perf_counter()))
         self.product = (self.episodes - 1) % self.capacity + 1
         if self.product == 1 and self.episodes > 1:
             self.cell.restore(self._full)  # refilled: every warehouse cell and box slot free again
@@ -67,6 +72,13 @@ class CellProducts:
         if self.cell.recorder is not None:
             self.cell.recorder.time_offset = self.episode_start(self.episodes) - self.cell.data.time
         return self.product
+
+    def time_through(self, episodes: int) -> tuple[float, float]:
+        """Cell time and wall time (s) from the first episode's start to the end of episode
+        `episodes` (the next one's start, or now for the last so far): the learning's between them included."""
+        ends = [*self._begun[1:], (self.sim_time, time.perf_counter())]
+        cell_time, wall = ends[episodes - 1]
+        return cell_time, wall - self._begun[0][1]
 
     def episode_start(self, episode: int) -> float:
         """Where episode `episode` (1-based) starts in a recording of the cell."""
@@ -139,27 +151,61 @@ class CellEnv(WipEnvironment):
 
 
 
-class CellEventRunner:
-    """Event-driven learning's episodes in the cell (scheduler/event_learning.py): a product built
-    to an event-driven schedule, each entry started when those it waits for have ended, the human's
-    parts lasting the durations drawn for them; returns each entry's sub-agents' executed durations
-    (None for an entry that failed or never started: the product is then scrapped)."""
+class CellEventEnv(EventEnvironment):
+    """The event-driven semi-MDP (twin/event_env.py) in the physics cell: a decision's sub-actions
+    start in the control tick it is taken in (a sub-agent freed in a tick may start its next one in
+    it), the arms in physics and the human kinematically for a duration drawn from its table, and a
+    step runs the cell until one ends. A failure scraps the product as CellEnv does, and costs as much:
+    its sub-agents are reported their time plus the failure cost."""
 
-    def __init__(self, cell: CellSim, book: SkillBook, capacity: int, humans: set[str]) -> None:
-        self.cell, self.book, self.humans = cell, book, humans
+    def __init__(self, mdp: AssemblyMDP, rewards: RewardModel, cell: CellSim, book: SkillBook,
+                 capacity: int, failure_cost: float, seed: int) -> None:
+        super().__init__(mdp, rewards, seed, failure_cost)
+        self.cell, self.book = cell, book
         self.products = CellProducts(cell, capacity)
+        self._humans = set(human_agents(mdp))
 
-    def __call__(self, schedule: "EventSchedule", drawn: list[dict[str, float]]) -> list[dict[str, float] | None]:
-        product = self.products.begin()
-        jobs = [Job(e.sub_action, e.agents, e.after,
-                    human_seconds=next((drawn[k][a] for a in e.agents if a in self.humans), None))
-                for k, e in enumerate(schedule.entries)]
-        started = self.cell.data.time
-        executions = execute_jobs(self.cell, self.book, jobs, product)
-        self.products.sim_time += max((e.end for job in executions for e in job if e.end is not None),
-                                      default=started) - started
-        failed = [e for job in executions for e in job if not e.ok]
-        if failed:
-            self.products.scrap(failed)
-        return [None if not job or any(not e.ok for e in job) else {e.agent: e.duration for e in job}
-                for job in executions]
+    @property
+    def sim_time(self) -> float:
+        return self.products.sim_time
+
+    @property
+    def failures(self) -> Counter[tuple[str, str]]:
+        return self.products.failures
+
+    def _begin(self) -> None:
+        self._product = self.products.begin()
+        self._events: Generator[set[int], list[Job] | None, list[list[Execution]]] | None = None
+        self._options: list[Option] = []  # job index → its sub-action
+        self._executions: dict[int, list[Execution]] = {}  # job index → its executions, once started
+        self._new: list[Job] = []
+
+    def _start(self, decision: tuple[Option, ...]) -> None:
+        for option in decision:
+            humans = tuple(a for a in option.group if a in self._humans)
+            seconds = self.draw(option, humans)[humans[0]] if humans else None
+            self._new.append(Job(option.panel.name, option.group, human_seconds=seconds))
+            self._options.append(option)
+
+    def _run_to_next_end(self) -> tuple[list[Ended], float]:
+        began = self.cell.data.time
+        jobs, self._new = self._new, []
+        if self._events is None:
+            self._events = job_events(self.cell, self.book, jobs, self._product,
+                                      on_start=self._executions.__setitem__)
+            ended = next(self._events)
+        else:
+            ended = self._events.send(jobs)
+        elapsed = self.cell.data.time - began
+        self.products.sim_time += elapsed
+        return [self._ended(index) for index in sorted(ended)], elapsed
+
+    def _ended(self, index: int) -> Ended:
+        executions = self._executions[index]
+        ok = all(e.ok for e in executions)
+        return Ended(self._options[index], {e.agent: e.duration + (0.0 if e.ok else self.failure_cost)
+                                            for e in executions}, ok)
+
+    def _scrap(self) -> None:
+        self._events.close()  # what still runs stops where it is
+        self.products.scrap([e for job in self._executions.values() for e in job if e.end is not None and not e.ok])

@@ -4,7 +4,7 @@ kinematically), is watched while it runs and is checked from the simulated state
 failure names the sub-action, the product and the cause; it ends only its own sub-action, and what
 waits for it never starts. One step of the synchronous schedule is the case where all start at once."""
 
-from collections.abc import Callable
+from collections.abc import Callable, Generator
 from dataclasses import dataclass, field, replace
 
 import numpy as np
@@ -196,6 +196,22 @@ def execute_jobs(cell: CellSim, book: SkillBook, jobs: list[Job], product: int |
     sub-agent must wait for each other); returns each job's executions (none for a job that never
     started) once nothing runs any more. `on_start` is told each job that starts, with its
     executions (their ends are set as they end)."""
+    events = job_events(cell, book, jobs, product, timeout, on_start)
+    while True:
+        try:
+            next(events)
+        except StopIteration as done:
+            return done.value
+
+
+def job_events(cell: CellSim, book: SkillBook, jobs: list[Job], product: int | None,
+               timeout: float = SUB_ACTION_TIMEOUT,
+               on_start: Callable[[int, list[Execution]], None] = lambda index, executions: None
+               ) -> Generator[set[int], list[Job] | None, list[list[Execution]]]:
+    """`execute_jobs` as events: it yields the indices of the jobs that have just ended (well or
+    not) and takes more jobs to run (indexed after those before), which start in the control tick
+    the yield was in when they are ready then: a dispatcher that decides whenever a sub-agent becomes
+    free. Closed before its end, it stops what still runs."""
     jobs = [job if job.product is not None else replace(job, product=product) for job in jobs]
     results: list[list[Execution]] = [[] for _ in jobs]
     finished: set[int] = set()  # ended well
@@ -203,28 +219,43 @@ def execute_jobs(cell: CellSim, book: SkillBook, jobs: list[Job], product: int |
     running: dict[int, _Running] = {}
     active: dict[str, tuple[Execution, Skill, int]] = {}  # by sub-agent: what it is doing now
     watched: dict[str, tuple[frozenset[int], set[int]]] = {}  # arm, may touch
-    while True:
-        ticked: set[tuple[str, int]] = set()  # (sub-agent, job) ticked in this control tick
-        while True:  # a job starts in the tick its last predecessor ends
-            for index in sorted(pending):
-                job = jobs[index]
-                if _ready(job, finished, pending) and not any(a in active for a in job.agents):
-                    pending.discard(index)
-                    run = _start(cell, book, job, index, active, watched)
-                    on_start(index, run.executions)
-                    for other in running:
-                        running[other].beside.add(index)
-                        run.beside.add(other)
-                    running[index] = run
-                    results[index] = run.executions
-            ended = _tick(cell, active, ticked) and _finish_ended(cell, book, jobs, running, active, finished)
-            if not ended or not any(_ready(jobs[i], finished, pending) for i in pending):
+
+    def add(more: list[Job] | None) -> None:
+        for job in more or ():
+            pending.add(len(jobs))
+            jobs.append(job if job.product is not None else replace(job, product=product))
+            results.append([])
+
+    try:
+        while True:
+            ticked: set[tuple[str, int]] = set()  # (sub-agent, job) ticked in this control tick
+            while True:  # a job starts in the tick its last predecessor ends
+                for index in sorted(pending):
+                    job = jobs[index]
+                    if _ready(job, finished, pending) and not any(a in active for a in job.agents):
+                        pending.discard(index)
+                        run = _start(cell, book, job, index, active, watched)
+                        on_start(index, run.executions)
+                        for other in running:
+                            running[other].beside.add(index)
+                            run.beside.add(other)
+                        running[index] = run
+                        results[index] = run.executions
+                ended = _finish_ended(cell, book, jobs, running, active, finished) if _tick(cell, active, ticked) else set()
+                if ended:
+                    add((yield ended))
+                if not ended or not any(_ready(jobs[i], finished, pending) for i in pending):
+                    break
+            if not active:
                 break
-        if not active:
-            break
-        cell.step()
-        if _watch(cell, active, watched, timeout) or _run_planned(cell, active, watched, timeout):
-            _finish_ended(cell, book, jobs, running, active, finished)
+            cell.step()
+            if _watch(cell, active, watched, timeout) or _run_planned(cell, active, watched, timeout):
+                ended = _finish_ended(cell, book, jobs, running, active, finished)
+                if ended:
+                    add((yield ended))
+    finally:
+        for agent in list(active):
+            _drop(active, agent)
     return results
 
 
@@ -306,10 +337,10 @@ def _tick(cell: CellSim, active: dict, ticked: set[tuple[str, int]]) -> bool:
 
 
 def _finish_ended(cell: CellSim, book: SkillBook, jobs: list[Job], running: dict[int, _Running],
-                  active: dict, finished: set[int]) -> bool:
+                  active: dict, finished: set[int]) -> set[int]:
     """Check every job whose sub-agents have all ended; a bimanual one fails as one (the other arm
-    stops where it is: it would wait forever for a hand-off that cannot come). True if any ended."""
-    ended = False
+    stops where it is: it would wait forever for a hand-off that cannot come); the jobs that ended."""
+    ended: set[int] = set()
     for index, run in list(running.items()):
         failed = next((e for e in run.executions if e.cause is not None), None)
         if failed is not None:
@@ -322,7 +353,7 @@ def _finish_ended(cell: CellSim, book: SkillBook, jobs: list[Job], running: dict
         if any(e.agent in active and active[e.agent][2] == index for e in run.executions):
             continue
         del running[index]
-        ended = True
+        ended.add(index)
         if failed is None:
             # Pieces handled by the jobs that ran beside it may move too.
             moved = _moved_beside(cell, book, jobs, run.beside)

@@ -379,10 +379,15 @@ class ArmPlanner:
         """The first contact of the arm, and of what is in its hand (unless it will have let go),
         along joint positions; None when clear. With `times` (s from now, one per position), the
         other arm is where the motion it follows puts it then (`Arm.reserve`), otherwise where it is now."""
-        held = (frozenset() if self.in_hand is None or empty_handed
-                else self.cell.assembly.group(self.in_hand, tethered=False))
-        return self.cell.path_collision(self.arm.side, configurations, self._carried(), clearance, held,
+        held = frozenset() if self.in_hand is None or empty_handed else self._held()
+        return self.cell.path_collision(self.arm.side, configurations, self._carried() | held, clearance, held,
                                         self._other_arm_at(times))
+
+    def _held(self) -> frozenset[int]:
+        """What goes with the hand: the piece in it, what is attached to it, and the loose pieces
+        resting in or on them (a manual in a carried glass is no obstacle where it was)."""
+        group = self.cell.assembly.group(self.in_hand, tethered=False)
+        return frozenset(group | self.cell.riders(set(group)))
 
     def _other_arm_at(self, times: np.ndarray | None) -> list[np.ndarray] | None:
         """The other arm's joints `times` s from now where it follows a motion; None: where it is."""

@@ -11,7 +11,7 @@ import numpy as np
 
 from cell.commands import add_product_arguments, load_product_of
 from scheduler.experiments import (ALGORITHMS, DEFAULT_EPISODES, ENVIRONMENTS, MAX_DELAYED_M, MAX_EPISODES,
-                                   MAX_EPS1_S, MAX_JOBS, MAX_SEEDS, CellSetting, SeedResult, TrainingConfig,
+                                   MAX_EPS1_S, MAX_JOBS, MAX_SEEDS, CellSetting, TrainingConfig,
                                    check_jobs, check_run_size, median_episodes, train_seeds)
 from scheduler.metrics import WaitSplit, schedule_indexes
 from scheduler.pipeline_command import add_pipeline_arguments
@@ -105,13 +105,6 @@ def _plan_events(args: argparse.Namespace, mdp: AssemblyMDP, rewards: RewardMode
     return 0
 
 
-def _cell_time_to(result: SeedResult) -> float | None:
-    """Cell time (s) of the episodes before the greedy policy became optimal, for good."""
-    if result.episodes_to_optimal is None:
-        return None
-    return float(result.trace.cycle_times[:result.episodes_to_optimal].sum())
-
-
 def _train(args: argparse.Namespace) -> int:
     inputs = [args.workflow, args.durations, *([args.prior] if args.prior is not None else [])]
     if args.record_episodes and (args.env != "cell" or args.rrd is None):
@@ -178,7 +171,8 @@ def _train(args: argparse.Namespace) -> int:
             "prior_weight": config.prior_weight if args.prior is not None else None,
             "wall_time": [r.wall_time for r in results],
             **({"cell_time": [r.cell_time for r in results], "failures": [r.failures for r in results],
-                "cell_time_to_optimal": [_cell_time_to(r) for r in results]} if config.env == "cell" else {}),
+                "cell_time_to_optimal": [r.cell_time_to_optimal for r in results],
+                "wall_time_to_optimal": [r.wall_time_to_optimal for r in results]} if config.env == "cell" else {}),
         }))
         return 0
     print(f"scenario n = {scenario.thesis_n}: {scenario.free_pairs} free state-action pairs; "

@@ -1,24 +1,25 @@
-"""Event-driven learning (issue 19, beyond the thesis): the model-based learner where a sub-action
-starts as soon as a sub-agent is free and the workflow allows it (twin/events.py), not in
-synchronous steps.
+"""Event-driven learning (issue 19, beyond the thesis): the model-based learner in the semi-MDP of
+twin/event_env.py, deciding at the start and whenever a sub-action ends what to start next.
 
-An episode is one product built to an event-driven schedule: the exact event-driven search
-(EventTwin.optimal_schedule) on the learner's optimistic duration estimates (scheduler/model_based.py
-DurationEstimates), executed in the twin (each sub-agent's duration drawn from the table, each
-sub-action started once those it waits for have ended) or in the physics cell (the schedule's jobs
-run by the cell's executor, as `play --dispatch event` runs them). Every executed sub-action's
-duration updates the estimates; the next product's schedule is searched on them. The greedy
-schedule (searched on the mean estimates) is scored by its expected cycle time under the table's
-means, against the event-driven optimum.
+At each decision it plans with the exact event-driven search (EventTwin.best_decision) from the
+state it is in, on its optimistic duration estimates (scheduler/model_based.py DurationEstimates):
+what runs is expected to end when its estimate is up, so a sub-action that overruns its estimate is
+waited for, and the rest of the product is rescheduled around it. Every ended sub-action's duration
+updates the estimates at once, within the product too. In the twin the durations are drawn from the
+table; in the physics cell (cell/env.py CellEventEnv) the arms run them.
+
+The greedy schedule after an episode (the exact search from the start on the mean estimates) is
+scored by its expected cycle time under the table's means, against the event-driven optimum.
 """
 
 import numpy as np
 
 from scheduler.episodes import LearningTrace
 from scheduler.model_based import DurationEstimates
-from twin.durations import RewardModel, human_agents, truncated_normal
+from twin.durations import RewardModel, human_agents
+from twin.event_env import EventEnvironment, EventObservation
 from twin.events import EventSchedule, EventTwin
-from twin.mdp import AssemblyMDP
+from twin.mdp import AssemblyMDP, Option
 
 
 def expected_dispatch_time(schedule: EventSchedule, mdp: AssemblyMDP, rewards: RewardModel) -> float:
@@ -27,47 +28,48 @@ def expected_dispatch_time(schedule: EventSchedule, mdp: AssemblyMDP, rewards: R
     return schedule.dispatched_cycle_time([max(means[e.sub_action, a] for a in e.agents) for e in schedule.entries])
 
 
-class EventEpisodes:
-    """Products built one after the other to the event-driven schedule of the learner's estimates,
-    in the twin (`run_in_cell` None) or by `run_in_cell(schedule, human_seconds)`, which returns each
-    entry's sub-agents' executed durations, or None for an entry whose product was scrapped."""
+class EventLearner:
+    """Duration estimates, and the decision of the exact event-driven search on their optimistic bounds."""
 
-    def __init__(self, mdp: AssemblyMDP, rewards: RewardModel, seed: int, estimates: DurationEstimates,
-                 failure_cost: float, run_in_cell=None) -> None:
-        self.mdp, self.rewards, self.estimates = mdp, rewards, estimates
-        self.rng, self.failure_cost, self.run_in_cell = np.random.default_rng(seed), failure_cost, run_in_cell
-        self._spread = rewards.per_sub_action(mdp)
-        self._humans = set(human_agents(mdp))
+    def __init__(self, mdp: AssemblyMDP, estimates: DurationEstimates) -> None:
+        self.mdp, self.estimates = mdp, estimates
+        self._index = {name: k for k, name in enumerate(mdp.sub_actions)}
 
-    def schedule(self, durations: np.ndarray) -> EventSchedule:
-        return EventTwin(self.mdp, self.estimates.as_rewards(durations)).optimal_schedule()
+    def act(self, observation: EventObservation) -> tuple[Option, ...]:
+        twin = EventTwin(self.mdp, self.estimates.as_rewards(self.estimates.optimistic()))
+        return twin.best_decision(twin.state_after(observation.positions, observation.running))
 
-    def _drawn(self, schedule: EventSchedule) -> list[dict[str, float]]:
-        return [{agent: float(truncated_normal(np.array([self._spread[e.sub_action, agent][0]]),
-                                               np.array([self._spread[e.sub_action, agent][1]]), self.rng)[0])
-                 for agent in e.agents} for e in schedule.entries]
+    def observe(self, option: Option, durations: dict[str, float]) -> None:
+        for agent, seconds in durations.items():
+            self.estimates.observe(self.mdp.sub_agents.index(agent), self._index[option.panel.name], seconds)
 
-    def run(self, episodes: int) -> LearningTrace:
-        agents = self.mdp.sub_agents
-        index = {name: k for k, name in enumerate(self.mdp.sub_actions)}
-        totals, human_waits, robot_waits = np.zeros(episodes), np.zeros(episodes), np.zeros(episodes)
-        greedy = np.zeros(episodes + 1)
-        greedy[0] = expected_dispatch_time(self.schedule(self.estimates.mean), self.mdp, self.rewards)
-        for episode in range(episodes):
-            schedule = self.schedule(self.estimates.optimistic())
-            drawn = self._drawn(schedule)
-            executed = drawn if self.run_in_cell is None else self.run_in_cell(schedule, drawn)
-            done = [d for d in executed if d is not None]
-            lengths = [max(d.values()) if d is not None else 0.0 for d in executed]
-            cycle = schedule.dispatched_cycle_time(lengths)
-            for entry, durations in zip(schedule.entries, executed):
-                for agent, seconds in (durations or {}).items():
-                    self.estimates.observe(agents.index(agent), index[entry.sub_action], seconds)
-            scrapped = len(done) < len(executed)
-            totals[episode] = -(cycle + (self.failure_cost if scrapped else 0.0))
-            busy = {agent: sum(d.get(agent, 0.0) for d in done) for agent in agents}
-            human_waits[episode] = sum(cycle - busy[a] for a in agents if a in self._humans)
-            robot_waits[episode] = sum(cycle - busy[a] for a in agents if a not in self._humans)
-            greedy[episode + 1] = expected_dispatch_time(self.schedule(self.estimates.mean), self.mdp, self.rewards)
-        return LearningTrace(total_rewards=totals, human_waits=human_waits, robot_waits=robot_waits,
-                             greedy_cycle_times=greedy, final_path=[])
+    def greedy_schedule(self) -> EventSchedule:
+        return EventTwin(self.mdp, self.estimates.as_rewards(self.estimates.mean)).optimal_schedule()
+
+
+def run_event_episodes(learner: EventLearner, env: EventEnvironment, rewards: RewardModel,
+                       episodes: int) -> LearningTrace:
+    """`episodes` products, each decided event by event; the waits are each sub-agent's part of the
+    product's time without a sub-action that ended well."""
+    mdp = learner.mdp
+    humans = set(human_agents(mdp))
+    totals, human_waits, robot_waits = np.zeros(episodes), np.zeros(episodes), np.zeros(episodes)
+    greedy = np.zeros(episodes + 1)
+    greedy[0] = expected_dispatch_time(learner.greedy_schedule(), mdp, rewards)
+    for episode in range(episodes):
+        timestep = env.reset()
+        busy = dict.fromkeys(mdp.sub_agents, 0.0)
+        while not timestep.last():
+            timestep = env.step(learner.act(timestep.observation))
+            totals[episode] += timestep.reward
+            for ended in env.ended:
+                learner.observe(ended.option, ended.durations)
+                if ended.ok:
+                    for agent, seconds in ended.durations.items():
+                        busy[agent] += seconds
+        cycle = env.clock
+        human_waits[episode] = sum(cycle - busy[a] for a in mdp.sub_agents if a in humans)
+        robot_waits[episode] = sum(cycle - busy[a] for a in mdp.sub_agents if a not in humans)
+        greedy[episode + 1] = expected_dispatch_time(learner.greedy_schedule(), mdp, rewards)
+    return LearningTrace(total_rewards=totals, human_waits=human_waits, robot_waits=robot_waits,
+                         greedy_cycle_times=greedy, final_path=[])

@@ -15,8 +15,9 @@ from scheduler.episodes import Learner, LearningTrace, run_episodes
 from scheduler.model_based import DurationEstimates, ModelBasedLearner
 from scheduler.metrics import episodes_to_optimal, is_optimal, learning_phase_time
 from scheduler.q_learning import QLearner
-from twin.durations import MAX_MEAN_S, RewardModel, human_agents
+from twin.durations import MAX_MEAN_S, RewardModel
 from twin.env import AssemblyEnv
+from twin.event_env import EventEnvironment, EventTwinEnv
 from twin.errors import YumiCellError
 from twin.inputs import size_text
 from twin.mdp import AssemblyMDP
@@ -113,7 +114,7 @@ class TrainingConfig:
 @dataclass(frozen=True)
 class SeedResult:
     """One seed's learning run and its §5.2 metrics; in the physics cell, also the cell time it
-    took (simulated s), its wall time and its failures per "sub-agent sub-action"."""
+    took (simulated s), its wall time, both to the optimum, and its failures per "sub-agent sub-action"."""
 
     seed: int
     trace: LearningTrace
@@ -124,6 +125,8 @@ class SeedResult:
     cell_time: float | None = None
     wall_time: float = 0.0
     failures: dict[str, int] = field(default_factory=dict)
+    cell_time_to_optimal: float | None = None
+    wall_time_to_optimal: float | None = None
 
 
 @dataclass(frozen=True)
@@ -186,23 +189,24 @@ def _learn(mdp: AssemblyMDP, rewards: RewardModel, config: TrainingConfig, seed:
 
 
 def _learn_events(mdp: AssemblyMDP, rewards: RewardModel, config: TrainingConfig, seed: int,
-                  prior: RewardModel | None) -> tuple[LearningTrace, object]:
-    """Event-driven learning: a product an episode to the event-driven schedule of the estimates."""
-    from scheduler.event_learning import EventEpisodes
+                  prior: RewardModel | None) -> tuple[LearningTrace, "EventEnvironment"]:
+    """Event-driven learning: a decision whenever a sub-action ends, planned by the exact
+    event-driven search on the estimates, in the event-driven twin or this process's cell."""
+    from scheduler.event_learning import EventLearner, run_event_episodes
 
     env_seed, _ = np.random.SeedSequence(seed).generate_state(2)
     estimates = DurationEstimates(mdp)
     if prior is not None:
         estimates.start_from(prior, config.prior_weight)
-    runner, cost = None, 0.0
     if config.env == "cell":
-        from cell.env import CellEventRunner
+        from cell.env import CellEventEnv
 
         setting: CellSetting = _cell_worker["setting"]
-        runner = CellEventRunner(_cell_worker["cell"], setting.book, setting.capacity, set(human_agents(mdp)))
-        cost = setting.failure_cost
-    trace = EventEpisodes(mdp, rewards, int(env_seed), estimates, cost, runner).run(config.episodes)
-    return trace, runner.products if runner is not None else None
+        env = CellEventEnv(mdp, rewards, _cell_worker["cell"], setting.book, setting.capacity,
+                           setting.failure_cost, int(env_seed))
+    else:
+        env = EventTwinEnv(mdp, rewards, int(env_seed))
+    return run_event_episodes(EventLearner(mdp, estimates), env, rewards, config.episodes), env
 
 
 def _recorded(run: "Callable[[], tuple[LearningTrace, object]]", seed: int, config: TrainingConfig,
@@ -220,11 +224,10 @@ def _recorded(run: "Callable[[], tuple[LearningTrace, object]]", seed: int, conf
     def log(stream: object) -> tuple[LearningTrace, object]:
         with recording(cell, stream, time_offset=seed * config.episodes * EPISODE_SLOT_S) as recorder:
             trace, env = run()
-            products = getattr(env, "products", env)
             recorder.time_offset = 0.0
             for episode, cycle in enumerate(trace.cycle_times, start=1):
                 recorder.annotate("episodes", f"seed {seed}, episode {episode}: {cycle:.2f} s",
-                                  products.episode_start(episode))
+                                  env.products.episode_start(episode))
         return trace, env
 
     data, (trace, env) = record_in_memory(APPLICATION_ID, log, recording_id=APPLICATION_ID)
@@ -246,13 +249,14 @@ def train_seed(mdp: AssemblyMDP, rewards: RewardModel, config: TrainingConfig, s
     converged_at = episodes_to_optimal(trace.greedy_cycle_times[1:], optimal_cycle_time)
     final_cycle_time = float(trace.greedy_cycle_times[-1])
     in_cell = config.env == "cell"
+    to_optimal = (None, None) if not in_cell or converged_at is None else env.products.time_through(converged_at)
     return SeedResult(seed=seed, trace=trace, episodes_to_optimal=converged_at,
                       final_cycle_time=final_cycle_time,
                       final_optimal=bool(is_optimal(final_cycle_time, optimal_cycle_time)),
                       learning_phase_time=learning_phase_time(trace.cycle_times, converged_at),
                       cell_time=env.sim_time if in_cell else None, wall_time=time.perf_counter() - started,
                       failures={f"{agent} {name}": count for (agent, name), count in sorted(env.failures.items())}
-                      if in_cell else {})
+                      if in_cell else {}, cell_time_to_optimal=to_optimal[0], wall_time_to_optimal=to_optimal[1])
 
 
 def _train_seed_task(task: tuple) -> SeedResult:

@@ -51,6 +51,7 @@ def _row(name: str, run: dict) -> str:
     converged = sum(e is not None for e in episodes)
     in_cell = run["env"] == "cell"
     cell_to = [None if t is None else round(t) for t in run.get("cell_time_to_optimal", [])]
+    wall_to = [None if t is None else round(t, 1) for t in run.get("wall_time_to_optimal", [])]
     failures = Counter()
     for seed in run.get("failures", []):
         failures.update(seed)
@@ -58,7 +59,8 @@ def _row(name: str, run: dict) -> str:
     return (f"| {name} | {run['dispatch']} | {run['optimal_cycle_time']:.2f} | {len(episodes)} | {run['episodes']} | "
             f"{converged} of {len(episodes)} | {_median(episodes)} | "
             f"{max((e for e in episodes if e is not None), default='-')} | "
-            f"{_median(cell_to) if in_cell else '-'} | {np.median(run['wall_time']):.1f} | "
+            f"{_median(cell_to) if in_cell else '-'} | {_median(wall_to) if in_cell else '-'} | "
+            f"{np.median(run['wall_time']):.1f} | "
             f"{shown if in_cell else '-'} |")
 
 
@@ -98,13 +100,17 @@ def main() -> int:
         "takes at best), which the model-based learner also takes as the failed sub-action's duration. "
         "A policy counts as optimal when its expected cycle time at the calibrated means is the optimum's "
         f"(`{DURATIONS.relative_to(ROOT)}`); episodes to the optimum are those after which the greedy policy "
-        "stays optimal; cell time to the optimum is the simulated time of those episodes; wall time is one "
-        f"seed's, {args.jobs} seeds at a time on this 2-core machine. The prior: the calibrated table as "
-        f"{prior_weight:g} observations of each sub-action. Event-driven: a product an episode built to the "
-        "exact event-driven schedule of the estimates (`--dispatch event`).", "",
+        "stays optimal; cell time and wall time to the optimum are those of those episodes (the learning "
+        f"between them included); wall time is one seed's, {args.jobs} seeds at a time on this 2-core machine. "
+        f"The prior: the calibrated table as {prior_weight:g} observations of each sub-action. Event-driven "
+        "(`--dispatch event`, `twin/event_env.py`): a semi-MDP whose decision is taken at the start and "
+        "whenever a sub-action ends, by the exact event-driven search from the state the product is in, on "
+        "the estimates (what runs expected to end when its estimate is up), every ended sub-action's duration "
+        "learned at once; its optimum is the event-driven one.", "",
         "| run | dispatch | optimum s | seeds | episodes | reached the optimum | median episodes to it | most | "
-        "median cell time to it s | median wall time per seed s | failures (sub-agent sub-action: count, all seeds) |",
-        "|---|---|---:|---:|---:|---|---:|---:|---:|---:|---|",
+        "median cell time to it s | median wall time to it s | median wall time per seed s | "
+        "failures (sub-agent sub-action: count, all seeds) |",
+        "|---|---|---:|---:|---:|---|---:|---:|---:|---:|---:|---|",
         *(_row(name, run) for name, run in runs), "",
         f"The thesis: {THESIS}. The model-based learner needs tens of products where Q-learning needs "
         "hundreds because every step shows the duration of each of its sub-actions, and a few tens of "

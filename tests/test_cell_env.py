@@ -8,14 +8,18 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from cell.env import CellEnv
+from cell.env import CellEnv, CellEventEnv
+from cell.executor import Job, job_events
 from cell.product import load_product
 from cell.simulation import CellSim
 from scheduler.cli import main
+from scheduler.event_learning import EventLearner
+from scheduler.model_based import DurationEstimates
 from scheduler.policy_iteration import reference_optimum
 from twin.durations import read_durations, reward_model
 from twin.env import AssemblyEnv
 from twin.errors import InadmissibleActionError
+from twin.events import EventTwin
 
 BRACKET = load_product("bracket")
 BRACKET_DURATIONS = Path(__file__).resolve().parent.parent / "assets" / "products" / "bracket" / "calibrated.toml"
@@ -93,6 +97,69 @@ def test_a_failed_sub_action_ends_the_episode_is_counted_and_the_next_takes_the_
     assert env.product == 2
     # The scrap cleared away: the cell is as it was before the product began.
     assert [float(bracket_cell.data.xpos[body][2]) for body in moved] == pytest.approx(before, abs=1e-6)
+
+
+def _event_env(cell: CellSim, rewards, capacity: int = 4) -> CellEventEnv:
+    return CellEventEnv(BRACKET.mdp, rewards, cell, BRACKET.skills, capacity, failure_cost=100.0, seed=0)
+
+
+def test_a_dispatcher_told_of_an_end_starts_its_next_job_in_that_control_tick(bracket_cell, rewards) -> None:
+    twin = EventTwin(BRACKET.mdp, rewards)
+    first = twin.best_decision(twin.initial)[0]
+    robot = next(a for a in first.group if bracket_cell.agents.side(a) is not None)
+    bracket_cell.reset()
+    events = job_events(bracket_cell, BRACKET.skills, [Job(first.panel.name, first.group)], product=1)
+    assert next(events) == {0}
+    ended = bracket_cell.data.time
+    built = tuple(sorted(first.apply(dict(twin.initial[0])).items()))
+    mine = next(o for o in twin.startable((built, ())) if robot in o.group)  # the same arm's next
+    assert events.send([Job(mine.panel.name, mine.group)]) == {1}
+    results = None
+    try:
+        next(events)
+    except StopIteration as done:
+        results = done.value
+    assert results[1][0].start == ended and all(e.ok for job in results for e in job)
+
+
+def test_event_driven_episodes_in_the_cell_build_the_product_deciding_at_every_end(bracket_cell, rewards) -> None:
+    env = _event_env(bracket_cell, rewards, capacity=1)
+    estimates = DurationEstimates(BRACKET.mdp)
+    estimates.start_from(rewards, 3.0)
+    learner = EventLearner(BRACKET.mdp, estimates)
+    for episode in (1, 2):
+        timestep, total, started, ended = env.reset(), 0.0, [], []
+        while not timestep.last():
+            decision = learner.act(timestep.observation)
+            timestep = env.step(decision)
+            started, total, ended = started + list(decision), total + timestep.reward, ended + env.ended
+        assert env.over and env.products.episodes == episode
+        # Every sub-action of the bracket done in the cell, each by its sub-agents, and a decision at each end.
+        assert all(e.ok and all(d > 0.0 for d in e.durations.values()) for e in ended)
+        assert sorted(map(id, started)) == sorted(id(e.option) for e in ended) and len(started) >= 2
+        assert -total == pytest.approx(env.clock) and 10.0 < env.clock < 40.0
+    assert not env.failures and env.sim_time == pytest.approx(2 * env.clock, rel=0.3)
+
+
+def test_an_event_driven_failure_scraps_the_product_and_is_counted(bracket_cell, rewards) -> None:
+    env = _event_env(bracket_cell, rewards)
+    env.reset()
+    decision = env.twin.best_decision(env.twin.initial)
+    option = next(o for o in decision if any(bracket_cell.agents.side(a) is not None for a in o.group))
+    agent = next(a for a in option.group if bracket_cell.agents.side(a) is not None)
+    moved = [bracket_cell.piece_body(piece, env.products.product, agent)
+             for piece in BRACKET.skills.sub_action(option.panel.name).pieces]
+    for body in moved:  # what the arm picks is not where it should be
+        bracket_cell.data.qpos[bracket_cell.model.jnt_qposadr[bracket_cell.model.body_jntadr[body]] + 2] += 0.3
+    bracket_cell.forward()
+    timestep = env.step(decision)
+    while not timestep.last():
+        timestep = env.step(())
+    failed = [e for e in env.ended if not e.ok]
+    assert env.failures == {(agent, option.panel.name): 1} and failed[0].option == option
+    assert timestep.reward <= -100.0 and failed[0].durations[agent] >= 100.0  # the failure cost, learned as slow
+    env.reset()
+    assert env.products.product == 2
 
 
 def test_train_learns_in_the_cell_and_reports_cell_time_and_failures(tmp_path: Path, capsys) -> None:

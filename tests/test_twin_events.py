@@ -7,6 +7,7 @@ import json
 from functools import cache
 from pathlib import Path
 
+import numpy as np
 import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
@@ -17,10 +18,11 @@ from scheduler.play_command import read_event_schedule
 from scheduler.policy_iteration import reference_optimum
 from scheduler_workflows import compile_shape, durations_for
 from strategies import layered_shapes
-from twin.durations import read_durations, reward_model
-from twin.errors import YumiCellError
+from twin.durations import RewardModel, read_durations, reward_model
+from twin.errors import InadmissibleActionError, YumiCellError
+from twin.event_env import EventTwinEnv
 from twin.events import EventSchedule, EventTwin
-from twin.mdp import compile_workflow
+from twin.mdp import Option, compile_workflow
 
 ROOT = Path(__file__).resolve().parents[1]
 SHAKER = ROOT / "assets" / "products" / "shaker" / "workflow.drawio"
@@ -140,3 +142,48 @@ def test_a_search_larger_than_the_limit_is_a_one_line_error(capsys) -> None:
     err = capsys.readouterr().err.strip()
     assert err == (f"yumi-cell plan: error: the event-driven search of {SHAKER} passed 50 states; raise the "
                    "limit with --max-search-states N or plan with --dispatch steps")
+
+
+def _followed(env: EventTwinEnv, twin: EventTwin) -> tuple[float, list[tuple[Option, ...]], list[Option]]:
+    """One product of `env`, each decision the exact search's from the state it is in: its return,
+    the decisions and the sub-actions that ended, in order."""
+    timestep, total, taken, ended = env.reset(), 0.0, [], []
+    while not timestep.last():
+        observation = timestep.observation
+        decision = twin.best_decision(twin.state_after(observation.positions, observation.running))
+        taken.append(decision)
+        timestep = env.step(decision)
+        total += timestep.reward
+        assert env.ended  # a step runs until a sub-action ends
+        ended += [e.option for e in env.ended]
+    return total, taken, ended
+
+
+def test_the_event_environment_decides_whenever_a_sub_action_ends_and_returns_the_cycle_time() -> None:
+    mdp, rewards, twin = _shaker(CALIBRATED)
+    exact = RewardModel(mean=rewards.mean, std=np.zeros_like(rewards.std))  # every draw its mean
+    env = EventTwinEnv(mdp, exact, seed=0)
+    total, taken, ended = _followed(env, EventTwin(mdp, exact))
+    # Deciding event by event from each state reaches the search's optimum of the whole product.
+    assert -total == pytest.approx(twin.optimal_schedule().cycle_time) == pytest.approx(env.clock)
+    started = [option for decision in taken for option in decision]
+    assert len(started) == len(twin.optimal_schedule().entries) and sorted(map(id, ended)) == sorted(map(id, started))
+    assert () in taken  # waiting for the next end is a decision too, while something runs
+    with pytest.raises(InadmissibleActionError, match="may not start"):
+        env.reset()
+        env.step((started[-1],))  # the last sub-action (Place_inBox) before anything is built
+
+
+def test_a_decision_from_a_running_state_expects_what_runs_to_end_when_its_estimate_is_up() -> None:
+    mdp, rewards, twin = _shaker(CALIBRATED)
+    first = twin.best_decision(twin.initial)
+    # At the start, the search's decision is what its optimal schedule starts at time 0.
+    assert {(o.panel.name, o.group) for o in first} == {
+        (e.sub_action, e.agents) for e in twin.optimal_schedule().entries if e.start == 0.0}
+    option = first[0]
+    partway = twin.state_after(twin.initial[0], ((option, 1.0),))
+    assert partway[1] == ((option, pytest.approx(twin.duration(option) - 1.0)),)
+    # One that has run past its estimate is expected to end at once (the search's time resolution).
+    overrun = twin.state_after(twin.initial[0], ((option, 2.0 * twin.duration(option)),))
+    assert 0.0 < overrun[1][0][1] <= 1e-9
+    assert all(set(o.group).isdisjoint(option.group) for o in twin.best_decision(overrun))

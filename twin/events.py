@@ -100,6 +100,13 @@ class EventTwin:
         """A sub-action lasts as long as the longest of its executors (a bimanual one: both arms)."""
         return max(self.means[(option.panel.name, agent)] for agent in option.group)
 
+    def state_after(self, positions: tuple[tuple[int, int], ...], running: tuple[tuple[Option, float], ...]) -> State:
+        """The search's state of a WIP with sub-actions running for so many seconds: each expected to
+        end when its expected duration is up, or at once where it has run longer than that."""
+        remaining = ((option, round(max(self.duration(option) - elapsed, _TIME_RESOLUTION), _TIME_DIGITS))
+                     for option, elapsed in running)
+        return positions, tuple(sorted(remaining, key=_option_key))
+
     def startable(self, state: State) -> list[Option]:
         """The sub-actions that may start now: in a branch not running one, by sub-agents not busy."""
         positions, running = state
@@ -147,16 +154,32 @@ class EventTwin:
     def optimal_schedule(self, max_states: int = DEFAULT_MAX_SEARCH_STATES) -> EventSchedule:
         """The shortest cycle at the expected durations (uniform-cost search over the states) and
         the schedule that gives it; refused when more than `max_states` states would be searched."""
+        final, best, parent = self._search(self.initial, max_states)
+        return self._schedule(final, best, parent)
+
+    def best_decision(self, state: State, max_states: int = DEFAULT_MAX_SEARCH_STATES) -> tuple[Option, ...]:
+        """What to start now in `state` (what runs given with its expected remaining time) on a
+        shortest way from it to the finished product."""
+        final, _, parent = self._search(state, max_states)
+        decision: tuple[Option, ...] = ()
+        while final != state:
+            final, decision = parent[final]
+        return decision
+
+    def _search(self, start: State, max_states: int
+                ) -> tuple[State, dict[State, float], dict[State, tuple[State, tuple[Option, ...]]]]:
+        """Uniform-cost search from `start`: the final state it reached first, the time to each
+        state seen and, per state, the state before it and what started there."""
         counter = itertools.count()  # ties broken by insertion: the search is deterministic
-        best = {self.initial: 0.0}
+        best = {start: 0.0}
         parent: dict[State, tuple[State, tuple[Option, ...]]] = {}  # the state before, what started
-        frontier = [(0.0, next(counter), self.initial)]
+        frontier = [(0.0, next(counter), start)]
         while frontier:
             elapsed, _, state = heapq.heappop(frontier)
             if elapsed > best[state]:
                 continue
             if self.is_final(state):
-                return self._schedule(state, best, parent)
+                return state, best, parent
             for decision in self.decisions(state):
                 nxt, step = self.advance(state, decision)
                 time = elapsed + step
