@@ -16,6 +16,9 @@ from cell.subactions import PieceResult, SubAction
 # The hand lifts a piece this high over everything on the way, and sets it down this far above its place.
 CARRY_HEIGHT = 0.12
 SET_DOWN_HEIGHT = 0.002
+# A piece moved with what it rests on is given this downward speed (m/s): MuJoCo skips a sleeping
+# tree's kinematics and wakes it for a nonzero velocity (or a force).
+WAKE_SPEED = 1e-6
 # Fraction of each carry spent lifting, travelling and lowering (the rest: letting the piece arrive).
 PHASES = (0.25, 0.45, 0.2)
 # The carried piece comes within this of its goal before the hand lets go (waiting at most so long).
@@ -47,6 +50,7 @@ class _Along:
         for support, qpos, dof, position, quaternion in self._joints:
             place_relative(self.data, support, position, quaternion, self.data.qpos[qpos:qpos + 7])
             self.data.qvel[dof:dof + 6] = 0.0
+            self.data.qvel[dof + 2] = -WAKE_SPEED
 
 
 class HumanHand:
@@ -106,8 +110,23 @@ class HumanHand:
             # pieces collide again.
             model.geom_contype[carried], model.geom_conaffinity[carried] = collision_bits
         if set_down:
-            data.eq_active[self.weld] = 0
+            self._let_go(group)
         yield from self._idle(t0, seconds)
+
+    def _let_go(self, group: set[int]) -> None:
+        """Open the hand on the pieces `group`, and keep them awake long enough to fall the set-down
+        height: at rest in the still hand, a piece would otherwise fall asleep the step it is let
+        go (switching the weld off wakes nothing) and stay 2 mm over its place, touching nothing (a
+        manual over the floor of its glass, left behind when the glass was carried away)."""
+        model, data = self.model, self.data
+        data.eq_active[self.weld] = 0
+        for body in group:
+            if model.body_jntnum[body] and model.jnt_type[model.body_jntadr[body]] == mujoco.mjtJoint.mjJNT_FREE:
+                tree = model.body_treeid[body]
+                if data.tree_asleep[tree] < 0:  # awake, counting down to sleep: the count starts again
+                    data.tree_asleep[tree] = -mujoco.mjMINAWAKE
+                else:
+                    data.qvel[model.jnt_dofadr[model.body_jntadr[body]] + 2] = -WAKE_SPEED
 
     def _idle(self, start: float, seconds: float) -> Skill:
         """Nothing to do until `seconds` have passed since `start` (planned ahead)."""
@@ -164,6 +183,6 @@ class HumanHand:
                 position, rotation = assembly.thread_start_pose(carrier, self.data)
                 yield from self._carry(body, position, rotation, share * (1 - SCREW_SHARE), set_down=False)
                 assembly.engage(self.data, carrier, body)
-                self.data.eq_active[self.weld] = 0
+                self._let_go(self.cell.assembly.group(body, tethered=False))
                 yield from self._turn_home(carrier, share * SCREW_SHARE)
         yield from self._idle(start, duration)

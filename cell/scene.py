@@ -397,6 +397,12 @@ def build_scene_spec(layout: Layout, free_pieces: bool = True, human_hands: int 
     return spec
 
 
+# Iterations of the convex collision detection: MuJoCo's 35 ran out in learning in the cell
+# ("EPA: out of memory for horizon edges ... set ccd_iterations to at least 36", a tall glass
+# meeting a cap's rim); where 35 suffice, more change nothing.
+CCD_ITERATIONS = 64
+
+
 def _compose(spec: mujoco.MjSpec, layout: Layout, free_pieces: bool, human_hands: int) -> None:
     """The cell and the product on the robot file's spec (build_scene_spec)."""
     spec.modelname = "yumi_cell"
@@ -405,6 +411,7 @@ def _compose(spec: mujoco.MjSpec, layout: Layout, free_pieces: bool, human_hands
     # Resting pieces sleep (their trees skip the solver) and wake when anything touches them:
     # about ten times the speed of the cell at rest (physics.md).
     spec.option.enableflags |= mujoco.mjtEnableBit.mjENBL_SLEEP
+    spec.option.ccd_iterations = CCD_ITERATIONS
     spec.body("yumi_body").pos = [*layout.robot_base, layout.table.top_height]
     _add_surroundings(spec)
     _add_table(spec, layout)

@@ -66,11 +66,12 @@ VECTOR_KEYS = {("vacuum_pick", "offset"): 2, ("press", "offset"): 2, ("release",
 FLAG_KEYS = {("vacuum_pick", "lift"), ("place", "flipped"), ("present", "flipped"), ("acc_set", "loaded")}
 # The file's tolerances, for every result: wider would pass a piece beside its seat (the shaker's
 # small cap is 17 mm in radius) or tipped half over, a check that cannot fail. One result may be
-# looser, for a piece that lies loose in a container (the shaker's manual in its glass: 35 mm, 50
-# degrees), but not past a piece off its fixture altogether or upside down.
+# looser, for a piece that lies loose in a container, but not past a piece off its fixture
+# altogether; its tilt may go unchecked (180 degrees: the shaker's manual, a roll lying any way in
+# its glass, 37 mm).
 TOLERANCE_BOUNDS = {"position_mm": Bound(0.01, 20.0, "mm"), "tilt_deg": Bound(0.01, 30.0, "degrees")}
 RESULT_BOUNDS = {"height": LENGTH, "yaw": ANGLE, "position_mm": Bound(0.01, 100.0, "mm"),
-                 "tilt_deg": Bound(0.01, 90.0, "degrees")}
+                 "tilt_deg": Bound(0.01, 180.0, "degrees")}
 # How `press` touches what it presses: with the closed fingertips or the suction cup's face.
 PRESS_TOOLS = ("fingers", "vacuum")
 # The keys of each primitive that name a piece, a frame (a site of the scene) or a pair of pieces.

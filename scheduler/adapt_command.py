@@ -7,7 +7,9 @@ import os
 
 import numpy as np
 
-from scheduler.adaptation import TECHNIQUES, TechniqueSummary, adapt, summarise
+from scheduler.adaptation import (DEFAULT_PROBE_HORIZON, HUMAN_CHANGES, TECHNIQUES, TechniqueSummary, adapt,
+                                  summarise, tiring_human)
+from scheduler.human_model import ESTIMATORS
 from scheduler.commands import add_model_arguments
 from scheduler.experiments import MAX_JOBS, MAX_RECORD_BYTES, MAX_SEEDS, check_jobs
 from twin.atomic import PendingOutput, atomic_outputs, validate_outputs
@@ -42,18 +44,34 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser = subparsers.add_parser(
         "adapt", help="dynamic assignment (thesis chapter 7): re-learn the schedule after every product from "
                       "memories of a tiring human's durations",
-        description="After every product the twin's human durations become the means of FIFO memories of the "
-                    "durations measured, and the schedule is learned again on it; the human slows down as a step "
-                    "after --fatigue-after products. Policy iteration on the true durations is the reference.")
+        description="After every product the twin's human durations become what an estimator makes of the "
+                    "durations measured (the thesis' FIFO memories, or a slowdown shared by the human's sub-actions "
+                    "with a change detector), and the schedule is learned again on it; the human slows down after "
+                    "--fatigue-after products (as a step, a drift, or for a while). Policy iteration on the true "
+                    "durations is the reference.")
     add_model_arguments(parser)
     parser.add_argument("--algorithm", nargs="+", choices=TECHNIQUES, default=["q-learning", "delayed-q"],
                         help="techniques that learn on the twin (default: both learners)")
+    parser.add_argument("--estimator", nargs="+", choices=ESTIMATORS, default=["fifo"],
+                        help="what the twin makes of the human's measured durations: fifo, the thesis' memories "
+                             "(default), or shared-factor, a slowdown shared by the human's sub-actions with a "
+                             "CUSUM change detector (scheduler/human_model.py); several side by side")
     parser.add_argument("--memory", nargs="+", type=int, default=list(DEFAULT_MEMORIES), metavar="L",
                         help=f"memory lengths, 1 to {MAX_MEMORY} (default 8 10 12)")
+    parser.add_argument("--probe-horizon", type=int, default=DEFAULT_PROBE_HORIZON, metavar="H",
+                        help="shared-factor: products a measurement serves, against which a schedule that measures "
+                             f"an uncertain human sub-action is weighed; 0 never measures on purpose (default "
+                             f"{DEFAULT_PROBE_HORIZON})")
     parser.add_argument("--products", type=int, default=20, metavar="N",
                         help=f"products assembled, 1 to {MAX_PRODUCTS} (default 20)")
     parser.add_argument("--fatigue-after", type=int, default=4, metavar="K",
                         help="the human slows down after product K (default 4)")
+    parser.add_argument("--human-change", choices=HUMAN_CHANGES, default="step",
+                        help="how the human changes after product K: step (tired from then on, default), drift "
+                             "(reaching the factor over --change-products products) or recovery (tired for "
+                             "--change-products products, then fresh after a break)")
+    parser.add_argument("--change-products", type=int, default=8, metavar="N",
+                        help="drift: products to reach the factor; recovery: products tired (default 8)")
     parser.add_argument("--fatigue", type=float, default=DEFAULT_FATIGUE, metavar="F",
                         help=f"factor on every human mean once tired, {FATIGUE_RANGE[0]:g} to {FATIGUE_RANGE[1]:g} "
                              f"(default {DEFAULT_FATIGUE})")
@@ -79,6 +97,10 @@ def _check(args: argparse.Namespace) -> None:
     if not 1 <= args.tests <= MAX_TESTS:
         raise YumiCellError(f"--tests must be 1 to {MAX_TESTS}, got {args.tests}")
     check_jobs(args.jobs)
+    if not 1 <= args.change_products <= MAX_PRODUCTS:
+        raise YumiCellError(f"--change-products must be 1 to {MAX_PRODUCTS}, got {args.change_products}")
+    if not 0 <= args.probe_horizon <= MAX_PRODUCTS:
+        raise YumiCellError(f"--probe-horizon must be 0 to {MAX_PRODUCTS} products, got {args.probe_horizon}")
     if not 0 <= args.fatigue_after <= args.products:
         raise YumiCellError(f"--fatigue-after must be 0 to --products ({args.products}), got {args.fatigue_after}")
     low, high = FATIGUE_RANGE
@@ -87,10 +109,10 @@ def _check(args: argparse.Namespace) -> None:
     if not 0 <= args.tolerance <= MAX_MEAN_S:
         raise YumiCellError(f"--tolerance must be 0 to {MAX_MEAN_S:g} s (the longest a sub-action may last), "
                             f"got {args.tolerance:g}")
-    runs = len(set(args.algorithm)) * len(set(args.memory)) * args.tests
+    runs = len(set(args.algorithm)) * len(set(args.estimator)) * len(set(args.memory)) * args.tests
     needed = runs * args.products * BYTES_PER_PRODUCT
     if needed > MAX_RECORD_BYTES:
-        raise YumiCellError(f"{runs} runs (--algorithm × --memory × --tests) of --products {args.products} would "
+        raise YumiCellError(f"{runs} runs (--algorithm × --estimator × --memory × --tests) of --products {args.products} would "
                             f"keep {size_text(needed)} of records, over the limit of {size_text(MAX_RECORD_BYTES)}: "
                             "use fewer memories, tests or products")
 
@@ -108,8 +130,10 @@ def _check_outputs(args: argparse.Namespace, inputs: list) -> list[str]:
     return given
 
 
-def _label(summary: TechniqueSummary) -> str:
-    return f"{summary.technique} L={summary.memory}"
+def label(summary: TechniqueSummary) -> str:
+    """The technique, its estimator where it is not the thesis' FIFO, and the memory."""
+    shown = "" if summary.estimator == "fifo" else f" {summary.estimator}"
+    return f"{summary.technique}{shown} L={summary.memory}"
 
 
 def figure_png(reference: list[float], summaries: list[TechniqueSummary], tolerance: float,
@@ -124,7 +148,7 @@ def figure_png(reference: list[float], summaries: list[TechniqueSummary], tolera
 
     products = np.arange(1, len(reference) + 1)
     rows = [("reference (PI, true durations)", list(reference), [1.0] * len(reference), [True] * len(reference))]
-    rows += [(_label(s), s.mean_cycle_times, s.p_reference, s.within_tolerance) for s in summaries]
+    rows += [(label(s), s.mean_cycle_times, s.p_reference, s.within_tolerance) for s in summaries]
     figure, axes = plt.subplots(figsize=(4.0 + 0.42 * len(products), 1.2 + 0.5 * len(rows)))
     for row, (_, means, probabilities, within) in enumerate(rows[::-1]):
         gap = np.abs(np.array(means) - np.array(reference))
@@ -162,7 +186,7 @@ def write_curves(output: PendingOutput, reference: list[float], summaries: list[
     def log(recording: "rr.RecordingStream") -> None:
         series = {"reference/cycle_time": reference}
         for s in summaries:
-            name = f"{s.technique}_memory_{s.memory}"
+            name = f"{s.technique}_{s.estimator}_memory_{s.memory}"
             series[f"{name}/mean_cycle_time"] = s.mean_cycle_times
             series[f"{name}/p_reference"] = s.p_reference
         for entity, values in series.items():
@@ -183,8 +207,9 @@ def _adapt(args: argparse.Namespace) -> int:
     table = read_durations(args.durations)
     memories = list(dict.fromkeys(args.memory))
     techniques = list(dict.fromkeys(args.algorithm))
-    reference, runs = adapt(mdp, table, techniques, memories, args.products, args.fatigue_after, args.fatigue,
-                            args.tests, args.human_var, args.seed, args.jobs)
+    human = tiring_human(mdp, table, args.fatigue_after, args.fatigue, args.human_change, args.change_products)
+    reference, runs = adapt(mdp, human, techniques, list(dict.fromkeys(args.estimator)), memories, args.products,
+                            args.tests, args.human_var, args.seed, args.jobs, args.probe_horizon)
     summaries = summarise(runs, reference, args.tolerance)
     longest_learning = max(max(run.learning_seconds) for run in runs)
     # Both outputs complete before either replaces its earlier file (a full disk under the
@@ -198,21 +223,26 @@ def _adapt(args: argparse.Namespace) -> int:
     if args.json:
         print(json_text({
             "reference": [{"product": p, "cycle_time": c} for p, c in enumerate(reference, start=1)],
-            "techniques": [{"algorithm": s.technique, "memory": s.memory, "products": [
-                {"product": p, "mean_cycle_time": m, "p_reference": q, "within_tolerance": w}
-                for p, (m, q, w) in enumerate(zip(s.mean_cycle_times, s.p_reference, s.within_tolerance), start=1)]}
+            "techniques": [{"algorithm": s.technique, "estimator": s.estimator, "memory": s.memory,
+                            "changes_detected_per_test": s.alarms_per_test, "products": [
+                {"product": p, "mean_cycle_time": m, "p_reference": q, "within_tolerance": w, "probing": b}
+                for p, (m, q, w, b) in enumerate(zip(s.mean_cycle_times, s.p_reference, s.within_tolerance,
+                                                     s.probing), start=1)]}
                 for s in summaries],
             "max_learning_wall_time": longest_learning,
-            "fatigue": args.fatigue, "fatigue_after": args.fatigue_after, "tests": args.tests,
+            "fatigue": args.fatigue, "fatigue_after": args.fatigue_after, "human_change": args.human_change,
+            "change_products": args.change_products, "probe_horizon": args.probe_horizon, "tests": args.tests,
             "tolerance": args.tolerance, "seed": args.seed,
         }))
         return 0
-    print(f"human {args.fatigue:g}x slower after product {args.fatigue_after}; {args.tests} tests per technique; "
+    change = {"step": "", "drift": f", reached over {args.change_products} products",
+              "recovery": f" for {args.change_products} products"}[args.human_change]
+    print(f"human {args.fatigue:g}x slower after product {args.fatigue_after}{change}; {args.tests} tests per technique; "
           f"mean true cycle time [s], P(reference), '*' within {args.tolerance:g} s of the reference")
-    header = f"{'product':>7}  {'reference':>9}" + "".join(f"  {_label(s):>22}" for s in summaries)
+    header = f"{'product':>7}  {'reference':>9}" + "".join(f"  {label(s):>36}" for s in summaries)
     print(header)
     for index, cycle in enumerate(reference):
-        cells = "".join(f"  {s.mean_cycle_times[index]:>13.2f} {s.p_reference[index]:>4.1f} "
+        cells = "".join(f"  {s.mean_cycle_times[index]:>27.2f} {s.p_reference[index]:>4.1f} "
                         f"{'*' if s.within_tolerance[index] else ' ':>2}" for s in summaries)
         print(f"{index + 1:>7}  {cycle:>9.2f}{cells}")
     print(f"longest learning between two products {longest_learning:.2f} s, against a reference cycle of "

@@ -5,7 +5,7 @@ import sys
 from collections.abc import Sequence
 from pathlib import Path
 
-STUDIES = ("pipeline_study.py", "cell_learning_study.py")
+STUDIES = ("adapt_study.py", "pipeline_study.py", "cell_learning_study.py")
 
 
 def markers(study: str) -> tuple[str, str]:

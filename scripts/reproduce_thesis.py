@@ -1,8 +1,8 @@
-"""Reproduce thesis chapters 5 and 7 on the compiled shaker MDP: tables 5.2–5.8 (median over seeds of
-the minimum number of episodes to the optimal policy), the learning-phase working times of §5.2.2.3
-(eq. 5.10–5.11), the throughput and OEE of §5.2.3 and the dynamic assignment of §7 (figure 7.2's
-analogue in docs/adapt.png), with the model-based learner and the event-driven schedules beside
-them; write them beside the thesis' numbers to docs/results.md.
+"""Reproduce thesis chapter 5 on the compiled shaker MDP: tables 5.2–5.8 (median over seeds of the
+minimum number of episodes to the optimal policy), the learning-phase working times of §5.2.2.3
+(eq. 5.10–5.11) and the throughput and OEE of §5.2.3, with the model-based learner and the
+event-driven schedules beside them; write them beside the thesis' numbers to docs/results.md
+(§7, the dynamic assignment, is scripts/adapt_study.py's section, kept as the other studies' are).
 
     PYTHONPATH=. python scripts/reproduce_thesis.py [--seeds 10] [--jobs 2] [--out docs/results.md]
 """
@@ -17,8 +17,6 @@ sys.path.insert(0, str(ROOT))
 
 import numpy as np  # noqa: E402
 
-from scheduler.adapt_command import DEFAULT_FATIGUE, DEFAULT_MEMORIES, figure_png  # noqa: E402
-from scheduler.adaptation import adapt, summarise  # noqa: E402
 from scheduler.experiments import (DEFAULT_EPISODES, SeedResult, TrainingConfig,  # noqa: E402
                                    median_episodes, train_seeds)
 from scheduler.metrics import WaitSplit, regret, schedule_indexes  # noqa: E402
@@ -26,7 +24,7 @@ from scheduler.policy_iteration import reference_optimum  # noqa: E402
 from scheduler.scenarios import THESIS_SCENARIOS, build_scenario  # noqa: E402
 from scheduler.schedule import format_event_schedule, format_schedule  # noqa: E402
 from scheduler.strategies import ALPHA_TRENDS, EPSILON_TRENDS, EXPONENTIAL_RATE  # noqa: E402
-from twin.atomic import atomic_outputs, validate_output, write_text_atomic  # noqa: E402
+from twin.atomic import validate_output, write_text_atomic  # noqa: E402
 from twin.durations import read_durations, reward_model, truncated_normal  # noqa: E402
 from twin.events import EventTwin  # noqa: E402
 from twin.mdp import compile_workflow  # noqa: E402
@@ -275,48 +273,6 @@ def event_driven_lines(study: Study) -> list[str]:
             *_table(["human variance", "synchronous (table 5.9) [s]", "event-driven [s]"], sampled_rows)]
 
 
-# §7's test: 20 products, the human tired after the 4th, 10 tests, a 0.3 s tolerance.
-DYNAMIC = {"products": 20, "fatigue_after": 4, "tests": 10, "tolerance": 0.3}
-STEADY_PRODUCTS = 5  # the last products, over which P(reference) at steady state is averaged
-LONG_PRODUCTS = 40  # policy iteration on the memories, run for longer
-FIGURE = ROOT / "docs/adapt.png"
-
-
-def dynamic_assignment_lines(study: Study) -> list[str]:
-    """§7 on the twin: each technique's mean true cycle time and P(reference) per product, how long
-    it took after the step to come within the tolerance, and P(reference) at steady state."""
-    reference, runs = adapt(study.mdp, study.table, ["q-learning", "delayed-q"], list(DEFAULT_MEMORIES),
-                            DYNAMIC["products"], DYNAMIC["fatigue_after"], DEFAULT_FATIGUE, DYNAMIC["tests"],
-                            None, 0, study.jobs)
-    summaries = summarise(runs, reference, DYNAMIC["tolerance"])
-    with atomic_outputs([FIGURE], [SHAKER, DURATIONS]) as (figure,):
-        figure.write_bytes(figure_png(reference, summaries, DYNAMIC["tolerance"], DYNAMIC["fatigue_after"]))
-    names = [f"{s.technique} L={s.memory}" for s in summaries]
-    lines = ["| product | reference [s] | " + " | ".join(names) + " |",
-             "|---|---|" + "---|" * len(names)]
-    for index, cycle in enumerate(reference):
-        cells = [f"{s.mean_cycle_times[index]:.2f} ({s.p_reference[index]:.1f}){' ✓' if s.within_tolerance[index] else ''}"
-                 for s in summaries]
-        lines.append(f"| {index + 1} | {cycle:.2f} | " + " | ".join(cells) + " |")
-    # Policy iteration on the same memories over a longer run: where the memories alone lead.
-    long_reference, long_runs = adapt(study.mdp, study.table, ["policy-iteration"], list(DEFAULT_MEMORIES),
-                                      LONG_PRODUCTS, DYNAMIC["fatigue_after"], DEFAULT_FATIGUE, DYNAMIC["tests"],
-                                      None, 0, study.jobs)
-    long_summaries = summarise(long_runs, long_reference, DYNAMIC["tolerance"])
-    lines += ["", "| technique | products | before the step: P(reference) | first product within 0.3 s after "
-                  f"the step | P(reference), last {STEADY_PRODUCTS} products |", "|---|---|---|---|---|"]
-    after = DYNAMIC["fatigue_after"]
-    for s in summaries + long_summaries:
-        within = [p + 1 for p in range(after, len(s.within_tolerance)) if s.within_tolerance[p]]
-        lines.append(f"| {s.technique} L={s.memory} | {len(s.within_tolerance)} | {np.mean(s.p_reference[:after]):.2f} "
-                     f"| {within[0] if within else 'never'} | {np.mean(s.p_reference[-STEADY_PRODUCTS:]):.2f} |")
-    longest = max(max(run.learning_seconds) for run in runs)
-    lines += ["", f"Longest learning between two products: {longest:.2f} s, against cycle times of "
-                  f"{min(reference):.1f}–{max(reference):.1f} s.", "",
-              f"![figure 7.2 analogue]({FIGURE.name})"]
-    return lines
-
-
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--seeds", type=int, default=10)
@@ -347,10 +303,6 @@ def main() -> int:
         *optimal_schedule_lines(study), NOTES["optimum"], "",
         "## Beyond the thesis: event-driven schedules (no synchronous steps, §4.4)", "",
         NOTES["event-intro"], "", *event_driven_lines(study), NOTES["event"], "",
-        f"## §7: dynamic assignment with a tiring human (figure 7.2; every human mean ×{DEFAULT_FATIGUE:g} "
-        f"after product {DYNAMIC['fatigue_after']})", "",
-        NOTES["dynamic-intro"], "",
-        *dynamic_assignment_lines(study), "", NOTES["dynamic"], "",
         f"_Generated by `scripts/reproduce_thesis.py --seeds {args.seeds}`; ε decay rate "
         f"k = {EXPONENTIAL_RATE:g}; episodes per run: Q-learning {DEFAULT_EPISODES['q-learning']}, "
         f"Delayed Q-learning {DEFAULT_EPISODES['delayed-q']}._",
@@ -489,31 +441,6 @@ independent CP-SAT model of the workflow (OR-Tools), on the shaker and on genera
   and more below both thesis learners'. The median hides a tail: a few seeds go on switching
   between schedules whose expected cycle times lie within tenths of a second of each other until
   their estimates separate them (the slowest seeds in `train --json`'s `episodes_to_optimal`).""",
-    "dynamic-intro": """`yumi-cell adapt --durations assets/products/shaker/reference.toml`:
-after every product the twin's human durations become the means of FIFO memories (length L) of the
-human's measured durations, and the schedule is learned again on the twin, from scratch (Q-learning
-B-C with averaged reward, 1000 episodes; Delayed Q-learning m = 1, ε1 = 1, 2000 episodes); the
-reference is policy iteration on the true durations. A cell: the mean over 10 tests of the true
-expected cycle time of the schedule used for that product, P(reference) in brackets (the fraction of
-tests whose schedule is as short as the reference's), ✓ within 0.3 s of the reference.""",
-    "dynamic": """Beside the thesis' findings (§7: a longer memory reaches the reference more often at steady
-state and takes longer to reach an acceptable schedule; the two learners alike):
-- Before the step Q-learning settles on the reference in every test; Delayed Q-learning, whose
-  convergence in 2000 episodes is not assured in every seed (tables 5.4–5.5), only in some.
-- The delay grows with the memory as in the thesis for Q-learning: an acceptable schedule comes
-  later with L = 12 than with L = 8 (second table), as a memory needs L tired measurements to
-  forget the fresh worker.
-- At steady state ours rarely reaches the reference within 20 products, for every memory. The
-  cause is the memories, not the learners (policy iteration on the same memories behaves the same):
-  a human sub-action that the schedule in use does not give the human is never measured, so its
-  memory keeps the fresh worker's mean. The tired reference gives the human sub-actions that the
-  fresh one did not do (Press_VortexFilter, Place_Glass in other steps); the twin, seeing their
-  fresh means, first proposes schedules that use them, measures them one product at a time and only
-  slowly learns what the reference needs. Policy iteration on the same memories over 40 products
-  (last rows) shows where the memories alone lead: most tests reach the reference in the end, the
-  shorter memories sooner, so within 40 products the thesis' steady-state ordering is not seen yet.
-- Learning between products takes about a second at most (its longest is above), far shorter than
-  a 44–50 s cycle (§7: "the optimal policy earlier than the end of the current assembly").""",
 }
 
 if __name__ == "__main__":

@@ -170,6 +170,9 @@ def test_train_learns_in_the_cell_and_reports_cell_time_and_failures(tmp_path: P
     # Started from the calibrated table, its greedy policy is the optimum from the first episode on.
     assert result["episodes_to_optimal"] == [1]
     assert result["cell_time"][0] > 2 * 10.0 and result["failures"] == [{}]
+    # To the optimum: the first of the two episodes, in cell time and in wall time.
+    assert 10.0 < result["cell_time_to_optimal"][0] < result["cell_time"][0]
+    assert 0.0 < result["wall_time_to_optimal"][0] < result["wall_time"][0]
 
 
 def test_the_same_seeds_give_the_same_numbers_in_one_process_and_in_two(capsys) -> None:

@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from conftest import CALIBRATED, SHAKER
-from cell.executor import Job, execute_jobs, pose_error
+from cell.executor import Job, execute_jobs, execute_step, pose_error
 from cell.product import load_product
 from cell.simulation import CellSim
 from scheduler.cli import main
@@ -84,6 +84,38 @@ def test_the_human_carries_a_glass_with_the_manual_in_it_to_the_press() -> None:
     assert distance < 35.0 and tilt < 50.0  # where Place_Manual's result says it may lie
     glass, bed = cell.piece_body("glass", 1), cell.frame("hand_press.bed", 1)[0]
     assert np.linalg.norm(cell.data.xpos[glass][:2] - bed[:2]) < 0.004
+
+
+def test_a_manual_the_human_lets_go_over_a_glass_lands_in_it_and_goes_with_the_glass() -> None:
+    # Let go 2 mm over the glass's floor: it must fall the 2 mm (a piece asleep in a still hand wakes
+    # for nothing when the hand opens), or it stays hovering, not in the glass, and is left behind.
+    product = load_product()
+    cell = CellSim(product.layout, product.agents)
+    manual = cell.piece_body("manual", 2)
+    runs = execute_jobs(cell, product.skills, [Job("Manual_ready", ("Human",), human_seconds=7.98),
+                                               Job("Place_Manual", ("Human",), (0,), 10.25)], 2)
+    assert all(e.ok for run in runs for e in run)
+    assert pose_error(cell, manual, "glass.inside", 0.0, 2, "Human", False)[0] < 0.5
+    [carried] = execute_jobs(cell, product.skills, [Job("Place_Glass", ("Human",), human_seconds=6.82)], 2)
+    assert carried[0].ok, carried[0].detail
+    assert pose_error(cell, manual, "glass.inside", 0.0, 2, "Human", False)[0] < 0.5
+
+
+def test_the_left_arm_presses_a_glass_with_the_labelled_manual_in_it_and_carries_both_back() -> None:
+    # Cell 4, as a learner in the cell built it: the label on the manual leaning in the glass was an
+    # obstacle where it had been for the path of the carried glass's foot ("no clear move to the
+    # goal"); what rests in a carried piece goes with it.
+    product = load_product()
+    cell = CellSim(product.layout, product.agents)
+    steps = [{"YuMiR": "Manual_ready", "Human": "Place_C1"}, {"YuMiR": "Place_C2", "YuMiL": "Place_Manual"},
+             {"YuMiR": "Press_Leash", "Human": "Place_Glass"}, {"YuMiR": "Press_VortexFilter", "YuMiL": "Press_VortexFilter"},
+             {"YuMiL": "Press_Glass", "Human": "Screw_C1"}]
+    human = {"Place_C1": 5.0, "Place_Glass": 5.62, "Screw_C1": 8.8}
+    for step in steps:
+        done = execute_step(cell, product.skills, step, 4, {"Human": human[step["Human"]]} if "Human" in step else {})
+        assert all(e.ok for e in done), [(e.sub_action, e.agent, e.detail) for e in done]
+    manual = cell.piece_body("manual", 4)
+    assert pose_error(cell, manual, "glass.inside", 0.0, 4, "YuMiL", False)[0] < 37.0
 
 
 @pytest.fixture

@@ -75,7 +75,7 @@ PLACE_C1_PICK = '{ do = "finger_pick", piece = "small_cap", from = "cell.small_c
     # A check tolerance that would fail every run, and one so wide that no run could fail it.
     ("position_mm = 4.0", "position_mm = -1", ["[checks]", "'position_mm' must be a finite number, at least 0.01 and at most 20 mm, got -1"]),
     ("tilt_deg = 6.0", "tilt_deg = 180", ["[checks]", "'tilt_deg' must be a finite number, at least 0.01 and at most 30 degrees, got 180"]),
-    ('position_mm = 37, tilt_deg = 90 }]', 'position_mm = 370, tilt_deg = 90 }]',
+    ('position_mm = 37, tilt_deg = 180 }]', 'position_mm = 370, tilt_deg = 180 }]',
      ["[Place_Manual] result[0]", "'position_mm' must be a finite number, at least 0.01 and at most 100 mm"]),
     # Numbers past what the arm can do: a force no collaborative press gives, a length past the
     # arm's reach, an acceleration above the arm's limits, a yaw of many turns, a vector too short.

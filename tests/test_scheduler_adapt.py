@@ -6,17 +6,19 @@ import json
 import os
 import re
 import sys
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
 import pytest
 
 from scheduler.adapt_command import DEFAULT_FATIGUE
-from scheduler.adaptation import Memories, TiringHuman, adapt, reference_cycle_times, summarise
+from scheduler.adaptation import TiringHuman, adapt, gives_human, probe_schedule, reference_cycle_times, summarise
+from scheduler.human_model import FifoMemories, SharedFactor
 from scheduler.cli import main
 from scheduler.policy_iteration import reference_optimum
 from twin.atomic import PendingOutput
-from twin.durations import read_durations, reward_model
+from twin.durations import Duration, read_durations, reward_model
 from twin.mdp import AssemblyMDP, compile_workflow
 
 ASSETS = Path(__file__).resolve().parents[1] / "assets"
@@ -36,7 +38,7 @@ def table():
 
 
 def test_a_memory_starts_as_the_static_assignment_and_forgets_first_in_first_out(table) -> None:
-    memories = Memories(table, HUMAN, 3)
+    memories = FifoMemories(table, HUMAN, 3)
     key = ("Place_C1", "Human")
     assert memories.twin_table().entries[key] == table.entries[key]
     for seconds in (10.0, 20.0, 30.0, 40.0):
@@ -63,8 +65,8 @@ def test_the_default_fatigue_changes_the_reference_schedule(mdp: AssemblyMDP, ta
 
 def test_policy_iteration_on_memories_follows_the_reference_until_the_human_tires(mdp: AssemblyMDP, table) -> None:
     # A human without variance: every measurement is its mean, so before the step the twin is the truth.
-    reference, runs = adapt(mdp, table, ["policy-iteration"], [2], products=6, fatigue_after=3, fatigue=1.5,
-                            tests=2, human_var=0.0, seed=0, jobs=1)
+    reference, runs = adapt(mdp, TiringHuman(table, HUMAN, after=3, factor=1.5), ["policy-iteration"], ["fifo"], [2],
+                            products=6, tests=2, human_var=0.0, seed=0, jobs=1)
     assert reference[:3] == [reference[0]] * 3 and reference[3] > reference[2] + 5
     [summary] = summarise(runs, reference, tolerance=0.3)
     assert summary.p_reference[:3] == [1.0, 1.0, 1.0] and all(summary.within_tolerance[:3])
@@ -86,24 +88,29 @@ def _adapt_json(capsys: pytest.CaptureFixture[str], *options: str) -> dict:
 
 SMALL = ("--algorithm", "q-learning", "policy-iteration", "--memory", "2", "--products", "4",
          "--fatigue-after", "2", "--tests", "2")
+# The same with both estimators: what --jobs and --ray must agree on.
+BOTH = (*SMALL, "--estimator", "fifo", "shared-factor")
 
 
 def test_adapt_json_has_the_reference_and_every_technique_per_product(capsys) -> None:
     result = _adapt_json(capsys, *SMALL, "--jobs", "1")
     assert [r["product"] for r in result["reference"]] == [1, 2, 3, 4]
-    assert [(t["algorithm"], t["memory"]) for t in result["techniques"]] == [("q-learning", 2), ("policy-iteration", 2)]
+    assert [(t["algorithm"], t["estimator"], t["memory"]) for t in result["techniques"]] == [
+        ("q-learning", "fifo", 2), ("policy-iteration", "fifo", 2)]
     for technique in result["techniques"]:
         assert [p["product"] for p in technique["products"]] == [1, 2, 3, 4]
-        assert set(technique["products"][0]) == {"product", "mean_cycle_time", "p_reference", "within_tolerance"}
+        assert set(technique["products"][0]) == {"product", "mean_cycle_time", "p_reference", "within_tolerance",
+                                                 "probing"}
+        assert technique["changes_detected_per_test"] == 0.0  # FIFO detects nothing
     assert 0 < result["max_learning_wall_time"] < result["reference"][0]["cycle_time"]
 
 
 def test_adapt_gives_the_same_numbers_for_the_same_seed_with_one_process_or_two(capsys) -> None:
-    one = _adapt_json(capsys, *SMALL, "--jobs", "1")
-    two = _adapt_json(capsys, *SMALL, "--jobs", "2")
+    one = _adapt_json(capsys, *BOTH, "--jobs", "1")
+    two = _adapt_json(capsys, *BOTH, "--jobs", "2")
     one.pop("max_learning_wall_time"), two.pop("max_learning_wall_time")
     assert one == two
-    other_seed = _adapt_json(capsys, *SMALL, "--jobs", "2", "--seed", "1")
+    other_seed = _adapt_json(capsys, *BOTH, "--jobs", "2", "--seed", "1")
     other_seed.pop("max_learning_wall_time")
     assert other_seed != one
 
@@ -130,6 +137,8 @@ def no_work(monkeypatch: pytest.MonkeyPatch) -> None:
     (("--tests", "1000000000"), "--tests must be 1 to 1000, got 1000000000"),
     (("--tests", "0"), "--tests must be 1 to 1000, got 0"),
     (("--products", "1001"), "--products must be 1 to 1000, got 1001"),
+    (("--change-products", "0"), "--change-products must be 1 to 1000, got 0"),
+    (("--probe-horizon", "-1"), "--probe-horizon must be 0 to 1000 products, got -1"),
     (("--jobs", "0"), "--jobs must be 1 to 1024, got 0"),
     (("--jobs", "100000"), "--jobs must be 1 to 1024, got 100000"),
     (("--fatigue", "-1"), "--fatigue must be a factor from 0.1 to 10, got -1"),
@@ -140,7 +149,7 @@ def no_work(monkeypatch: pytest.MonkeyPatch) -> None:
     (("--tolerance", "-0.5"), "--tolerance must be 0 to 1e+06 s (the longest a sub-action may last), got -0.5"),
     (("--algorithm", "q-learning", "delayed-q", "policy-iteration", "--memory", *map(str, range(1, 15)),
       "--tests", "1000", "--products", "1000"),
-     "42000 runs (--algorithm × --memory × --tests) of --products 1000 would keep 10 GiB of records, over the "
+     "42000 runs (--algorithm × --estimator × --memory × --tests) of --products 1000 would keep 10 GiB of records, over the "
      "limit of 4 GiB: use fewer memories, tests or products"),
 ])
 def test_adapt_refuses_settings_out_of_bounds_before_any_work(options: tuple[str, ...], message: str, capsys,
@@ -222,7 +231,7 @@ def test_plot_without_matplotlib_is_refused_before_any_work(tmp_path: Path, caps
 
 
 def test_memories_are_kept_per_human_sub_action_only(table) -> None:
-    memories = Memories(table, HUMAN, 4)
+    memories = FifoMemories(table, HUMAN, 4)
     assert all(agent == "Human" for _, agent in memories.memories)
     assert len(memories.memories) == sum(agent == "Human" for _, agent in table.entries)
     assert np.all([len(m) == 4 for m in memories.memories.values()])
@@ -231,8 +240,8 @@ def test_memories_are_kept_per_human_sub_action_only(table) -> None:
 def test_adapt_on_a_local_ray_instance_gives_the_numbers_of_local_processes(capsys) -> None:
     """`--ray` without an address starts a local Ray instance (a few seconds): the same seed gives
     the same JSON as local processes."""
-    local = _adapt_json(capsys, *SMALL, "--jobs", "2")
-    on_ray = _adapt_json(capsys, *SMALL, "--jobs", "2", "--ray")
+    local = _adapt_json(capsys, *BOTH, "--jobs", "2")
+    on_ray = _adapt_json(capsys, *BOTH, "--jobs", "2", "--ray")
     local.pop("max_learning_wall_time"), on_ray.pop("max_learning_wall_time")
     assert on_ray == local
 
@@ -241,3 +250,80 @@ def test_ray_at_an_address_where_there_is_none_is_a_clear_error(capsys) -> None:
     code = main(["adapt", str(SHAKER), "--durations", str(THESIS), *SMALL, "--ray", "127.0.0.1:1"])
     err = capsys.readouterr().err.strip().splitlines()[-1]
     assert code == 2 and err.startswith("yumi-cell adapt: error: --ray: cannot reach the Ray cluster at 127.0.0.1:1")
+
+
+def test_the_shared_factor_carries_a_slowdown_measured_on_some_sub_actions_to_the_others(table) -> None:
+    estimates = SharedFactor(table, HUMAN, 10)
+    measured, unmeasured = ("Screw_C1", "Human"), ("Place_C1", "Human")
+    assert estimates.twin_table().entries[unmeasured].mean == pytest.approx(table.entries[unmeasured].mean)
+    for _ in range(4):  # only Screw_C1 timed, 1.3 times its fresh mean
+        estimates.record(*measured, 1.3 * table.entries[measured].mean)
+    # A step of 1.3 at 0.5 s: the detector fires, and the memories forget the fresh worker.
+    assert estimates.alarms and estimates.factor() == pytest.approx(1.3, abs=0.01)
+    believed = estimates.twin_table().entries
+    assert believed[unmeasured].mean == pytest.approx(1.3 * table.entries[unmeasured].mean, rel=0.01)
+    assert believed[("Place_C1", "YuMiR")] == table.entries[("Place_C1", "YuMiR")]
+    # FIFO, fed the same, still believes the fresh worker in what it did not measure.
+    fifo = FifoMemories(table, HUMAN, 10)
+    for _ in range(4):
+        fifo.record(*measured, 1.3 * table.entries[measured].mean)
+    assert fifo.twin_table().entries[unmeasured].mean == pytest.approx(table.entries[unmeasured].mean)
+    # Not measured since the change, it is less certain than what was.
+    assert estimates.uncertainty(unmeasured) / believed[unmeasured].mean > estimates.uncertainty(measured) / believed[measured].mean
+
+
+def test_a_steady_human_raises_no_alarm_and_keeps_the_estimates_calm(table) -> None:
+    rng = np.random.default_rng(0)
+    estimates = SharedFactor(table, HUMAN, 10)
+    keys = [key for key in estimates.memories]
+    for _ in range(2000):  # about 400 products of the shaker's human
+        key = keys[rng.integers(len(keys))]
+        fresh = table.entries[key]
+        estimates.record(*key, float(rng.normal(fresh.mean, np.sqrt(fresh.var))))
+    assert estimates.alarms == [] and estimates.factor() == pytest.approx(1.0, abs=0.02)
+
+
+def test_a_human_who_drifts_or_recovers_changes_as_told(table) -> None:
+    key = ("Screw_C2", "Human")
+    drift = TiringHuman(table, HUMAN, after=2, factor=1.4, change="drift", span=4)
+    assert [round(drift.factor_at(p), 2) for p in range(1, 9)] == [1.0, 1.0, 1.1, 1.2, 1.3, 1.4, 1.4, 1.4]
+    recovery = TiringHuman(table, HUMAN, after=2, factor=1.4, change="recovery", span=3)
+    assert [recovery.factor_at(p) for p in range(1, 8)] == [1.0, 1.0, 1.4, 1.4, 1.4, 1.0, 1.0]
+    assert recovery.table_at(4).entries[key].mean == pytest.approx(1.4 * table.entries[key].mean)
+
+
+def test_with_the_shared_factor_every_technique_is_back_on_the_reference_soon_after_the_step(capsys) -> None:
+    result = _adapt_json(capsys, "--algorithm", "policy-iteration", "q-learning", "--estimator", "fifo",
+                         "shared-factor", "--memory", "10", "--products", "9", "--tests", "2", "--jobs", "2")
+    by = {(t["algorithm"], t["estimator"]): t["products"] for t in result["techniques"]}
+    for technique in ("policy-iteration", "q-learning"):
+        # Product 5 is the first tired one, run on what product 4 taught; 6 may measure on purpose
+        # what the change left unknown; from 7 on, within the tolerance (the issue's must-show).
+        assert all(p["within_tolerance"] for p in by[technique, "shared-factor"][6:])
+        assert not any(p["within_tolerance"] for p in by[technique, "fifo"][4:8])
+
+
+def test_a_probe_measures_an_uncertain_sub_action_only_where_it_could_pay(mdp: AssemblyMDP, table) -> None:
+    best = reference_optimum(mdp, reward_model(mdp, table)).path
+    # Place_Manual, which the optimum leaves to the robot, made just slower (0.5 %) than where the
+    # optimum would give it to the human: within the 5 % a sub-action not measured since a change may be off.
+    key = ("Place_Manual", "Human")
+    assert not gives_human(mdp, best, key)
+    low, high = 0.0, table.entries[key].mean
+    for _ in range(40):  # bisection on where the optimum starts giving it to the human
+        middle = (low + high) / 2
+        low, high = ((middle, high) if gives_human(mdp, reference_optimum(mdp, reward_model(mdp, _with_mean(
+            table, key, middle))).path, key) else (low, middle))
+    near = _with_mean(table, key, 1.005 * high)
+    best = reference_optimum(mdp, reward_model(mdp, near)).path
+    estimates = SharedFactor(near, HUMAN, 10)
+    # The table's memories: every sub-action known well, nothing probed.
+    assert probe_schedule(mdp, estimates, best, None, horizon=10) is None
+    estimates.memories[key].clear()  # as after a detected change: nothing known of it since
+    probe = probe_schedule(mdp, estimates, best, None, horizon=10)
+    assert probe is not None and gives_human(mdp, probe, key)
+    assert probe_schedule(mdp, estimates, best, None, horizon=0) is None  # no future to gain in
+
+
+def _with_mean(table, key, mean: float):
+    return replace(table, entries={**table.entries, key: Duration(mean, table.entries[key].var)})
