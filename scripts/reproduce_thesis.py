@@ -321,7 +321,8 @@ def main() -> int:
 NOTES = {
     "intro": """# Thesis chapter 5 reproduced on the compiled shaker MDP
 
-Every number below comes from `scripts/reproduce_thesis.py`: learners that interact with the twin's
+Every number up to the event-driven schedules comes from `scripts/reproduce_thesis.py` (the sections
+after it, from the study script each names): learners that interact with the twin's
 environment (`twin.env.AssemblyEnv`) on the MDP that `twin.mdp.compile_workflow` builds from
 `assets/products/shaker/workflow.drawio` (58 states, 82 actions, 329 admissible state-action pairs; the
 thesis' 330 counts the absorbing state's cost-free self-loop), with the durations of
