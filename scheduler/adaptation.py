@@ -21,7 +21,6 @@ mean from then on (a worker getting tired, as in §7); `drift`, the factor reach
 """
 
 import time
-from collections import deque
 from dataclasses import dataclass, field, replace
 
 import numpy as np

@@ -5,7 +5,6 @@ the product and counted, and learning in it through `yumi-cell train --env cell`
 import json
 from pathlib import Path
 
-import numpy as np
 import pytest
 
 from cell.env import CellEnv, CellEventEnv
