@@ -165,14 +165,6 @@ class CellEventEnv(EventEnvironment):
         self.products = CellProducts(cell, capacity)
         self._humans = set(human_agents(mdp))
 
-    @property
-    def sim_time(self) -> float:
-        return self.products.sim_time
-
-    @property
-    def failures(self) -> Counter[tuple[str, str]]:
-        return self.products.failures
-
     def _begin(self) -> None:
         self._product = self.products.begin()
         self._events: Generator[set[int], list[Job] | None, list[list[Execution]]] | None = None

@@ -10,7 +10,7 @@ from cell.assembly import Assembly, weld_now
 from cell.motion import control_period, tick_times
 from cell.poses import slerp, upright_on, yaw_of
 from cell.scene import human_hand
-from cell.simulation import place_relative, relative_pose
+from cell.simulation import is_free, place_relative, relative_pose
 from cell.subactions import PieceResult, SubAction
 
 # The hand lifts a piece this high over everything on the way, and sets it down this far above its place.
@@ -43,8 +43,7 @@ class _Along:
         self.riders = set().union(*(assembly.group(rider) for rider in resting))
         self._joints = [(support, model.jnt_qposadr[model.body_jntadr[b]], model.jnt_dofadr[model.body_jntadr[b]],
                          *relative_pose(data, support, b))
-                        for rider, support in resting.items() for b in sorted(assembly.group(rider))
-                        if model.body_jntnum[b] and model.jnt_type[model.body_jntadr[b]] == mujoco.mjtJoint.mjJNT_FREE]
+                        for rider, support in resting.items() for b in sorted(assembly.group(rider)) if is_free(model, b)]
 
     def __call__(self) -> None:
         for support, qpos, dof, position, quaternion in self._joints:
@@ -121,7 +120,7 @@ class HumanHand:
         model, data = self.model, self.data
         data.eq_active[self.weld] = 0
         for body in group:
-            if model.body_jntnum[body] and model.jnt_type[model.body_jntadr[body]] == mujoco.mjtJoint.mjJNT_FREE:
+            if is_free(model, body):
                 tree = model.body_treeid[body]
                 if data.tree_asleep[tree] < 0:  # awake, counting down to sleep: the count starts again
                     data.tree_asleep[tree] = -mujoco.mjMINAWAKE

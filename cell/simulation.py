@@ -72,6 +72,11 @@ class Hit(str):
         return hit
 
 
+def is_free(model: mujoco.MjModel, body: int) -> bool:
+    """Whether `body` moves on a free joint of its own (a loose piece, not one welded or fixed)."""
+    return bool(model.body_jntnum[body]) and model.jnt_type[model.body_jntadr[body]] == mujoco.mjtJoint.mjJNT_FREE
+
+
 def relative_pose(data: mujoco.MjData, frame: int, body: int) -> tuple[np.ndarray, np.ndarray]:
     """Pose of `body` in the frame of body `frame` (position, quaternion)."""
     inverse_p, inverse_q = np.zeros(3), np.zeros(4)
@@ -248,8 +253,7 @@ class CellSim:
         scratch.mocap_pos[:], scratch.mocap_quat[:] = self.data.mocap_pos, self.data.mocap_quat
         hand = model.site_bodyid[arm.tcp_site]
         # Each free piece held is placed as it sits in the hand; what hangs on it (a thread's carrier) follows.
-        free = [b for b in held
-                if model.body_jntnum[b] and model.jnt_type[model.body_jntadr[b]] == mujoco.mjtJoint.mjJNT_FREE]
+        free = [b for b in held if is_free(model, b)]
         in_hand = [(model.jnt_qposadr[model.body_jntadr[b]], *relative_pose(self.data, hand, b)) for b in free]
         held_geoms = np.isin(model.geom_bodyid, list(held))
         model.geom_margin[held_geoms] = MAX_CHECKED_CLEARANCE

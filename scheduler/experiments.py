@@ -254,8 +254,8 @@ def train_seed(mdp: AssemblyMDP, rewards: RewardModel, config: TrainingConfig, s
                       final_cycle_time=final_cycle_time,
                       final_optimal=bool(is_optimal(final_cycle_time, optimal_cycle_time)),
                       learning_phase_time=learning_phase_time(trace.cycle_times, converged_at),
-                      cell_time=env.sim_time if in_cell else None, wall_time=time.perf_counter() - started,
-                      failures={f"{agent} {name}": count for (agent, name), count in sorted(env.failures.items())}
+                      cell_time=env.products.sim_time if in_cell else None, wall_time=time.perf_counter() - started,
+                      failures={f"{agent} {name}": count for (agent, name), count in sorted(env.products.failures.items())}
                       if in_cell else {}, cell_time_to_optimal=to_optimal[0], wall_time_to_optimal=to_optimal[1])
 
 

@@ -50,9 +50,14 @@ class FifoMemories:
 
     def __init__(self, table: DurationTable, humans: frozenset[str], length: int) -> None:
         self.table = table
-        self.memories = {key: deque([d.mean] * length, maxlen=length)
+        self.memories = {key: deque([self._fresh(d)] * length, maxlen=length)
                          for key, d in table.entries.items() if key[1] in humans}
         self.alarms: list[int] = []  # measurement counts at which a change was detected: FIFO detects none
+
+    @staticmethod
+    def _fresh(duration: Duration) -> object:
+        """What a memory is filled with at first, L times: the table's mean."""
+        return duration.mean
 
     def record(self, sub_action: str, agent: str, seconds: float) -> None:
         self.memories[(sub_action, agent)].append(seconds)
@@ -94,10 +99,13 @@ class SharedFactor(FifoMemories):
 
     def __init__(self, table: DurationTable, humans: frozenset[str], length: int) -> None:
         super().__init__(table, humans, length)
-        # The table's L copies are ratios of 1, measured "before the first product" (index -1).
-        self.memories = {key: deque([(-1, 1.0)] * length, maxlen=length) for key in self.memories}
         self.measured = 0
         self._cusum = _Cusum()
+
+    @staticmethod
+    def _fresh(duration: Duration) -> object:
+        """The table's mean as a ratio of 1, measured "before the first product" (index -1)."""
+        return (-1, 1.0)
 
     def factor(self) -> float:
         ratios = [ratio for memory in self.memories.values() for _, ratio in memory]

@@ -137,7 +137,7 @@ def test_event_driven_episodes_in_the_cell_build_the_product_deciding_at_every_e
         assert all(e.ok and all(d > 0.0 for d in e.durations.values()) for e in ended)
         assert sorted(map(id, started)) == sorted(id(e.option) for e in ended) and len(started) >= 2
         assert -total == pytest.approx(env.clock) and 10.0 < env.clock < 40.0
-    assert not env.failures and env.sim_time == pytest.approx(2 * env.clock, rel=0.3)
+    assert not env.products.failures and env.products.sim_time == pytest.approx(2 * env.clock, rel=0.3)
 
 
 def test_an_event_driven_failure_scraps_the_product_and_is_counted(bracket_cell, rewards) -> None:
@@ -155,7 +155,7 @@ def test_an_event_driven_failure_scraps_the_product_and_is_counted(bracket_cell,
     while not timestep.last():
         timestep = env.step(())
     failed = [e for e in env.ended if not e.ok]
-    assert env.failures == {(agent, option.panel.name): 1} and failed[0].option == option
+    assert env.products.failures == {(agent, option.panel.name): 1} and failed[0].option == option
     assert timestep.reward <= -100.0 and failed[0].durations[agent] >= 100.0  # the failure cost, learned as slow
     env.reset()
     assert env.products.product == 2
