@@ -27,6 +27,8 @@ HOLD_OUT_CLEARANCE = 0.025
 JOINT_ROOM = np.radians(20.0)
 # A place's other poses over its stop are taken where their line down is this much quicker (s).
 DOWN_SAVING_S = 0.3
+# The parts of a back-off tried, longest first, where the whole would not keep clear (`back_off`).
+BACK_OFF_FRACTIONS = (1.0, 0.5, 0.25)
 # Turns about the tool's axis whose IK solutions seed a pose that IK does not find from the arm's
 # seeds (rad), nearest first.
 SEED_TURNS = np.radians([10.0, -10.0, 20.0, -20.0])
@@ -212,6 +214,23 @@ class ArmPlanner:
         """Whether a hit is with what moves on: the other arm, a piece in a human's hands."""
         return any(body in self._other_arm.bodies for body in hit.bodies) or bool(
             set(hit.bodies) & self.cell.in_human_hands())
+
+    def back_off(self, position: np.ndarray, direction: np.ndarray, length: float,
+                 site: int | None = None) -> tuple[JointTrajectory | None, np.ndarray]:
+        """A straight line (`line`) of tool `site` from `position` along `direction`, as long of
+        `length` (tried whole, then by halves down to a quarter) as keeps its clearance to the cell,
+        the hand empty and the sub-action's pieces no obstacle, and where it ends; no line (and
+        `position`) where not even a quarter does. A release backs off so: after a suction cup's
+        pull it would go on towards whatever the pull came near (the neighbouring glass, 1 mm from
+        the cup, in a learning run in the cell). A line that starts within the clearance (a hand-off,
+        the other hand beside this one) is what takes the hand away: it is taken whole."""
+        starts_clear = self.hit([self.arm.q_ref], empty_handed=True) is None
+        for fraction in BACK_OFF_FRACTIONS if starts_clear else BACK_OFF_FRACTIONS[:1]:
+            end = position + direction * length * fraction
+            line = self.line(end, site)
+            if not starts_clear or self.hit(samples(line), empty_handed=True) is None:
+                return line, end
+        return None, position
 
     def line(self, position: np.ndarray, site: int | None = None,
              rotation: np.ndarray | None = None) -> JointTrajectory:

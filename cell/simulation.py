@@ -15,17 +15,16 @@ from cell.arm import Arm
 from cell.assembly import Assembly, AssemblyState, add_attachment_sensors, history_index, switch_shown
 from cell.layout import CELL_FRAME, Layout, PiecePlacement, fixture_copy_name
 from cell.motion import CONTROL_SUBSTEPS_NUMERIC, ArmIK, arm_limits
-from cell.reach import COLLISION_CLEARANCE_M, COLLISION_DETECTION_M, SIDE, arm_joint_names, subtree_bodies
+from cell.reach import COLLISION_CLEARANCE_M, SIDE, arm_joint_names, subtree_bodies
 from cell.recorder import PoseRecorder
 from cell.scene import COLLISION_BITS, build_scene_spec, compile_scene_spec, human_hand, scene_attachments, thread_carrier
 
 if TYPE_CHECKING:  # cell/video.py needs an OpenGL context: imported only where a video is made
     from cell.video import SubActionPictures, VideoRecorder
 
-# Room a planned arm move keeps to everything it must not touch (m), and the most any check asks:
-# the clearance and detection distance the reach check of issue 4 holds its IK solutions to.
+# Room a planned arm move keeps to everything it must not touch (m): the clearance the reach check of
+# issue 4 holds its IK solutions to.
 PLANNING_CLEARANCE = COLLISION_CLEARANCE_M
-MAX_CHECKED_CLEARANCE = COLLISION_DETECTION_M
 # A piece this near another (m) rests on it.
 RESTING_GAP = 0.001
 # Bodies an arm may touch during one sub-action that its watch sensors can tell apart: its pieces,
@@ -166,11 +165,8 @@ class CellSim:
                                        for copy in range(1, len(f.centers) + 1)))
         for body in self.robot_bodies | fixture_bodies:
             self._obstacle[body] = True
-        # Planned moves are checked on a copy of the model whose robot geoms reach MAX_CHECKED_CLEARANCE
-        # further: a path is clear with room to spare for tracking errors.
+        # Planned moves are checked on a copy of the model (`path_collision`).
         self._check_model = copy.deepcopy(self.model)
-        robot_geoms = np.isin(self.model.geom_bodyid, list(self.robot_bodies))
-        self._check_model.geom_margin[robot_geoms] = MAX_CHECKED_CLEARANCE
         self._scratch = mujoco.MjData(self._check_model)
         self._masks: dict[frozenset[int], np.ndarray] = {}
         self._pieces = {self.model.body(p.body).id for p in self.placements}
@@ -237,9 +233,9 @@ class CellSim:
                        obstacles: frozenset[int] | None = None) -> Hit | None:
         """The first contact (a `Hit`) of the arm, at any of the given joint positions, with
         the fixed cell, the robot (the other arm where it is now) or a piece other than the
-        `carried` ones, within `clearance` (at most MAX_CHECKED_CLEARANCE); None when every one is
-        clear. The `held` pieces (among the carried) go with the hand as they sit in it now and count
-        as the arm's, except against what they touch already (where they are set down, the other hand).
+        `carried` ones, within `clearance`; None when every one is clear. The `held` pieces (among
+        the carried) go with the hand as they sit in it now and count as the arm's, except against
+        what they touch already (where they are set down, the other hand).
         With `other_q` (one per configuration), the other arm's joints are there (where it will be);
         with `obstacles`, only those bodies are obstacles."""
         arm, model, scratch = self.arms[side], self._check_model, self._scratch
@@ -255,8 +251,14 @@ class CellSim:
         # Each free piece held is placed as it sits in the hand; what hangs on it (a thread's carrier) follows.
         free = [b for b in held if is_free(model, b)]
         in_hand = [(model.jnt_qposadr[model.body_jntadr[b]], *relative_pose(self.data, hand, b)) for b in free]
-        held_geoms = np.isin(model.geom_bodyid, list(held))
-        model.geom_margin[held_geoms] = MAX_CHECKED_CLEARANCE
+        # The robot's geoms and the held pieces' reach `clearance` further, and their bodies too:
+        # MuJoCo's midphase prunes a pair of bodies of several geoms (a glass's 17) on the bodies'
+        # margins, which the compiler set from their geoms' (a cup 3.6 mm from a glass's wall was
+        # found clear at 5 mm when only the geoms reached further).
+        reaching = list(self.robot_bodies | set(held))
+        reaching_geoms = np.isin(model.geom_bodyid, reaching)
+        model.geom_margin[reaching_geoms] = clearance
+        model.body_margin[reaching] = clearance
         try:
             touching = self.body_mask({other for _, other in self._near(held, clearance)}) if held else None
             self._collide_only(mine_mask[model.geom_bodyid])
@@ -290,7 +292,8 @@ class CellSim:
                                (b1, b2))
             return None
         finally:
-            model.geom_margin[held_geoms] = self.model.geom_margin[held_geoms]
+            model.geom_margin[reaching_geoms] = self.model.geom_margin[reaching_geoms]
+            model.body_margin[reaching] = self.model.body_margin[reaching]
             model.geom_contype[:], model.geom_conaffinity[:] = self._collision_bits
 
     def _collide_only(self, mine: np.ndarray) -> None:

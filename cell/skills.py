@@ -375,7 +375,8 @@ class ArmSkills:
                                       f"of {pull * 1e3:.0f} mm")
 
     def release(self, retreat: list[float] | None = None) -> Skill:
-        """Let go of the held piece where it is; back off along the tool's axis, and by `retreat`
+        """Let go of the held piece where it is; back off along the tool's axis (as far as that
+        keeps clear of the cell, `ArmPlanner.back_off`), and by `retreat`
         (m, world frame: out of the other arm's way in a hand-off) before the piece counts as free."""
         if self.held is None:
             raise SkillFailure("dropped", "nothing in the hand to release")
@@ -387,8 +388,9 @@ class ArmSkills:
             yield from self._dwell(stroke(self.arm, self.data, extended=False))
         # From where the site is now: the drawn-back cup's face is 50 mm behind where it held.
         position, rotation = self.arm.site_pose(self.data, site)
-        backed_off = position - rotation[:, 2] * RELEASE_BACKOFF
-        yield from self.line_to(backed_off, site=site)
+        back_off, backed_off = yield from self._planned(
+            lambda: self.planner.back_off(position, -rotation[:, 2], RELEASE_BACKOFF, site))
+        yield from self._follow([back_off] if back_off is not None else [])
         if retreat is not None:
             yield from self.line_to(backed_off + np.asarray(retreat, dtype=float), site=site)
         # Only now, backed off, is the piece free for the other arm (a hand-off waits on it).

@@ -6,8 +6,11 @@ distributions, and every step shows the duration of each of its sub-actions (the
 `last_durations`, as a real cell timestamps each one). The learner estimates every distribution from
 every observation and plans on the estimates with policy iteration, optimistic where it is unsure:
 a pair never tried takes no time, a tried one its mean less `confidence` standard errors (a lower
-confidence bound on a duration). It acts greedily on that plan, so it tries what might be faster
-until the data says it is not, and replans after every step.
+confidence bound on a duration). The spread behind that error counts a prior spread as one
+observation's worth (the scaled-inverse-χ² prior with one degree of freedom), so that two or three
+close draws of a noisy duration do not make the learner sure of a mean it has barely seen. It acts
+greedily on that plan, so it tries what might be faster until the data says it is not, and replans
+after every step.
 """
 
 import numpy as np
@@ -16,8 +19,9 @@ from scheduler.policy_iteration import GAMMA, policy_iteration
 from twin.durations import RewardModel
 from twin.mdp import AssemblyMDP
 
-# Standard errors below the mean that a duration may still be (optimism), and the spread assumed of a
-# pair seen once (its sample variance is not defined yet): about a human's at high variance (1 s²).
+# Standard errors below the mean that a duration may still be (optimism), and the prior spread of
+# every pair, weighed as one observation: about a human's at high variance (1 s²). A pair seen once
+# has it as its spread; the data outweighs it as the observations grow.
 DEFAULT_CONFIDENCE = 1.0
 PRIOR_STD_S = 1.0
 
@@ -31,17 +35,18 @@ class DurationEstimates:
         shape = (len(mdp.sub_agents), len(mdp.sub_actions))
         self.count = np.zeros(shape)
         self.mean = np.zeros(shape)
-        self._squares = np.zeros(shape)  # Welford's sum of squared deviations
+        # Welford's sum of squared deviations, started at the prior's one observation of spread.
+        self._squares = np.full(shape, PRIOR_STD_S ** 2)
 
     def start_from(self, prior: RewardModel, weight: float) -> None:
         """Take a durations table (the twin's, say the calibrated one) as `weight` observations of
-        each (sub-agent, sub-action) it has, at its mean and variance: learning then refines what the
-        twin knows instead of starting from nothing."""
+        each (sub-agent, sub-action) it has, at its mean and variance (its variance replacing the
+        prior spread): learning then refines what the twin knows instead of starting from nothing."""
         index = {name: k for k, name in enumerate(self.mdp.sub_actions)}
         for (name, agent), (mean, std) in prior.per_sub_action(self.mdp).items():
             pair = (self.mdp.sub_agents.index(agent), index[name])
             self.count[pair], self.mean[pair] = weight, mean
-            self._squares[pair] = std ** 2 * max(weight - 1.0, 0.0)
+            self._squares[pair] = std ** 2 * weight
 
     def observe(self, agent: int, sub_action: int, duration: float) -> None:
         self.count[agent, sub_action] += 1
@@ -52,7 +57,8 @@ class DurationEstimates:
     def optimistic(self) -> np.ndarray:
         """[sub-agent, sub-action] lower confidence bounds (0 where never seen; Wait, index 0, is 0)."""
         seen = self.count > 0
-        variance = np.where(self.count > 1, self._squares / np.maximum(self.count - 1, 1), PRIOR_STD_S ** 2)
+        # The prior's degree of freedom beside the count's n − 1: the squares over n.
+        variance = self._squares / np.maximum(self.count, 1)
         bound = self.mean - self.confidence * np.sqrt(variance / np.maximum(self.count, 1))
         return np.where(seen, np.maximum(bound, 0.0), 0.0)
 

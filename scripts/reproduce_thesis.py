@@ -413,7 +413,8 @@ is the longest of its sub-actions', and a sub-action's depends only on who does 
 329 Q-values it estimates the few tens of (sub-agent, sub-action) duration distributions from every
 sub-action's duration each step shows (the environment's `last_durations`), and acts greedily on
 policy iteration over optimistic estimates (a pair never tried takes no time, a tried one its
-mean less one standard error), replanning after every step. Same seeds, metrics and cells as
+mean less one standard error, of a spread that counts a prior 1 s² as one observation), replanning
+after every step. Same seeds, metrics and cells as
 table 5.8 (`median (converged / seeds)`); the Q-learning and Delayed Q-learning rows are table
 5.8's runs. Regret: eq. 5.9's L_K at K = 200, mean over the seeds.""",
     "event-intro": """The thesis' MDP is synchronous: a step lasts as long as its slowest sub-action and whoever

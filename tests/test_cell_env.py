@@ -174,14 +174,15 @@ def test_train_learns_in_the_cell_and_reports_cell_time_and_failures(tmp_path: P
     assert 0.0 < result["wall_time_to_optimal"][0] < result["wall_time"][0]
 
 
-def test_the_same_seeds_give_the_same_numbers_in_one_process_and_in_two(capsys) -> None:
+def test_the_same_seeds_give_the_same_numbers_in_one_process_in_two_and_on_ray(capsys) -> None:
+    """One cell per worker, local processes or a local Ray instance (started in a few seconds)."""
     runs = []
-    for jobs in ("1", "2"):
+    for where in (["--jobs", "1"], ["--jobs", "2"], ["--jobs", "2", "--ray"]):
         assert main(["train", "--product", "bracket", "--env", "cell", "--algorithm", "q-learning", "--episodes", "2",
-                     "--seeds", "2", "--jobs", jobs, "--json"]) == 0
+                     "--seeds", "2", *where, "--json"]) == 0
         result = json.loads(capsys.readouterr().out)
-        runs.append({key: value for key, value in result.items() if key != "wall_time"})
-    assert runs[0] == runs[1]
+        runs.append({key: value for key, value in result.items() if not key.startswith("wall_time")})
+    assert runs[0] == runs[1] == runs[2]
     assert runs[0]["cell_time"][0] != runs[0]["cell_time"][1]  # two seeds, two different runs
 
 

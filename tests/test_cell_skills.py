@@ -189,6 +189,32 @@ def test_a_vacuum_pull_that_loses_the_piece_seals_on_it_again_and_slides_it_the_
     assert cell.touching({skills.arm.vacuum_pad_geom}, glass)
 
 
+def _gap_to(cell: CellSim, geom: int, body: int) -> float:
+    """The least distance (m, up to 5 cm) from a geom to the geoms of a body, where they are now."""
+    fromto = np.zeros(6)
+    return min(mujoco.mj_geomDistance(cell.model, cell.data, geom, other, 0.05, fromto)
+               for other in np.flatnonzero(cell.model.geom_bodyid == body))
+
+
+@pytest.mark.parametrize("pull", [0.095, 0.1])
+def test_a_cup_released_after_a_long_pull_backs_off_only_as_far_as_it_stays_clear_of_the_neighbour(
+        cell: CellSim, book: SkillBook, pull: float) -> None:
+    """Press_Glass's slide ends with the cup beside the glass in warehouse cell 3; a slide that went
+    long (9 mm with the cup's stretch in a learning run in the cell) and the release's 20 mm back-off
+    took the cup's 1 mm contact margin onto that glass. The back-off stops short of it: at 95 mm the
+    path check must see the glass's 17 geoms within 5 mm (MuJoCo's midphase prunes on the bodies'
+    margins: the cup went to 2.9 mm when only the geoms' reached further), at 100 mm the whole
+    back-off would take the cup to 0.9 mm."""
+    human_does(cell, book, "Place_Glass")
+    skills = skills_of(cell, "YuMiL", "glass", "foot")
+    drive(cell, skills.press("hand_press.knob", 15.0, ["glass", "foot"], travel=0.04))
+    drive(cell, skills.vacuum_pick("glass", at="glass.side", pull=pull, lift=False))
+    neighbour, pad = cell.piece_body("glass", 3, "YuMiL"), skills.arm.vacuum_pad_geom
+    gaps = []
+    drive(cell, skills.release(), watch=lambda: gaps.append(_gap_to(cell, pad, neighbour)))
+    assert min(gaps) > 0.004, f"the cup came {min(gaps) * 1e3:.1f} mm from the neighbouring glass"
+
+
 def test_a_hand_runs_alongside_a_motion_step_by_step_until_both_end(cell: CellSim) -> None:
     steps: list[str] = []
 

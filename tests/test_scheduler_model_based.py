@@ -9,7 +9,7 @@ import pytest
 
 from scheduler.cli import main
 from scheduler.experiments import TrainingConfig, median_episodes, train_seeds
-from scheduler.model_based import ModelBasedLearner
+from scheduler.model_based import PRIOR_STD_S, DurationEstimates, ModelBasedLearner
 from scheduler.policy_iteration import reference_optimum
 from scheduler.schedule import greedy_path
 from twin.durations import read_durations, reward_model
@@ -35,13 +35,26 @@ def test_each_observed_sub_action_updates_its_own_estimate_only(mdp: AssemblyMDP
         sub_action = mdp.action_table[action][agent]
         assert learner.count[agent, sub_action] == 2 and learner.mean[agent, sub_action] == pytest.approx(3.0)
     assert learner.count.sum() == 2 * len(busy)
-    # Optimism: a pair never tried takes no time; a tried one its mean less a standard error.
+    # Optimism: a pair never tried takes no time; a tried one its mean less a standard error, of a
+    # spread that counts the prior's as one observation beside the sample's squares (2 s² here).
     bounds = learner.optimistic_durations()
     agent = busy[0]
     sub_action = mdp.action_table[action][agent]
-    assert bounds[agent, sub_action] == pytest.approx(3.0 - np.sqrt(2.0 / 2))
+    assert bounds[agent, sub_action] == pytest.approx(3.0 - np.sqrt((PRIOR_STD_S ** 2 + 2.0) / 2 / 2))
     untried = learner.count == 0
     assert np.all(bounds[untried] == 0.0)
+
+
+def test_two_equal_draws_do_not_make_it_sure_of_a_mean_it_has_barely_seen(mdp: AssemblyMDP) -> None:
+    """Two draws alike (a noisy duration seen twice, both high) have no sample spread: the bound
+    keeps the prior's, so the pair is tried again where a rival is that much quicker."""
+    estimates = DurationEstimates(mdp)
+    for _ in range(2):
+        estimates.observe(1, 1, 11.0)
+    assert estimates.optimistic()[1, 1] == pytest.approx(11.0 - PRIOR_STD_S / 2)
+    for _ in range(398):  # the data outweighs the prior as it grows
+        estimates.observe(1, 1, 11.0)
+    assert estimates.optimistic()[1, 1] == pytest.approx(11.0, abs=0.01)
 
 
 def test_it_plans_the_optimum_once_it_knows_every_duration(mdp: AssemblyMDP) -> None:
