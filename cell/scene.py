@@ -399,8 +399,9 @@ def build_scene_spec(layout: Layout, free_pieces: bool = True, human_hands: int 
 
 # Iterations of the convex collision detection: MuJoCo's 35 ran out in learning in the cell
 # ("EPA: out of memory for horizon edges ... set ccd_iterations to at least 36", a tall glass
-# meeting a cap's rim); where 35 suffice, more change nothing.
-CCD_ITERATIONS = 64
+# meeting a cap's rim), and 64 did in Q-learning's WIPs there ("at least 68"). More also refine
+# a few contacts that 64 cut short (calibration's left-arm Place_inBox: 5.063 s at 64, 5.080 s).
+CCD_ITERATIONS = 128
 
 
 def _compose(spec: mujoco.MjSpec, layout: Layout, free_pieces: bool, human_hands: int) -> None:
