@@ -224,11 +224,13 @@ class ArmPlanner:
         pull it would go on towards whatever the pull came near (the neighbouring glass, 1 mm from
         the cup, in a learning run in the cell). A line that starts within the clearance (a hand-off,
         the other hand beside this one) is what takes the hand away: it is taken whole."""
-        starts_clear = self.hit([self.arm.q_ref], empty_handed=True) is None
-        for fraction in BACK_OFF_FRACTIONS if starts_clear else BACK_OFF_FRACTIONS[:1]:
+        if self.hit([self.arm.q_ref], empty_handed=True) is not None:
+            end = position + direction * length
+            return self.line(end, site), end
+        for fraction in BACK_OFF_FRACTIONS:
             end = position + direction * length * fraction
             line = self.line(end, site)
-            if not starts_clear or self.hit(samples(line), empty_handed=True) is None:
+            if self.hit(samples(line), empty_handed=True) is None:
                 return line, end
         return None, position
 

@@ -167,6 +167,7 @@ class CellSim:
             self._obstacle[body] = True
         # Planned moves are checked on a copy of the model (`path_collision`).
         self._check_model = copy.deepcopy(self.model)
+        self._robot_geoms = np.isin(self.model.geom_bodyid, list(self.robot_bodies))
         self._scratch = mujoco.MjData(self._check_model)
         self._masks: dict[frozenset[int], np.ndarray] = {}
         self._pieces = {self.model.body(p.body).id for p in self.placements}
@@ -256,7 +257,7 @@ class CellSim:
         # margins, which the compiler set from their geoms' (a cup 3.6 mm from a glass's wall was
         # found clear at 5 mm when only the geoms reached further).
         reaching = list(self.robot_bodies | set(held))
-        reaching_geoms = np.isin(model.geom_bodyid, reaching)
+        reaching_geoms = self._robot_geoms | np.isin(model.geom_bodyid, list(held))
         model.geom_margin[reaching_geoms] = clearance
         model.body_margin[reaching] = clearance
         try:

@@ -388,9 +388,9 @@ class ArmSkills:
             yield from self._dwell(stroke(self.arm, self.data, extended=False))
         # From where the site is now: the drawn-back cup's face is 50 mm behind where it held.
         position, rotation = self.arm.site_pose(self.data, site)
-        back_off, backed_off = yield from self._planned(
+        line, backed_off = yield from self._planned(
             lambda: self.planner.back_off(position, -rotation[:, 2], RELEASE_BACKOFF, site))
-        yield from self._follow([back_off] if back_off is not None else [])
+        yield from self._follow([line] if line is not None else [])
         if retreat is not None:
             yield from self.line_to(backed_off + np.asarray(retreat, dtype=float), site=site)
         # Only now, backed off, is the piece free for the other arm (a hand-off waits on it).

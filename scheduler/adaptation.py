@@ -11,7 +11,8 @@ current durations, which the twin never sees.
 
 With the shared-factor model the schedule may give the human a sub-action on purpose, to measure it
 (`probe_schedule`): one whose memory is not full (it forgot what it held at a detected change),
-where the optimum would change if the sub-action were one standard deviation of the estimate faster, the expected gain of knowing it, the saving per product in that case times its
+where the optimum would change if the sub-action were one standard deviation of the estimate
+faster. The expected gain of knowing it, the saving per product in that case times its
 probability (16 %) times the products a measurement serves (`probe_horizon`), is set against the
 expected cost, what that schedule loses now at the estimates.
 
@@ -125,8 +126,8 @@ def probe_schedule(mdp: AssemblyMDP, estimates: SharedFactor, path: list[int], h
             continue  # measured anyway, or known as well as a memory can know it: a probe would teach nothing
         fresh = table.entries[key]
         optimistic_mean = max(fresh.mean - PROBE_OPTIMISM * estimates.uncertainty(key), 0.0)
-        optimistic = reward_model(mdp, replace(table, entries={**table.entries, key: Duration(optimistic_mean, fresh.var)}),
-                                  human_var)
+        optimistic_table = replace(table, entries={**table.entries, key: Duration(optimistic_mean, fresh.var)})
+        optimistic = reward_model(mdp, optimistic_table, human_var)
         candidate = reference_optimum(mdp, optimistic).path
         if not gives_human(mdp, candidate, key):
             continue  # knowing it would change nothing

@@ -111,10 +111,13 @@ class SharedFactor(FifoMemories):
         ratios = [ratio for memory in self.memories.values() for _, ratio in memory]
         return float(np.mean(ratios)) if ratios else 1.0
 
+    def _noise(self, key: Key) -> float:
+        """Sub-action `key`'s standard deviation σ_i (s, the table's; kept above 0)."""
+        return max(np.sqrt(self.table.entries[key].var), 1e-9)
+
     def correction(self, key: Key, factor: float) -> tuple[float, float]:
         """The posterior mean and standard deviation of sub-action `key`'s correction c_i."""
-        fresh = self.table.entries[key]
-        noise = max(np.sqrt(fresh.var), 1e-9) / (fresh.mean * factor)
+        noise = self._noise(key) / (self.table.entries[key].mean * factor)
         own = [ratio / factor for _, ratio in self.memories[key]]
         precision = CORRECTION_PRIOR_STD ** -2 + len(own) / noise ** 2
         return (CORRECTION_PRIOR_STD ** -2 + sum(own) / noise ** 2) / precision, precision ** -0.5
@@ -132,9 +135,9 @@ class SharedFactor(FifoMemories):
         key = (sub_action, agent)
         fresh = self.table.entries[key]
         ratio = seconds / fresh.mean
-        spread = max(np.sqrt(fresh.var), 1e-9) / fresh.mean
         expected = self.mean(key) / fresh.mean
-        change = self._cusum.update((ratio - expected) / spread, self.measured, CUSUM_SHIFT / 2.0)
+        change = self._cusum.update((ratio - expected) / (self._noise(key) / fresh.mean), self.measured,
+                                    CUSUM_SHIFT / 2.0)
         self.memories[key].append((self.measured, ratio))
         if change is not None:
             self.alarms.append(self.measured)
